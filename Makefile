@@ -1,0 +1,33 @@
+# ubfmpc — every target creates .venv and installs the package itself on a fresh machine.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed-stamp
+JOBS   ?= 2
+
+.PHONY: run test check lint type bench paper clean
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev,dask]'
+	touch $(STAMP)
+
+run: $(STAMP)  ## Experiment I with the defaults: archive + figures under results/
+	$(VENV)/bin/ubfmpc run configs/exp1.yaml --out results
+
+test: $(STAMP)  ## the whole test suite
+	$(PY) -m pytest -q -n $(JOBS)
+
+lint: $(STAMP)
+	$(PY) -m ruff check src tests benchmarks
+	$(PY) -m ruff format --check src tests benchmarks
+
+type: $(STAMP)
+	$(PY) -m mypy
+
+check: lint type test  ## ruff, mypy, tests
+
+clean:
+	rm -rf $(VENV) build dist src/*.egg-info .pytest_cache .mypy_cache .ruff_cache .hypothesis
+	find results -mindepth 1 ! -name .gitignore -delete 2>/dev/null || true
