@@ -1,0 +1,38 @@
+# Experiment II (paper Sec. IV-B): move from the start to the first turning point, then hold it.
+# Paper settings: N = 10, Q_yw = I, Q_dy = 3I (InCF), Q_u = 1e-2 I, rho = 1e-6, r = 1e-3.
+name: exp2
+seed: 0
+sampling_period: 0.01                 # Ts [s]
+plant:
+  params: {b: 0.30, r_p: 0.10, l1: 0.25, l2: 0.25, m1: 0.5, m2: 0.4, mp: 2.0,
+           J_m: 1.0e-5, N_g: 10.0, b_v: 0.0}
+  x0: [0, 0, 0, 0, 0, 0]
+  integrator: {method: rk4, substeps: 10}
+  process_noise: null
+sensor:
+  noise_bound: [1.0e-3, 1.0e-3, 1.0e-3]
+reference:
+  points: [[0, 0, 0], [0.08, 0.05, 0.10], [0.08, -0.06, -0.10],
+           [-0.06, -0.06, 0.05], [-0.07, 0.06, -0.05], [0, 0, 0]]
+  segment_time: 2.0
+  dwell: 0.2
+  lead_in: 0.5
+  tail: 0.5
+  stop_at: 1                          # go to turning point 1 and stay
+  hold: 4.0
+model:
+  discretization: zoh
+estimator:
+  kind: ubf
+  rho: [1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6]
+  r: [1.0e-3, 1.0e-3, 1.0e-3]
+  prior_halfwidth: [1.0e-3, 1.0e-3, 1.0e-3, 1.0e-6, 1.0e-6, 1.0e-6]
+  ubf: {update: paper, on_empty: inflate_r}
+  win: {window: 20}
+controller:
+  horizon: 10
+  cost: incf
+  q_yw: 1.0
+  q_dy: 3.0
+  q_u: 1.0e-2
+  u_max: null
