@@ -1,0 +1,369 @@
+"""Square-root MPC with the standard and incremental cost (paper Sec. III-B, eq. 13–28).
+
+The controller minimises, over the horizon N (prediction horizon = control horizon),
+
+    J = Σ_{j=1..N} ‖Q_yw (ŷ_{k+j} − w_{k+j})‖² + ‖Q_Δy Δŷ_{k+j}‖² + ‖Q_u u_{k+j−1}‖²     (eq. 13)
+
+with the weights *inside* the norms (so ``q_u = 1e-2`` weighs ``1e-4 ‖u‖²``), the predictions
+``Ŷ = F x̂ + G U`` (eq. 14–16) and the increments ``ΔŶ = F_Δ x̂ + G_Δ U`` (eq. 17–18), where
+``Δŷ_{k+1} = ŷ_{k+1} − C x̂_k``. The standard cost (StCF) is the incremental cost (InCF) with
+``Q_Δy = 0``; its zero rows are dropped from the stacked system.
+
+The minimiser is the least-squares solution of the over-determined system (eq. 24, 26)
+
+    𝒜 U = b,   𝒜 = [Q_YW G; Q_ΔY G_Δ; Q_U],   b = [Q_YW (W − F x̂); −Q_ΔY F_Δ x̂; 0],
+
+found by one Householder QR of the augmented matrix ``[𝒜 | b]`` (eq. 25, 27–28): its triangular
+factor holds ``R₁`` and ``c₁`` (``R₁ U = c₁``) and, in its last diagonal entry, ``±‖c_z‖`` with
+``J = ‖c_z‖²``. The move applied is ``u_k = M U``, the first ``n_u`` entries of U.
+
+Extension beyond the paper: optional symmetric torque bounds ``|u_{k+j}| ≤ u_max`` on every step
+of the horizon. The problem becomes a bounded least-squares problem with the same matrices. Since
+``‖𝒜U − b‖² = ‖R₁U − c₁‖² + ‖c_z‖²`` for every U, it is solved on the small triangular system
+``R₁ U ≈ c₁`` (Nn_u × Nn_u) by bounded-variable least squares (BVLS, ``scipy.optimize.lsq_linear``);
+an unconstrained solution already inside the bounds is returned unchanged.
+
+The matrices A, B are frozen over the horizon (paper Sec. IV-A) and change every step, so F, G,
+F_Δ, G_Δ are rebuilt at each call: the N+1 output maps ``C A^j`` by N small products, the Markov
+parameters ``C A^j B`` by one product, and the block-Toeplitz G, G_Δ by one fancy-indexing gather
+with an index array built once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import lapack
+from scipy.optimize import lsq_linear
+
+__all__ = [
+    "MPC",
+    "MPCSettings",
+    "MPCSolution",
+    "PredictionMatrices",
+    "prediction_matrices",
+    "stacked_system",
+]
+
+
+@dataclass(frozen=True)
+class MPCSettings:
+    """Tuning of the MPC (paper eq. 13, Sec. IV-B).
+
+    Attributes
+    ----------
+    horizon : int
+        N, prediction horizon = control horizon.
+    q_yw : ndarray, shape (ny,)
+        Diagonal of Q_yw, the tracking weight inside the norm ‖Q_yw (ŷ − w)‖².
+    q_dy : ndarray, shape (ny,)
+        Diagonal of Q_Δy, the output-increment weight (all zeros: the standard cost StCF).
+    q_u : ndarray, shape (nu,)
+        Diagonal of Q_u, the input weight inside the norm ‖Q_u u‖².
+    u_max : ndarray, shape (nu,), optional
+        Symmetric input bound |u| ≤ u_max [N·m] on every step of the horizon (extension).
+    """
+
+    horizon: int
+    q_yw: np.ndarray
+    q_dy: np.ndarray
+    q_u: np.ndarray
+    u_max: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class PredictionMatrices:
+    """Prediction matrices of eq. 16 and eq. 18.
+
+    ``Ŷ = F x̂ + G U`` and ``ΔŶ = F_d x̂ + G_d U`` with F, F_d of shape (N ny, n) and G, G_d of
+    shape (N ny, N nu).
+    """
+
+    F: np.ndarray
+    G: np.ndarray
+    F_d: np.ndarray
+    G_d: np.ndarray
+
+
+@dataclass(frozen=True)
+class MPCSolution:
+    """Result of one MPC step.
+
+    Attributes
+    ----------
+    u : ndarray, shape (nu,)
+        First move u_k = M U [N·m].
+    U : ndarray, shape (N nu,)
+        Whole input sequence (u_k, …, u_{k+N−1}) (eq. 15).
+    J : float
+        Optimal cost J = ‖c_z‖² (eq. 28); with bounds, the cost (eq. 13) at the bounded optimum.
+    """
+
+    u: np.ndarray
+    U: np.ndarray
+    J: float
+
+
+def _output_powers(A: np.ndarray, C: np.ndarray, N: int, out: np.ndarray) -> np.ndarray:
+    """Fill ``out`` (shape ((N+1) ny, n)) with the stacked blocks C A^j, j = 0 … N.
+
+    By doubling: with blocks 0 … f−1 known, blocks f … 2f−1 are ``[C; …; C A^{f−1}] A^f``, and
+    A^f comes from repeated squaring, so N = 10 takes 4 stacked products and 3 squarings.
+    """
+    ny = C.shape[0]
+    out[:ny] = C
+    Ap = A  # A^f
+    f = 1  # blocks known
+    while f < N + 1:
+        k = min(f, N + 1 - f)
+        np.dot(out[: k * ny], Ap, out=out[f * ny : (f + k) * ny])
+        f += k
+        if f < N + 1:
+            Ap = np.dot(Ap, Ap)
+    return out
+
+
+def _toeplitz_index(N: int, ny: int, nu: int, base: int) -> np.ndarray:
+    """Index into a flat source vector that gathers a block-Toeplitz, block-lower-triangular matrix.
+
+    The source holds 0 at index 0 and the blocks H_0, …, H_{N−1} (each ny × nu, row-major) from
+    index ``base`` on. Block (i, j) of the gathered (N ny, N nu) matrix is H_{i−j} for i ≥ j and
+    zero above the diagonal.
+    """
+    i = np.arange(N)[:, None, None, None]
+    r = np.arange(ny)[None, :, None, None]
+    j = np.arange(N)[None, None, :, None]
+    c = np.arange(nu)[None, None, None, :]
+    flat = base + ((i - j) * ny + r) * nu + c  # element (i ny + r, j nu + c) ← H_{i−j}[r, c]
+    return np.where(i >= j, flat, 0).reshape(N * ny, N * nu)
+
+
+def prediction_matrices(A: np.ndarray, B: np.ndarray, C: np.ndarray, N: int) -> PredictionMatrices:
+    """Prediction matrices F, G (eq. 16) and F_Δ, G_Δ (eq. 18) for the frozen model (A, B, C).
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+    B : ndarray, shape (n, nu)
+    C : ndarray, shape (ny, n)
+    N : int
+        Horizon.
+
+    Returns
+    -------
+    PredictionMatrices
+        ``F`` rows C A^j (j = 1 … N); ``G`` block (i, j) = C A^{i−j} B below and on the diagonal;
+        ``F_d`` rows C A^j − C A^{j−1} (so Δŷ_{k+1} = ŷ_{k+1} − C x̂_k); ``G_d`` block (i, j) =
+        C A^{i−j} B − C A^{i−j−1} B, with C B on the diagonal.
+    """
+    ny, n = C.shape
+    nu = B.shape[1]
+    P = _output_powers(A, C, N, np.empty(((N + 1) * ny, n)))
+    H = P[:-ny] @ B  # C A^j B, j = 0 … N−1
+    Hd = H.copy()  # C B, then C A^j B − C A^{j−1} B
+    Hd[ny:] -= H[:-ny]
+    idx = _toeplitz_index(N, ny, nu, base=1)
+    return PredictionMatrices(
+        F=P[ny:],
+        G=np.concatenate([[0.0], H.ravel()])[idx],
+        F_d=P[ny:] - P[:-ny],
+        G_d=np.concatenate([[0.0], Hd.ravel()])[idx],
+    )
+
+
+def stacked_system(
+    pm: PredictionMatrices, settings: MPCSettings, x_hat: np.ndarray, W: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The over-determined system 𝒜 U = b of eq. 24/26, written out plainly (all rows kept).
+
+    Parameters
+    ----------
+    pm : PredictionMatrices
+    settings : MPCSettings
+    x_hat : ndarray, shape (n,)
+        State estimate x̂_k.
+    W : ndarray, shape (N, ny)
+        Reference preview (w_{k+1}, …, w_{k+N}).
+
+    Returns
+    -------
+    𝒜 : ndarray, shape (2 N ny + N nu, N nu)
+    b : ndarray, shape (2 N ny + N nu,)
+    """
+    N = settings.horizon
+    q_YW = np.tile(settings.q_yw, N)[:, None]
+    q_DY = np.tile(settings.q_dy, N)[:, None]
+    q_U = np.tile(settings.q_u, N)
+    A_st = np.vstack([q_YW * pm.G, q_DY * pm.G_d, np.diag(q_U)])
+    b = np.concatenate(
+        [
+            q_YW[:, 0] * (np.ravel(W) - pm.F @ x_hat),
+            -q_DY[:, 0] * (pm.F_d @ x_hat),
+            np.zeros(q_U.size),
+        ]
+    )
+    return A_st, b
+
+
+class MPC:
+    """Square-root MPC (eq. 24–28) with buffers built once per run.
+
+    Parameters
+    ----------
+    settings : MPCSettings
+    C : ndarray, shape (ny, n)
+        Output matrix, fixed within a run.
+    nu : int
+        Number of inputs.
+
+    Notes
+    -----
+    Every entry of the augmented matrix ``[𝒜 | b]`` (eq. 25) is zero or one entry of a short source
+    vector ``s`` = [0, Q_yw-weighted Markov parameters C A^j B, Q_Δy-weighted Markov differences,
+    diag Q_U, Q_YW (W − F x̂), −Q_ΔY F_Δ x̂]. ``__init__`` builds what does not change within a
+    run: the stacked weights, the constant part of ``s``, the index array mapping ``s`` onto
+    ``[𝒜 | b]``, the LAPACK routines and their workspace. :meth:`solve` refreshes ``s``, gathers
+    ``[𝒜 | b]`` with one ``take`` into a Fortran-ordered buffer, factorises it in place with
+    ``dgeqrf`` and solves ``R₁ U = c₁`` with ``dtrtrs``. For StCF (Q_Δy = 0) the zero Q_ΔY rows
+    are left out.
+    """
+
+    def __init__(self, settings: MPCSettings, C: np.ndarray, nu: int) -> None:
+        N = int(settings.horizon)
+        C = np.array(C, dtype=float)
+        ny, n = C.shape
+        q_yw = np.asarray(settings.q_yw, dtype=float).reshape(-1)
+        q_dy = np.asarray(settings.q_dy, dtype=float).reshape(-1)
+        q_u = np.asarray(settings.q_u, dtype=float).reshape(-1)
+        if N < 1:
+            raise ValueError(f"horizon must be ≥ 1, got {N}")
+        if q_yw.shape != (ny,) or q_dy.shape != (ny,):
+            raise ValueError(f"q_yw and q_dy need {ny} values, got {q_yw.size} and {q_dy.size}")
+        if q_u.shape != (nu,):
+            raise ValueError(f"q_u needs {nu} values, got {q_u.size}")
+        if settings.u_max is None:
+            self._U_max: np.ndarray | None = None
+        else:
+            u_max = np.asarray(settings.u_max, dtype=float).reshape(-1)
+            if u_max.shape != (nu,) or np.any(u_max <= 0.0):
+                raise ValueError(f"u_max needs {nu} positive values, got {settings.u_max!r}")
+            self._U_max = np.tile(u_max, N)  # (N nu,)
+        self.settings = settings
+        self.C = C
+        self.N, self.n, self.ny, self.nu = N, n, ny, nu
+        self.incremental = bool(np.any(q_dy != 0.0))  # InCF; StCF drops the Q_ΔY rows
+
+        nY, nU, nH = N * ny, N * nu, N * ny * nu
+        n_dy = nY if self.incremental else 0
+        self._q_yw_col = np.tile(q_yw, N)[:, None]  # (N ny, 1) diagonal of Q_YW (eq. 20)
+        self._q_dy_col = np.tile(q_dy, N)[:, None]  # (N ny, 1) diagonal of Q_ΔY
+        self._q_YW = self._q_yw_col[:, 0]
+        self._q_DY = self._q_dy_col[:, 0]
+
+        # source vector s and its segments (views)
+        o_yw = 1
+        o_dy = o_yw + nH
+        o_u = o_dy + (nH if self.incremental else 0)
+        o_byw = o_u + nU
+        o_bdy = o_byw + nY
+        self._s = np.zeros(o_bdy + n_dy)
+        self._s_yw = self._s[o_yw : o_yw + nH].reshape(nY, nu)  # Q_YW-weighted C A^j B
+        self._s_dy = self._s[o_dy : o_dy + n_dy * nu].reshape(n_dy, nu)  # Q_ΔY-weighted diffs
+        self._s[o_u : o_u + nU] = np.tile(q_u, N)  # diag Q_U, constant
+        self._s_byw = self._s[o_byw : o_byw + nY]  # Q_YW (W − F x̂)
+        self._s_bdy = self._s[o_bdy : o_bdy + n_dy]  # −Q_ΔY F_Δ x̂
+
+        # index array: [𝒜 | b][r, c] = s[idx[r, c]]
+        m = nY + n_dy + nU
+        idx = np.zeros((m, nU + 1), dtype=np.intp)
+        idx[:nY, :nU] = _toeplitz_index(N, ny, nu, base=o_yw)
+        idx[:nY, nU] = o_byw + np.arange(nY)
+        if self.incremental:
+            idx[nY : 2 * nY, :nU] = _toeplitz_index(N, ny, nu, base=o_dy)
+            idx[nY : 2 * nY, nU] = o_bdy + np.arange(nY)
+        idx[nY + n_dy + np.arange(nU), np.arange(nU)] = o_u + np.arange(nU)
+        self._idx_T = np.ascontiguousarray(idx.T)  # gathers into the C-ordered view aug.T
+
+        self._P = np.empty(((N + 1) * ny, n))  # C A^j, j = 0 … N
+        self._H = np.empty((nY, nu))  # C A^j B, j = 0 … N−1
+        self._Px = np.empty((N + 1) * ny)  # C A^j x̂, j = 0 … N
+        self._aug = np.zeros((m, nU + 1), order="F")  # [𝒜 | b]
+        self._geqrf, self._trtrs = lapack.get_lapack_funcs(("geqrf", "trtrs"), (self._aug,))
+        _, _, work, _ = self._geqrf(self._aug, lwork=-1)
+        self._lwork = max(int(work[0]), 3 * (nU + 1))
+
+    def _fill(self, A: np.ndarray, B: np.ndarray, x_hat: np.ndarray, W: np.ndarray) -> None:
+        """Write ``[𝒜 | b]`` (eq. 25) into the work buffer (without the Q_ΔY rows for StCF)."""
+        ny = self.ny
+        P, H, Px = self._P, self._H, self._Px
+        _output_powers(A, self.C, self.N, P)  # C A^j (rows of F, eq. 16)
+        np.dot(P[:-ny], B, out=H)  # Markov parameters C A^j B (blocks of G, eq. 16)
+        np.dot(P, x_hat, out=Px)  # C A^j x̂
+        np.multiply(H, self._q_yw_col, out=self._s_yw)  # blocks of Q_YW G
+        np.subtract(np.ravel(W), Px[ny:], out=self._s_byw)
+        self._s_byw *= self._q_YW  # Q_YW (W − F x̂)
+        if self.incremental:
+            s_dy = self._s_dy
+            s_dy[:ny] = H[:ny]  # C B
+            np.subtract(H[ny:], H[:-ny], out=s_dy[ny:])  # C A^j B − C A^{j−1} B (eq. 18)
+            s_dy *= self._q_dy_col  # blocks of Q_ΔY G_Δ
+            np.subtract(Px[:-ny], Px[ny:], out=self._s_bdy)
+            self._s_bdy *= self._q_DY  # −Q_ΔY F_Δ x̂ (eq. 18, Δŷ_{k+1} = ŷ_{k+1} − C x̂_k)
+        np.take(self._s, self._idx_T, out=self._aug.T, mode="clip")  # C-order view: fast gather
+
+    def solve(self, A: np.ndarray, B: np.ndarray, x_hat: np.ndarray, W: np.ndarray) -> MPCSolution:
+        """One MPC step: the minimiser of eq. 13 by QR of the stacked system (eq. 24–28).
+
+        Parameters
+        ----------
+        A : ndarray, shape (n, n)
+            Discrete state matrix, frozen over the horizon.
+        B : ndarray, shape (n, nu)
+            Discrete input matrix, frozen over the horizon.
+        x_hat : ndarray, shape (n,)
+            State estimate x̂_k.
+        W : ndarray, shape (N, ny)
+            Reference preview (w_{k+1}, …, w_{k+N}).
+
+        Returns
+        -------
+        MPCSolution
+            First move u_k [N·m], the sequence U and the cost J = ‖c_z‖².
+        """
+        nU = self.N * self.nu
+        self._fill(A, B, x_hat, W)
+        qr, _, _, info = self._geqrf(self._aug, lwork=self._lwork, overwrite_a=1)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"dgeqrf failed (info = {info})")
+        # qr's upper triangle holds R₁ (leading nU × nU), c₁ and c_z (last column); below it the
+        # Householder vectors. dtrtrs reads the leading nU × nU upper triangle of qr[:, :nU].
+        c1 = qr[:nU, nU]
+        U, info = self._trtrs(qr[:, :nU], c1, lower=0)  # R₁ U = c₁ (eq. 27)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"R₁ is singular (dtrtrs info = {info})")
+        J = float(qr[nU, nU] ** 2)  # J = ‖c_z‖² (eq. 28)
+        U_max = self._U_max
+        if U_max is not None and np.any(np.abs(U) > U_max):
+            U, J = _bounded_solve(np.triu(qr[:nU, :nU]), c1, U_max, J)
+        return MPCSolution(u=U[: self.nu].copy(), U=U, J=J)
+
+
+def _bounded_solve(
+    R1: np.ndarray, c1: np.ndarray, U_max: np.ndarray, J_z: float
+) -> tuple[np.ndarray, float]:
+    """Bounded least squares ``min ‖R₁U − c₁‖² + ‖c_z‖²`` s.t. ``|U| ≤ U_max`` (extension).
+
+    ``‖𝒜U − b‖² = ‖R₁U − c₁‖² + ‖c_z‖²`` holds for every U (Q is orthogonal), so the bounded
+    problem on 𝒜 equals this small triangular one. Solved by BVLS (Stark & Parker).
+
+    Returns
+    -------
+    U : ndarray, shape (N nu,)
+    J : float
+        Cost of eq. 13 at the bounded optimum.
+    """
+    res = lsq_linear(R1, c1, bounds=(-U_max, U_max), method="bvls", tol=1e-12)
+    U = np.clip(res.x, -U_max, U_max)
+    r = R1 @ U - c1
+    return U, float(r @ r + J_z)
