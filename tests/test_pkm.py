@@ -213,5 +213,5 @@ def test_unreachable_and_singular_poses_raise(robot: PKM) -> None:
     with pytest.raises(KinematicsError, match="out of reach"):
         robot.arms(np.array([0.5, 0.5, 0.0]))
     # arm 1 stretched to about 2° from straight
-    with pytest.raises(KinematicsError, match="arm 1 is .* from straight or folded"):
+    with pytest.raises(KinematicsError, match=r"arm 1 is .* from straight or folded"):
         robot.arms(np.array([-0.1242, -0.1242, 0.0]))

@@ -243,13 +243,16 @@ class Config(_Model):
 
 
 # --------------------------------------------------------------------------- loading
+_UNION_TAG = re.compile(r"^(function-[\w-]+\[.*\]|list\[.*\]|float|int|str|none)$")
+
+
 def _format_loc(loc: Sequence[int | str]) -> str:
     out = ""
     for part in loc:
         if isinstance(part, int):
             out += f"[{part}]"
-        elif part.startswith(("function-", "list[", "float", "int")):
-            continue  # pydantic's names for union members / validators
+        elif _UNION_TAG.match(part):
+            continue  # pydantic's names for union members and validators, not keys
         else:
             out += f".{part}" if out else part
     return out

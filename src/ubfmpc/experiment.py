@@ -20,7 +20,8 @@ class RunResult:
     Attributes
     ----------
     name, estimator, cost : str
-        Experiment name (config ``name``), estimator kind (``ubf``/``win``/``kf``), ``stcf``/``incf``.
+        Experiment name (config ``name``), estimator kind (``ubf``, ``win``, ``kf``), cost
+        (``stcf`` or ``incf``).
     seed : int
         The seed of the run's ``numpy.random.Generator``.
     config_yaml : str

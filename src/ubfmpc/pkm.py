@@ -156,9 +156,10 @@ class PKM:
         ERb = np.column_stack([-Rb[:, 1], Rb[:, 0]])
         Ja = np.column_stack([e_th, (e_th * ERb).sum(axis=1)]) / (p.l1 * s)[:, None]
         Jt = -np.column_stack([e_al, (e_al * ERb).sum(axis=1)]) / (p.l2 * s)[:, None]
-        JG2 = p.l1 * _ep(alpha)[:, :, None] * Ja[:, None, :] + p.c2 * _ep(theta)[
-            :, :, None
-        ] * Jt[:, None, :]
+        JG2 = (
+            p.l1 * _ep(alpha)[:, :, None] * Ja[:, None, :]
+            + p.c2 * _ep(theta)[:, :, None] * Jt[:, None, :]
+        )
         return ArmState(alpha, theta, s, Rb, Ja, Jt, JG2)
 
     # ------------------------------------------------------------------ dynamics (notes §5.2)

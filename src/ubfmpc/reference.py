@@ -73,7 +73,7 @@ def build_reference(
     else:
         duration = float(arrivals[-1]) + hold if last > 0 else lead_in + hold
         hold_start = float(arrivals[-1]) if last > 0 else lead_in
-    T = int(round(duration / Ts)) + 1
+    T = round(duration / Ts) + 1
     t = np.arange(T) * Ts
     w = np.repeat(points[:1], T, axis=0)
     w_dot = np.zeros((T, 3))
