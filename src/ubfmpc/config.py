@@ -106,7 +106,11 @@ class RobotParams(_Model):
 
 
 class Integrator(_Model):
-    method: Literal["rk4"] = Field("rk4", description="plant integrator")
+    method: Literal["rk4", "discrete"] = Field(
+        "rk4",
+        description="rk4: RK4 of the nonlinear model (eq. 29); discrete: the model's own "
+        "discretised linear-like model at the true state (no model mismatch)",
+    )
     substeps: int = Field(10, ge=1, description="RK4 sub-steps per sampling period [-]")
 
 

@@ -6,9 +6,25 @@
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 
 import numpy as np
+
+from .config import (
+    Config,
+    estimator_settings,
+    mpc_settings,
+    pkm_params,
+    reference_of,
+    resolved_yaml,
+)
+from .discretize import discretizer, rk4
+from .estimators import EmptyIntersectionError, make_estimator
+from .mpc import MPC
+from .pkm import C_OUT, N_ARMS, PKM, KinematicsError
 
 TIMING_PARTS = ("model", "controller", "plant", "estimator")
 
@@ -69,3 +85,147 @@ class RunResult:
     def n_steps(self) -> int:
         """T, the number of time samples."""
         return int(self.t.shape[0])
+
+
+class NumericalFault(RuntimeError):
+    """A run cannot go on: non-finite numbers, a diverging plant or a failed solver."""
+
+
+def _finite(name: str, value: np.ndarray, k: int) -> None:
+    if not np.all(np.isfinite(value)):
+        raise NumericalFault(f"{name} became non-finite at step {k}")
+
+
+def run_experiment(
+    cfg: Config,
+    progress: Callable[[int], None] | None = None,
+) -> RunResult:
+    """Simulate one closed-loop experiment (DESIGN §1; paper Sec. III-C, Fig. 1).
+
+    At each step k = 0 … T−1:
+
+    1. ``x̂_k`` is the estimate after measuring ``y_k`` (k = 0: the prior centre);
+    2. model update: ``A_k, B_k`` = discretised ``A_c(x̂_k), B_c(x̂_k)`` (eq. 30);
+    3. control: ``u_k`` by the MPC from ``x̂_k`` with ``A_k, B_k`` frozen, preview ``w_{k+1…k+N}``;
+    4. plant: ``x_{k+1}`` from ``x_k`` with ``u_k`` held (RK4 of eq. 29, or the linear-like
+       discrete model at the true state), plus optional bounded process noise;
+    5. measure: ``y_{k+1} = C x_{k+1} + n_{k+1}``, ``n ~ U(−r_true, r_true)``;
+    6. estimate: ``x̂_{k+1}`` from ``u_k``, ``A_k, B_k`` and ``y_{k+1}``.
+
+    The run's ``numpy.random.Generator`` (seeded by ``cfg.seed``) is the only source of
+    randomness; per step it draws the process noise (if any), then the measurement noise.
+    A numerical fault (the estimate leaving the workspace, non-finite numbers, a solver failure,
+    an empty intersection under ``on_empty: raise``) ends the run with ``status = "failed"`` and
+    the step and reason in ``error``; the arrays keep what was computed (NaN after).
+
+    ``progress(k)`` is called after each completed step.
+    """
+    started = datetime.now(UTC)
+    wall0 = time.perf_counter()
+    Ts = cfg.sampling_period
+    robot = PKM(pkm_params(cfg))
+    ref = reference_of(cfg)
+    disc = discretizer(cfg.model.discretization)
+    mpc = MPC(mpc_settings(cfg), C_OUT, N_ARMS)
+    estimator = make_estimator(cfg.estimator.kind, estimator_settings(cfg))
+    rng = np.random.default_rng(cfg.seed)
+    r_true = np.asarray(cfg.sensor.noise_bound, dtype=float)
+    w_bound = None if cfg.plant.process_noise is None else np.asarray(cfg.plant.process_noise)
+    substeps = cfg.plant.integrator.substeps
+    linear_plant = cfg.plant.integrator.method == "discrete"
+    N = cfg.controller.horizon
+
+    T = ref.t.shape[0]
+    nan = np.nan
+    x = np.full((T, 6), nan)
+    y = np.full((T, 3), nan)
+    x_hat = np.full((T, 6), nan)
+    x_lo = np.full((T, 6), nan)
+    x_hi = np.full((T, 6), nan)
+    u = np.full((T, N_ARMS), nan)
+    A_rec = np.full((T, 6, 6), nan)
+    B_rec = np.full((T, 6, N_ARMS), nan)
+    cost = np.full(T, nan)
+    timing = {part: np.zeros(T) for part in TIMING_PARTS}
+    events = np.zeros(T, dtype=np.int64)
+    rho_hat = np.full((T, 6), nan)
+    r_hat = np.full((T, 3), nan)
+    has_bounds = False
+
+    x_k = np.asarray(cfg.plant.x0, dtype=float)
+    x[0] = x_k
+    y[0] = C_OUT @ x_k + rng.uniform(-r_true, r_true)
+    est = estimator.initial()
+    status, error, steps = "complete", "", 0
+    clock = time.perf_counter
+    try:
+        for k in range(T):
+            x_hat[k], x_lo[k], x_hi[k] = est.x_hat, est.x_lo, est.x_hi
+            if est.rho_hat is not None and est.r_hat is not None:
+                rho_hat[k], r_hat[k] = est.rho_hat, est.r_hat
+                has_bounds = True
+            _finite("the state estimate", est.x_hat, k)
+
+            t0 = clock()
+            A_k, B_k = disc(*robot.linear_like(est.x_hat), Ts)  # step 2, eq. 30
+            t1 = clock()
+            sol = mpc.solve(A_k, B_k, est.x_hat, ref.preview(k, N))  # step 3, eq. 24–28
+            t2 = clock()
+            A_rec[k], B_rec[k], u[k], cost[k] = A_k, B_k, sol.u, sol.J
+            timing["model"][k], timing["controller"][k] = t1 - t0, t2 - t1
+            _finite("the control input", sol.u, k)
+            if k == T - 1:
+                steps = T
+                break
+
+            if linear_plant:  # step 4: the model itself at the true state (no mismatch)
+                A_true, B_true = disc(*robot.linear_like(x_k), Ts)
+                x_next = A_true @ x_k + B_true @ sol.u
+            else:
+                x_next = rk4(robot.state_derivative, x_k, sol.u, Ts, substeps)
+            if w_bound is not None:
+                x_next = x_next + rng.uniform(-w_bound, w_bound)
+            t3 = clock()
+            _finite("the plant state", x_next, k + 1)
+            robot.check_pose(x_next[:3])
+            y_next = C_OUT @ x_next + rng.uniform(-r_true, r_true)  # step 5
+            est = estimator.step(sol.u, A_k, B_k, y_next)  # step 6
+            t4 = clock()
+            timing["plant"][k], timing["estimator"][k] = t3 - t2, t4 - t3
+            x_k = x_next
+            x[k + 1], y[k + 1], events[k + 1] = x_next, y_next, est.events
+            steps = k + 1
+            if progress is not None:
+                progress(k)
+    except (KinematicsError, EmptyIntersectionError, NumericalFault, np.linalg.LinAlgError) as exc:
+        status = "failed"
+        error = f"step {steps}: {type(exc).__name__}: {exc}"
+    finished = datetime.now(UTC)
+    extras = {"rho_hat": rho_hat, "r_hat": r_hat} if has_bounds else {}
+    return RunResult(
+        name=cfg.name,
+        estimator=cfg.estimator.kind,
+        cost=cfg.controller.cost,
+        seed=cfg.seed,
+        config_yaml=resolved_yaml(cfg),
+        t=ref.t.copy(),
+        w=ref.w.copy(),
+        x=x,
+        y=y,
+        x_hat=x_hat,
+        x_lo=x_lo,
+        x_hi=x_hi,
+        u=u,
+        A=A_rec,
+        B=B_rec,
+        cost_J=cost,
+        timing=timing,
+        events_empty=events,
+        extras=extras,
+        status=status,
+        error=error,
+        steps=steps,
+        started_utc=started.isoformat(),
+        finished_utc=finished.isoformat(),
+        wall_s=time.perf_counter() - wall0,
+    )
