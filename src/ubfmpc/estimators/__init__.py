@@ -15,10 +15,12 @@ from ubfmpc.estimators.base import (
     Estimator,
     EstimatorSettings,
 )
+from ubfmpc.estimators.kf import KF
 from ubfmpc.estimators.ubf import UBF
 
 ESTIMATORS: dict[str, Callable[[EstimatorSettings], Estimator]] = {
     "ubf": UBF,
+    "kf": KF,
 }
 
 
@@ -35,6 +37,7 @@ def make_estimator(kind: str, settings: EstimatorSettings) -> Estimator:
 
 __all__ = [
     "ESTIMATORS",
+    "KF",
     "UBF",
     "EmptyIntersectionError",
     "Estimate",
