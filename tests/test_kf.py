@@ -11,7 +11,8 @@ from ubfmpc.estimators.kf import KF
 
 
 def batch_wls(m0, P0, As, Bus, C, ys, Q, R):
-    """Stack x_0..x_T; minimise ‖x_0 − m0‖²_{P0⁻¹} + Σ‖x_k − A x_{k−1} − Bu‖²_{Q⁻¹} + Σ‖y_k − C x_k‖²_{R⁻¹}.
+    """Stack X = (x_0..x_T) and minimise the information-form objective
+    ‖x_0 − m0‖²_{P0⁻¹} + Σ‖x_k − A x_{k−1} − Bu‖²_{Q⁻¹} + Σ‖y_k − C x_k‖²_{R⁻¹}.
 
     Returns the mean and covariance of x_T (the last block of the solution and of the inverse
     information matrix)."""
