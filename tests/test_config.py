@@ -81,7 +81,7 @@ def test_overrides_are_typed_by_the_schema() -> None:
         ("sampling_period=-0.01", "sampling_period", "expected a positive number"),
         ("sampling_period=.nan", "sampling_period", "expected a finite number"),
         ("plant.params.mp=-2", "plant.params.mp", "expected a positive number"),
-        ("sensor.noise_bound=[0, 1e-3, 1e-3]", "sensor.noise_bound", "positive"),
+        ("sensor.noise_bound=[-1e-3, 1e-3, 1e-3]", "sensor.noise_bound", "≥ 0"),
         ("estimator.rho=[.inf, 1, 1, 1, 1, 1]", "estimator.rho", "finite"),
         ("controller.horizon=0", "controller.horizon", "greater than or equal to 1"),
         ("plant.integrator.substeps=0", "plant.integrator.substeps", "greater than or equal to 1"),

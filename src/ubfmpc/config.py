@@ -19,6 +19,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 import yaml
 from pydantic import (
+    AfterValidator,
     BaseModel,
     BeforeValidator,
     ConfigDict,
@@ -76,6 +77,12 @@ def _scalar(positive: bool) -> Callable[[Any], float]:
     return lambda v: _number(v, positive)
 
 
+def _non_negative(v: list[float]) -> list[float]:
+    if any(x < 0 for x in v):
+        raise ValueError(f"expected numbers ≥ 0, got {v}")
+    return v
+
+
 PosFloat = Annotated[float, BeforeValidator(_scalar(True))]
 NonNegFloat = Annotated[float, BeforeValidator(_scalar(False)), Field(ge=0)]
 Vec3 = Annotated[list[float], BeforeValidator(_vector(3))]
@@ -125,9 +132,13 @@ class Plant(_Model):
     )
 
 
+NonNegVec3 = Annotated[list[float], BeforeValidator(_vector(3)), AfterValidator(_non_negative)]
+
+
 class Sensor(_Model):
-    noise_bound: PosVec3 = Field(
-        [1.0e-3] * 3, description="bound r of the simulated uniform measurement noise [m, m, rad]"
+    noise_bound: NonNegVec3 = Field(
+        [1.0e-3] * 3,
+        description="bound of the simulated uniform measurement noise [m, m, rad] (0: none)",
     )
 
 

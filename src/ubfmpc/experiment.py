@@ -87,18 +87,23 @@ class RunResult:
         return int(self.t.shape[0])
 
 
-class NumericalFault(RuntimeError):
+class NumericalFaultError(RuntimeError):
     """A run cannot go on: non-finite numbers, a diverging plant or a failed solver."""
 
 
 def _finite(name: str, value: np.ndarray, k: int) -> None:
     if not np.all(np.isfinite(value)):
-        raise NumericalFault(f"{name} became non-finite at step {k}")
+        raise NumericalFaultError(f"{name} became non-finite at step {k}")
+
+
+_RUN_FAULTS = (KinematicsError, EmptyIntersectionError, NumericalFaultError, np.linalg.LinAlgError)
 
 
 def run_experiment(
     cfg: Config,
     progress: Callable[[int], None] | None = None,
+    *,
+    state_feedback: bool = False,
 ) -> RunResult:
     """Simulate one closed-loop experiment (DESIGN §1; paper Sec. III-C, Fig. 1).
 
@@ -118,7 +123,10 @@ def run_experiment(
     an empty intersection under ``on_empty: raise``) ends the run with ``status = "failed"`` and
     the step and reason in ``error``; the arrays keep what was computed (NaN after).
 
-    ``progress(k)`` is called after each completed step.
+    ``progress(k)`` is called after each completed step. ``state_feedback=True`` hands the
+    controller and the model update the true state instead of the estimate (exact state
+    feedback: a reference for tests and a bound on what output feedback can reach); the
+    estimator still runs and is recorded.
     """
     started = datetime.now(UTC)
     wall0 = time.perf_counter()
@@ -166,10 +174,11 @@ def run_experiment(
                 has_bounds = True
             _finite("the state estimate", est.x_hat, k)
 
+            x_ctrl = x_k if state_feedback else est.x_hat
             t0 = clock()
-            A_k, B_k = disc(*robot.linear_like(est.x_hat), Ts)  # step 2, eq. 30
+            A_k, B_k = disc(*robot.linear_like(x_ctrl), Ts)  # step 2, eq. 30
             t1 = clock()
-            sol = mpc.solve(A_k, B_k, est.x_hat, ref.preview(k, N))  # step 3, eq. 24–28
+            sol = mpc.solve(A_k, B_k, x_ctrl, ref.preview(k, N))  # step 3, eq. 24–28
             t2 = clock()
             A_rec[k], B_rec[k], u[k], cost[k] = A_k, B_k, sol.u, sol.J
             timing["model"][k], timing["controller"][k] = t1 - t0, t2 - t1
@@ -197,7 +206,7 @@ def run_experiment(
             steps = k + 1
             if progress is not None:
                 progress(k)
-    except (KinematicsError, EmptyIntersectionError, NumericalFault, np.linalg.LinAlgError) as exc:
+    except _RUN_FAULTS as exc:
         status = "failed"
         error = f"step {steps}: {type(exc).__name__}: {exc}"
     finished = datetime.now(UTC)

@@ -37,12 +37,12 @@ def compute_metrics(
     """
     n = max(int(result.steps), 1)
     sl = slice(1, n)  # k = 1 … steps−1 (the last completed index is steps−1)
-    y, w, x = result.y[: n], result.w[: n], result.x[: n]
+    y, w, x = result.y[:n], result.w[:n], result.x[:n]
     out: dict[str, np.ndarray | float] = {
         "rmse_y": rmse(y[sl] - w[sl]),
         "rmse_y_true": rmse(x[sl] @ C_OUT.T - w[sl]),
         "rmse_x_hat": rmse(result.x_hat[sl] - x[sl]),
-        "du_rms": rmse(np.diff(result.u[: n], axis=0)) if n > 1 else np.zeros(4),
+        "du_rms": rmse(np.diff(result.u[:n], axis=0)) if n > 1 else np.zeros(4),
     }
     inside = (result.x_lo[:n] <= x) & (x <= result.x_hi[:n])
     out["enclosure_rate"] = inside.mean(axis=0)

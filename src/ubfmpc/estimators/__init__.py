@@ -17,9 +17,11 @@ from ubfmpc.estimators.base import (
 )
 from ubfmpc.estimators.kf import KF
 from ubfmpc.estimators.ubf import UBF
+from ubfmpc.estimators.win import WIN
 
 ESTIMATORS: dict[str, Callable[[EstimatorSettings], Estimator]] = {
     "ubf": UBF,
+    "win": WIN,
     "kf": KF,
 }
 
@@ -39,6 +41,7 @@ __all__ = [
     "ESTIMATORS",
     "KF",
     "UBF",
+    "WIN",
     "EmptyIntersectionError",
     "Estimate",
     "Estimator",
