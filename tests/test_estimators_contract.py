@@ -1,0 +1,103 @@
+"""One contract test run over every registered estimator (``ESTIMATORS``): shapes, finiteness,
+determinism, the box contains the point estimate, ``initial()`` is the prior, and the registry."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from ubfmpc.estimators import ESTIMATORS, Estimate, EstimatorSettings, make_estimator
+
+N_POS, NU, STEPS = 2, 3, 25
+
+
+def contract_settings(**kw) -> EstimatorSettings:
+    n = 2 * N_POS
+    return EstimatorSettings(
+        rho=np.full(n, 1e-3),
+        r=np.full(N_POS, 1e-2),
+        prior_lo=np.r_[np.full(N_POS, -0.1), np.full(N_POS, -0.5)],
+        prior_hi=np.r_[np.full(N_POS, 0.2), np.full(N_POS, 0.5)],
+        C=np.eye(N_POS, n),
+        win_window=5,
+        **kw,
+    )
+
+
+def contract_data(seed: int = 0):
+    """A time-varying perturbed double-integrator model, inputs and measurements."""
+    rng = np.random.default_rng(seed)
+    s, n = contract_settings(), 2 * N_POS
+    eye = np.eye(N_POS)
+    A0 = np.block([[eye, 0.05 * eye], [0 * eye, eye]])
+    x = rng.uniform(s.prior_lo, s.prior_hi)
+    data = []
+    for _ in range(STEPS):
+        A = A0 + 1e-3 * rng.normal(size=(n, n))
+        B = 0.05 * rng.normal(size=(n, NU))
+        u = rng.normal(size=NU)
+        x = A @ x + B @ u + rng.uniform(-s.rho, s.rho)
+        data.append((u, A, B, s.C @ x + rng.uniform(-s.r, s.r)))
+    return data
+
+
+VARIANTS = [(kind, {}) for kind in sorted(ESTIMATORS)] + [("ubf", {"ubf_update": "joint"})]
+
+
+def run(kind: str, kw: dict) -> list[Estimate]:
+    est = make_estimator(kind, contract_settings(**kw))
+    return [est.initial()] + [est.step(*d) for d in contract_data()]
+
+
+@pytest.mark.parametrize(("kind", "kw"), VARIANTS, ids=[f"{k}-{kw}" for k, kw in VARIANTS])
+def test_estimator_contract(kind: str, kw: dict) -> None:
+    s = contract_settings(**kw)
+    first, second = run(kind, kw), run(kind, kw)
+    n, ny = s.n, s.ny
+    np.testing.assert_array_equal(first[0].x_lo, s.prior_lo)
+    np.testing.assert_array_equal(first[0].x_hi, s.prior_hi)
+    np.testing.assert_array_equal(first[0].x_hat, 0.5 * (s.prior_lo + s.prior_hi))
+    for a, b in zip(first, second, strict=True):
+        for field in dataclasses.fields(Estimate):  # determinism: bit-identical
+            va, vb = getattr(a, field.name), getattr(b, field.name)
+            np.testing.assert_array_equal(va, vb, err_msg=field.name)
+        for v in (a.x_hat, a.x_lo, a.x_hi):
+            assert v.shape == (n,) and np.all(np.isfinite(v))
+        assert np.all(a.x_lo <= a.x_hat) and np.all(a.x_hat <= a.x_hi)
+        assert isinstance(a.events, int) and a.events >= 0
+        if a.rho_hat is not None:
+            assert a.rho_hat.shape == (n,) and np.all(np.isfinite(a.rho_hat))
+        if a.r_hat is not None:
+            assert a.r_hat.shape == (ny,) and np.all(np.isfinite(a.r_hat))
+
+
+@pytest.mark.parametrize("kind", sorted(ESTIMATORS))
+def test_initial_resets_the_estimator(kind: str) -> None:
+    est = make_estimator(kind, contract_settings())
+    data = contract_data()
+    est.initial()
+    once = [est.step(*d).x_hat for d in data[:5]]
+    est.initial()
+    again = [est.step(*d).x_hat for d in data[:5]]
+    np.testing.assert_array_equal(once, again)
+
+
+def test_registry_names_and_unknown_kind() -> None:
+    assert {"ubf", "win", "kf"} <= set(ESTIMATORS)
+    with pytest.raises(ValueError, match=r"known kinds: kf, ubf, win"):
+        make_estimator("ekf", contract_settings())
+
+
+def test_settings_are_checked() -> None:
+    with pytest.raises(ValueError, match="rho: expected 4 values, got 3"):
+        contract_settings().__class__(
+            rho=np.ones(3),
+            r=np.ones(2),
+            prior_lo=np.zeros(4),
+            prior_hi=np.ones(4),
+            C=np.eye(2, 4),
+        )
+    with pytest.raises(ValueError, match="on_empty"):
+        contract_settings(on_empty="ignore")
