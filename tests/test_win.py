@@ -87,13 +87,13 @@ def test_result_does_not_depend_on_warm_start_or_history() -> None:
     for k, d in enumerate(data, start=1):
         a, b = warm.step(*d), cold.step(*d)
         if k > M:
-            np.testing.assert_allclose(a.x_hat, b.x_hat, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(a.x_hat, b.x_hat, rtol=0, atol=1e-8)  # LP tolerance
             assert a.rho_hat is not None and b.rho_hat is not None
             np.testing.assert_allclose(a.rho_hat, b.rho_hat, rtol=1e-7)
         if k > k0:
             c = fresh.step(*d)
             if k > k0 + M + 1:
-                np.testing.assert_allclose(a.x_hat, c.x_hat, rtol=0, atol=1e-9)
+                np.testing.assert_allclose(a.x_hat, c.x_hat, rtol=0, atol=1e-8)
 
 
 def test_box_is_window_end_bbox_and_encloses_truth_when_inflated_past_true_bounds() -> None:

@@ -101,6 +101,9 @@ class WIN:
         s, h, M = self.settings, self._h, self.M
         n, ny = s.n, s.ny
         h.setOptionValue("output_flag", False)
+        h.setOptionValue("presolve", "off")
+        h.setOptionValue("solver", "simplex")
+        h.setOptionValue("simplex_strategy", 4)  # primal: a step keeps most of the basis feasible
         h.setOptionValue("primal_feasibility_tolerance", 1e-9)
         h.setOptionValue("dual_feasibility_tolerance", 1e-9)
         h.addVar(0.0, INF)
