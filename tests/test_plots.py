@@ -1,0 +1,288 @@
+"""Figures checked by their axes and lines (STYLE habit 10), never by pixels.
+
+One short real closed-loop run (Exp. II shortened to ≈1.2 s) is shared by the module; the
+comparison plots get copies of it under the paper's labels.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+from matplotlib.colors import to_rgba
+from matplotlib.figure import Figure
+
+from ubfmpc import plots
+from ubfmpc.config import load_config, pkm_params
+from ubfmpc.experiment import RunResult, run_experiment
+from ubfmpc.pkm import C_OUT, PKMParams
+
+CONFIG = Path(__file__).resolve().parents[1] / "configs" / "exp2.yaml"
+SHORT = ["reference.hold=0.5", "reference.segment_time=0.6", "reference.lead_in=0.1"]
+
+
+@pytest.fixture(scope="module")
+def run() -> tuple[RunResult, PKMParams]:
+    cfg = load_config(CONFIG, SHORT)
+    result = run_experiment(cfg)
+    assert result.status == "complete", result.error
+    return result, pkm_params(cfg)
+
+
+def _line(ax, gid: str):
+    found = [ln for ln in ax.get_lines() if ln.get_gid() == gid]
+    assert len(found) == 1, f"expected one line with gid {gid!r}, got {len(found)}"
+    return found[0]
+
+
+def _data_axes(fig: Figure):
+    return [ax for ax in fig.axes if ax.get_lines() or ax.collections]
+
+
+def test_outputs_axes_units_and_reference(run):
+    result, _ = run
+    fig = plots.plot_outputs(result)
+    axes = _data_axes(fig)
+    assert len(axes) == 3
+    for ax, unit in zip(axes, ("[mm]", "[mm]", "[mrad]"), strict=True):
+        assert unit in ax.get_ylabel()
+        assert "[s]" in ax.get_xlabel() or ax is not axes[-1]
+    assert "[s]" in axes[-1].get_xlabel()
+    for i, ax in enumerate(axes):
+        ref = _line(ax, "reference")
+        np.testing.assert_array_equal(ref.get_xdata(), result.t)
+        np.testing.assert_allclose(ref.get_ydata(), 1e3 * result.w[:, i], rtol=0, atol=1e-12)
+        assert ref.get_linestyle() == "--"
+        assert to_rgba(ref.get_color()) == to_rgba(plots.PAPER_COLOURS["reference"])
+        np.testing.assert_allclose(_line(ax, "true").get_ydata(), 1e3 * result.x[:, i])
+        np.testing.assert_allclose(_line(ax, "measured").get_ydata(), 1e3 * result.y[:, i])
+
+
+def test_tracking_error_lines_band_and_rmse(run):
+    result, _ = run
+    fig = plots.plot_tracking_error(result)
+    axes = _data_axes(fig)
+    assert len(axes) == 3
+    e_true = result.x @ C_OUT.T - result.w
+    e_meas = result.y - result.w
+    for i, ax in enumerate(axes):
+        assert ("[mrad]" if i == 2 else "[mm]") in ax.get_ylabel()
+        np.testing.assert_allclose(_line(ax, "error_true").get_ydata(), 1e3 * e_true[:, i])
+        meas = _line(ax, "error_measured")
+        np.testing.assert_allclose(meas.get_ydata(), 1e3 * e_meas[:, i])
+        # eq. 31 over k = 1 … T−1, in the legend, in the displayed unit
+        rmse31 = 1e3 * np.sqrt(np.mean(e_meas[1:, i] ** 2))
+        assert f"{rmse31:.3g}" in meas.get_label()
+        assert "eq. 31" in meas.get_label()
+        # the noise band ±r = ±1 mm / mrad: a span in data y from −1 to +1 (r = 1e-3)
+        (band,) = ax.patches
+        assert band.get_y() == pytest.approx(-1.0)
+        assert band.get_y() + band.get_height() == pytest.approx(1.0)
+
+
+def test_inputs_four_stacked_shared_axes(run):
+    result, _ = run
+    fig = plots.plot_inputs(result)
+    axes = _data_axes(fig)
+    assert len(axes) == 4
+    for j, ax in enumerate(axes):
+        assert f"u_{j + 1}" in ax.get_ylabel() and "[N·m]" in ax.get_ylabel()
+        np.testing.assert_array_equal(_line(ax, f"u{j + 1}").get_ydata(), result.u[:, j])
+        assert ax.get_shared_x_axes().joined(ax, axes[0])
+    zoom = plots.plot_inputs(result, window=(0.2, 0.5))
+    t = _line(zoom.axes[0], "u1").get_xdata()
+    assert t.min() >= 0.2 - 1e-9 and t.max() <= 0.5 + 1e-9
+    assert zoom.axes[-1].get_xlim() == pytest.approx((0.2, 0.5))
+
+
+def test_estimate_error_form_band_and_outside_marks(run):
+    result, _ = run
+    # move the true state out of the box at two steps: the plot must mark exactly those
+    x = result.x.copy()
+    x[10, 2] = result.x_hi[10, 2] + 1e-4
+    x[20, 5] = result.x_lo[20, 5] - 1e-4
+    bent = dataclasses.replace(result, x=x)
+    fig = plots.plot_estimate(bent)
+    axes = _data_axes(fig)
+    assert len(axes) == 6
+    units = ("[mm]", "[mm]", "[mrad]", "[mm/s]", "[mm/s]", "[mrad/s]")
+    inside = (result.x_lo <= x) & (x <= result.x_hi)
+    for i, (ax, unit) in enumerate(zip(axes, units, strict=True)):
+        assert unit in ax.get_ylabel()
+        err = _line(ax, "error")
+        np.testing.assert_allclose(err.get_ydata(), 1e3 * (result.x_hat[:, i] - x[:, i]))
+        (band,) = [c for c in ax.collections if c.get_gid() == "box"]
+        verts = band.get_paths()[0].vertices
+        assert verts[:, 1].min() == pytest.approx(1e3 * np.min(result.x_lo[:, i] - x[:, i]))
+        assert verts[:, 1].max() == pytest.approx(1e3 * np.max(result.x_hi[:, i] - x[:, i]))
+        marks = _line(ax, "outside").get_xdata()
+        np.testing.assert_array_equal(marks, result.t[~inside[:, i]])
+    assert result.t[10] in _line(axes[2], "outside").get_xdata()
+    assert result.t[20] in _line(axes[5], "outside").get_xdata()
+    assert "error form" in fig.get_suptitle()
+
+
+def _platform_joints_home(params: PKMParams, pose: np.ndarray) -> np.ndarray:
+    """B_i = P + R(ψ) b_i with b_i = r_p (cos β_i, sin β_i), β_i = 45°, 135°, 225°, 315°."""
+    beta = np.deg2rad([45.0, 135.0, 225.0, 315.0])
+    b = params.r_p * np.column_stack([np.cos(beta), np.sin(beta)])
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    R = np.array([[c, -s], [s, c]])
+    return pose[:2] + b @ R.T
+
+
+def _has_line_through(ax, pts: np.ndarray, atol: float = 1e-9) -> bool:
+    for ln in ax.get_lines():
+        xy = np.column_stack(ln.get_data())
+        if xy.shape[0] >= pts.shape[0] and all(
+            np.min(np.linalg.norm(xy - p, axis=1)) < atol for p in pts
+        ):
+            return True
+    return False
+
+
+def test_path_home_pose_wireframe_from_geometry(run):
+    result, params = run
+    fig = plots.plot_path(result, params)
+    ax_ws, ax_path = fig.axes
+    assert all("[mm]" in lab for ax in fig.axes for lab in (ax.get_xlabel(), ax.get_ylabel()))
+    assert ax_ws.get_aspect() == 1.0
+    home = result.x[0, :3]
+    B = 1e3 * _platform_joints_home(params, home)
+    assert _has_line_through(ax_ws, B)
+    platform = _line(ax_ws, "platform")
+    np.testing.assert_allclose(np.column_stack(platform.get_data())[:4], B, atol=1e-9)
+    # frame outline through the four drive axes (±b, ±b), closed
+    A = 1e3 * params.b * np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]])
+    frame = np.column_stack(_line(ax_ws, "frame").get_data())
+    np.testing.assert_allclose(frame, np.vstack([A, A[:1]]))
+    # each arm: A_i, elbow at distance l1, platform joint at distance l2 from the elbow
+    for i in range(4):
+        arm = np.column_stack(_line(ax_ws, f"arm{i + 1}").get_data()) / 1e3
+        np.testing.assert_allclose(arm[0], A[i] / 1e3)
+        assert np.linalg.norm(arm[1] - arm[0]) == pytest.approx(params.l1)
+        assert np.linalg.norm(arm[2] - arm[1]) == pytest.approx(params.l2)
+        np.testing.assert_allclose(arm[2], B[i] / 1e3, atol=1e-12)
+    for ax in (ax_ws, ax_path):
+        ref = _line(ax, "reference")
+        np.testing.assert_allclose(np.column_stack(ref.get_data()), 1e3 * result.w[:, :2])
+        assert to_rgba(ref.get_color()) == to_rgba(plots.PAPER_COLOURS["reference"])
+        np.testing.assert_allclose(_line(ax, "true").get_xdata(), 1e3 * result.x[:, 0])
+
+
+def test_path_chosen_pose(run):
+    result, params = run
+    k = result.n_steps // 2
+    fig = plots.plot_path(result, params, pose_index=k)
+    B = 1e3 * _platform_joints_home(params, result.x[k, :3])
+    assert _has_line_through(fig.axes[0], B, atol=1e-6)
+    np.testing.assert_allclose(_line(fig.axes[0], "tcp").get_xydata()[0], 1e3 * result.x[k, :2])
+
+
+def test_plot_robot_on_given_axes():
+    params = PKMParams()
+    from ubfmpc.pkm import PKM
+
+    fig = Figure()
+    ax = fig.add_subplot()
+    pose = np.array([0.02, -0.01, 0.05])
+    art = plots.plot_robot(ax, PKM(params), pose)
+    assert len(art["arms"]) == 4
+    np.testing.assert_allclose(
+        art["platform"].get_xydata()[:4], _platform_joints_home(params, pose), atol=1e-12
+    )
+    assert len(art["drives"].get_xdata()) == 4 and art["drives"].get_marker() == "o"
+    assert len(art["elbows"].get_xdata()) == 4
+
+
+def test_save_run_figures_writes_exactly_five_pngs(run, tmp_path):
+    result, params = run
+    out = tmp_path / "figs"
+    paths = plots.save_run_figures(result, params, out, "r1")
+    kinds = ("outputs", "error", "inputs", "estimate", "path")
+    assert paths == [out / f"r1-{k}.png" for k in kinds]
+    assert sorted(p.name for p in out.iterdir()) == sorted(f"r1-{k}.png" for k in kinds)
+    for p in paths:
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # the robot of the run's own config when none is given; overwrites in place
+    assert plots.save_run_figures(result, None, out, "r1") == paths
+    assert len(list(out.iterdir())) == 5
+
+
+def test_save_leaves_no_temp_file_on_failure(run, tmp_path, monkeypatch):
+    result, params = run
+
+    def boom(*args, **kwargs):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(Figure, "savefig", boom)
+    with pytest.raises(RuntimeError, match="disk full"):
+        plots.save_run_figures(result, params, tmp_path, "r1")
+    assert list(tmp_path.iterdir()) == []
+
+
+def _labelled(result: RunResult) -> dict[str, RunResult]:
+    labels = ("WIN & StCF", "WIN & InCF", "UBF & StCF", "UBF & InCF")
+    return {
+        lab: dataclasses.replace(result, u=result.u + 0.01 * j, x=result.x + 1e-4 * j)
+        for j, lab in enumerate(labels)
+    }
+
+
+def test_comparison_inputs_paper_colours_and_window(run):
+    result, _ = run
+    runs = _labelled(result)
+    fig = plots.plot_comparison_inputs(runs, inputs=(1, 3), window=(0.3, 0.9))
+    axes = _data_axes(fig)
+    assert len(axes) == 2
+    for ax, j in zip(axes, (1, 3), strict=True):
+        assert f"u_{j + 1}" in ax.get_ylabel() and "[N·m]" in ax.get_ylabel()
+        lines = {ln.get_label(): ln for ln in ax.get_lines()}
+        assert set(lines) == set(runs)
+        for lab, res in runs.items():
+            assert to_rgba(lines[lab].get_color()) == to_rgba(plots.PAPER_COLOURS[lab])
+            mask = (res.t >= 0.3 - 1e-9) & (res.t <= 0.9 + 1e-9)
+            np.testing.assert_array_equal(lines[lab].get_ydata(), res.u[mask, j])
+        assert ax.get_xlim() == pytest.approx((0.3, 0.9))
+    assert to_rgba(plots.PAPER_COLOURS["WIN & StCF"]) == to_rgba("c")
+    assert to_rgba(plots.PAPER_COLOURS["UBF & InCF"]) == to_rgba("r")
+
+
+def test_comparison_outputs_reference_and_colours(run):
+    result, _ = run
+    runs = _labelled(result)
+    window = plots.hold_window(result, settle=0.2)
+    fig = plots.plot_comparison_outputs(runs, outputs=(0, 1), window=window)
+    axes = _data_axes(fig)
+    assert len(axes) == 2
+    mask = (result.t >= window[0] - 1e-9) & (result.t <= window[1] + 1e-9)
+    for ax, i in zip(axes, (0, 1), strict=True):
+        assert "[mm]" in ax.get_ylabel()
+        ref = _line(ax, "reference")
+        np.testing.assert_allclose(ref.get_ydata(), 1e3 * result.w[mask, i])
+        assert to_rgba(ref.get_color()) == to_rgba(plots.PAPER_COLOURS["reference"])
+        for lab, res in runs.items():
+            (ln,) = [ln for ln in ax.get_lines() if ln.get_label() == lab]
+            assert to_rgba(ln.get_color()) == to_rgba(plots.PAPER_COLOURS[lab])
+            np.testing.assert_allclose(ln.get_ydata(), 1e3 * res.x[mask, i])
+    no_ref = plots.plot_comparison_outputs(runs, reference=False)
+    assert not [ln for ax in no_ref.axes for ln in ax.get_lines() if ln.get_gid() == "reference"]
+
+
+def test_hold_window_starts_after_the_reference_rests(run):
+    result, _ = run
+    t0, t1 = plots.hold_window(result, settle=0.2)
+    assert t1 == pytest.approx(result.t[-1])
+    k0 = np.searchsorted(result.t, t0 - 1e-9)
+    assert np.all(result.w[k0:] == result.w[-1])
+    assert np.any(result.w[: k0 - 20] != result.w[-1])
+
+
+def test_paper_labels_and_colours():
+    assert plots.paper_colour("ubf&incf") == "r"
+    assert plots.paper_colour("WIN &  StCF") == "c"
+    assert plots.paper_colour("KF & InCF") is None
+    fake = dataclasses.make_dataclass("R", [("estimator", str), ("cost", str)])
+    assert plots.paper_label(fake("ubf", "incf")) == "UBF & InCF"  # type: ignore[arg-type]
