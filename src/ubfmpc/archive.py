@@ -41,15 +41,19 @@ digits, so the stored ``config_sha256`` is exactly the digest the ``run_id`` tru
 
 Crash safety. A run group is visible to readers only once its ``status`` attribute is
 ``"complete"`` or ``"failed"``; that attribute is written after every dataset and every other
-attribute, and after a flush. :meth:`Archive.add_run` flushes the file after each run with
+attribute, and after a flush. :meth:`Archive.add_run` flushes the file after each run, with
 libhdf5's metadata-cache evictions switched off while the run is written, so between two flushes
-nothing already on disk is rewritten: a writer killed with SIGKILL leaves the file as it was at
-the last flush plus unreferenced raw data, i.e. it loses at most the run in flight. Files keep
-the default (earliest) HDF5 file format on purpose: with ``libver="latest"`` libhdf5 marks the
-superblock "open for writing" and a killed writer leaves a file nobody can open without
-``h5clear``. libhdf5 has no atomic commit, so a kill landing *inside* the few milliseconds of a
-flush is not covered; single-run files avoid even that by being written to a temporary file that
-is renamed into place.
+nothing reaches the disk but raw data in newly allocated space; archives are created with the
+file-space strategy "none" (``fs_strategy="none"``: freed space is never reused), so that raw
+data cannot land on bytes the last flushed state still references. A writer killed with SIGKILL
+therefore leaves the file as it was at its last flush: it loses at most the run in flight.
+Files keep the HDF5 1.8 superblock (version 2) on purpose: with ``libver="latest"`` libhdf5
+marks the superblock "open for writing" and a killed writer leaves a file nobody can open
+without ``h5clear``. libhdf5 has no atomic commit, so a kill landing *inside* a flush (a few
+milliseconds per run) can tear the group being written; readers treat a group they cannot open
+as not written, and :func:`compact` copies the finished runs into a clean file if such a group
+is ever in the way. Single-run files are written to a temporary file renamed into place, so
+readers never see one half-written.
 """
 
 from __future__ import annotations
@@ -436,10 +440,10 @@ def _str(value: Any) -> str:
     return str(value)
 
 
-def _status_of(group: Any) -> str | None:
-    """The status of a run group, None when unset, unknown or unreadable (a torn write)."""
+def _status_of(runs: Any, rid: str) -> str | None:
+    """The status of ``runs[rid]``; None when unset, unknown or unreadable (a torn write)."""
     try:
-        status = _str(group.attrs["status"])
+        status = _str(runs[rid].attrs["status"])
     except Exception:
         return None
     return status if status in STATUSES else None
@@ -549,7 +553,7 @@ def _check_root(file: Any, path: Path) -> None:
 
 def _create(path: Path, *, overwrite: bool) -> Any:
     try:
-        file = h5py.File(path, "w" if overwrite else "w-")
+        file = h5py.File(path, "w" if overwrite else "w-", fs_strategy="none")
     except OSError as exc:
         raise ArchiveError(
             f"{path}: cannot create the archive ({exc}); check the directory"
@@ -632,11 +636,19 @@ class Archive:
     def run_ids(self, *, include_failed: bool = True) -> list[str]:
         """Ids of the finished runs (complete, and failed unless ``include_failed=False``), sorted.
 
-        Runs without a final ``status`` (half-written by a killed writer) are not listed.
+        Runs without a final ``status`` (half-written by a killed writer) or whose group cannot
+        be opened (torn by a writer killed inside a flush) are not listed.
         """
         wanted = STATUSES if include_failed else ("complete",)
         runs = self._runs()
-        return sorted(rid for rid in runs if _status_of(runs[rid]) in wanted)
+        try:
+            names = list(runs)
+        except Exception as exc:
+            raise ArchiveError(
+                f"{self.path}: the index of runs is damaged ({exc}); the file was torn by a "
+                "killed writer and cannot be read — redo the sweep into a new file"
+            ) from None
+        return sorted(rid for rid in names if _status_of(runs, rid) in wanted)
 
     def completed_ids(self, *, include_failed: bool = True) -> set[str]:
         """Ids a resumed sweep skips: runs with status complete (and failed, by default)."""
@@ -681,13 +693,12 @@ class Archive:
             raise ArchiveError(
                 f"{self.path}: no run {rid!r} ({hint}); `ubfmpc show {self.path}` lists them"
             )
-        g = runs[rid]
-        if _status_of(g) is None:
+        if _status_of(runs, rid) is None:
             raise ArchiveError(
                 f"{self.path}: run {rid!r} is incomplete (its writer stopped before marking it "
                 "complete), so it is not a result; a resumed `ubfmpc sweep` redoes it"
             )
-        return g
+        return runs[rid]
 
     def load_run(self, rid: str) -> StoredRun:
         """The finished run ``rid``: an equal RunResult (bit-identical arrays) and its metrics."""
@@ -763,15 +774,22 @@ class Archive:
         rid = payload.run_id
         runs = file.require_group("runs")
         if rid in runs:
-            status = _status_of(runs[rid])
+            status = _status_of(runs, rid)
             if status is not None and not replace:
                 raise ArchiveError(
                     f"{self.path}: run {rid} ({payload.attrs['name']}, seed "
                     f"{payload.attrs['seed']}) already exists with status {status!r}; pass "
                     "replace=True to overwrite it"
                 )
-            del runs[rid]
-            file.flush()  # nothing on disk may reference the space freed here before reuse
+            try:
+                del runs[rid]
+            except Exception as exc:
+                raise ArchiveError(
+                    f"{self.path}: the half-written group of run {rid} is damaged ({exc}) and "
+                    "libhdf5 cannot remove it; copy the finished runs into a fresh file with "
+                    f"`ubfmpc.archive.compact({str(self.path)!r}, <new path>)` and resume there"
+                ) from None
+            file.flush()  # on disk, nothing may reference freed space once it is reused
         with _no_evictions(file):
             try:
                 g = runs.create_group(rid)
@@ -889,6 +907,36 @@ def _column_dtype(table: str, col: str, values: list[Any]) -> np.dtype:
 
 
 # --- module-level helpers -----------------------------------------------------------------------
+
+
+def compact(source: PathLike, dest: PathLike) -> list[str]:
+    """Copy the finished runs and the tables of ``source`` into a new archive ``dest``.
+
+    The way out of a damaged or bloated archive: half-written and torn run groups are left
+    behind, the space of deleted runs is reclaimed. ``dest`` is written atomically (temporary
+    file, then rename) and may not be ``source``. Returns the copied run ids.
+    """
+    source, dest = Path(source), Path(dest)
+    if dest.resolve() == source.resolve():
+        raise ValueError("compact: dest must differ from source")
+    tmp = dest.with_name(f".{dest.name}.tmp-{os.getpid()}")
+    try:
+        with Archive(source, "r") as src, Archive(tmp, "w") as out:
+            for key in ("ubfmpc_version", "created_utc"):
+                if key in src._file.attrs:
+                    out._file.attrs[key] = src._file.attrs[key]
+            ids = src.run_ids()
+            for rid in ids:
+                src._file.copy(src._file["runs"][rid], out._file["runs"], name=rid)
+            if "tables" in src._file:
+                src._file.copy(src._file["tables"], out._file, name="tables")
+            out._file.flush()
+        os.replace(tmp, dest)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+        raise
+    return ids
 
 
 def open_archive(path: PathLike, mode: Literal["r", "a", "w"] = "a") -> Archive:
