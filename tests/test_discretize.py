@@ -48,7 +48,7 @@ def _one_step_errors(robot: PKM, method: str) -> np.ndarray:
         x = np.r_[ref.w[k], ref.w_dot[k]]
         u = robot.inverse_dynamics(ref.w[k], ref.w_dot[k], ref.w_ddot[k])
         Ad, Bd = disc(*robot.linear_like(x), TS)
-        truth = rk4(robot.state_derivative, x, u, TS, 20)
+        truth = rk4(robot, x, u, TS, 20)
         err = np.maximum(err, np.abs(Ad @ x + Bd @ u - truth))
     return err
 
@@ -73,7 +73,7 @@ def test_rk4_error_falls_sixteen_fold_when_substep_halves(robot: PKM) -> None:
     x = np.r_[0.03, -0.02, 0.1, 0.2, -0.15, 0.5]
     u = np.array([0.1, -0.2, 0.05, 0.3])
     Ts = 0.2
-    truth = rk4(robot.state_derivative, x, u, Ts, 512)
-    errs = [np.linalg.norm(rk4(robot.state_derivative, x, u, Ts, n) - truth) for n in (4, 8, 16)]
+    truth = rk4(robot, x, u, Ts, 512)
+    errs = [np.linalg.norm(rk4(robot, x, u, Ts, n) - truth) for n in (4, 8, 16)]
     ratios = np.array(errs[:-1]) / np.array(errs[1:])
     assert np.all((ratios > 13) & (ratios < 19)), ratios

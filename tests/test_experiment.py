@@ -85,9 +85,12 @@ def test_without_model_mismatch_the_ubf_box_holds_the_true_state() -> None:
     guaranteed enclosure (estimators.md §2.6) and no intersection is empty."""
     cfg = load_config(
         "configs/exp1.yaml",
-        ["plant.integrator.method=discrete", "plant.process_noise=[1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6]",
-         "reference.points=[[0, 0, 0], [0.08, 0.05, 0.1], [0.08, -0.06, -0.1]]"],
-    )  # fmt: skip
+        [
+            "plant.integrator.method=discrete",
+            "plant.process_noise=[1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6]",
+            "reference.points=[[0, 0, 0], [0.08, 0.05, 0.1], [0.08, -0.06, -0.1]]",
+        ],
+    )
     r = run_experiment(cfg, state_feedback=True)
     assert r.status == "complete"
     inside = (r.x_lo <= r.x) & (r.x <= r.x_hi)

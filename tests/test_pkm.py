@@ -117,7 +117,7 @@ def test_kinetic_energy_conserved_without_input(robot: PKM) -> None:
     e0 = energy(x)
     u = np.zeros(4)
     for _ in range(20):
-        x = rk4(robot.state_derivative, x, u, 0.01, 10)
+        x = rk4(robot, x, u, 0.01, 10)
     assert np.linalg.norm(x[:3] - Y1) > 0.03  # it really moved
     assert abs(energy(x) - e0) / e0 < 1e-10
 
@@ -192,7 +192,7 @@ def test_g_rank_three_and_null_space_is_internal_preload(robot: PKM) -> None:
         assert np.linalg.matrix_rank(g) == 3
         n = np.linalg.svd(g)[2][-1]
         x = np.r_[y, np.zeros(3)]
-        x_end = rk4(robot.state_derivative, x, 10.0 * n, 0.1, 20)
+        x_end = rk4(robot, x, 10.0 * n, 0.1, 20)
         np.testing.assert_allclose(x_end, x, atol=1e-12)
     _, g0 = robot.f_g(np.zeros(3), np.zeros(3))
     n0 = np.linalg.svd(g0)[2][-1]

@@ -1,10 +1,13 @@
 """Discretisation of the linear-like model and integration of the nonlinear plant.
 
 * ZOH (default, notes §7): ``expm([[A_c, B_c], [0, 0]] Ts) = [[A_d, B_d], [0, I]]`` — exact for
-  the frozen ``A_c, B_c`` (paper eq. 30, DESIGN §1 step 2).
+  the frozen ``A_c, B_c`` (paper eq. 30, DESIGN §1 step 2). The matrix exponential is Higham's
+  scaling-and-squaring Padé method (SIAM J. Matrix Anal. Appl. 26(4), 2005, Alg. 2.3), compiled
+  with numba because it runs every control step.
 * Forward Euler: ``A_d = I + Ts A_c``, ``B_d = Ts B_c``.
 * RK4 integration of the nonlinear model ẋ = F(x, u) (paper eq. 29) over one sampling period
-  with the input held (zero-order hold) and ``substeps`` classical Runge–Kutta steps.
+  with the input held (zero-order hold) and ``substeps`` classical Runge–Kutta steps; the global
+  error is O(h⁴), h = Ts/substeps.
 """
 
 from __future__ import annotations
@@ -12,9 +15,87 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-from scipy.linalg import expm
+from numba import njit
+
+from .pkm import OK, PKM, derivative_kernel
 
 DISCRETIZATIONS = ("zoh", "euler")
+
+# Higham (2005), Table 2.3: largest ‖A‖₁ for which the [m/m] Padé approximant is accurate to
+# double precision, and the coefficients b_j of the Padé numerators.
+_THETA = np.array([1.495585217958292e-2, 2.539398330063230e-1, 9.504178996162932e-1,
+                   2.097847961257068e0, 5.371920351148152e0])  # fmt: skip
+_PADE = (
+    np.array([120.0, 60.0, 12.0, 1.0]),
+    np.array([30240.0, 15120.0, 3360.0, 420.0, 30.0, 1.0]),
+    np.array([17297280.0, 8648640.0, 1995840.0, 277200.0, 25200.0, 1512.0, 56.0, 1.0]),
+    np.array([17643225600.0, 8821612800.0, 2075673600.0, 302702400.0, 30270240.0, 2162160.0,
+              110880.0, 3960.0, 90.0, 1.0]),
+    np.array([64764752532480000.0, 32382376266240000.0, 7771770303897600.0,
+              1187353796428800.0, 129060195264000.0, 10559470521600.0, 670442572800.0,
+              33522128640.0, 1323241920.0, 40840800.0, 960960.0, 16380.0, 182.0, 1.0]),
+)  # fmt: skip
+
+
+@njit(cache=True)
+def _pade(A, b):
+    """r_m(A) = (V − U)⁻¹ (V + U), U = A Σ_odd b_j A^{j−1}, V = Σ_even b_j A^j (m ≤ 9)."""
+    n = A.shape[0]
+    eye = np.eye(n)
+    A2 = A @ A
+    P = eye.copy()
+    U = b[1] * eye
+    V = b[0] * eye
+    for j in range(1, (b.shape[0] + 1) // 2):
+        P = P @ A2
+        U = U + b[2 * j + 1] * P if 2 * j + 1 < b.shape[0] else U
+        V = V + b[2 * j] * P
+    U = A @ U
+    return np.linalg.solve(V - U, V + U)
+
+
+@njit(cache=True)
+def expm(A, theta, b3, b5, b7, b9, b13):
+    """The matrix exponential e^A by scaling and squaring with Padé [m/m], m ∈ {3,5,7,9,13}."""
+    norm = np.abs(A).sum(axis=0).max()
+    if norm <= theta[0]:
+        return _pade(A, b3)
+    if norm <= theta[1]:
+        return _pade(A, b5)
+    if norm <= theta[2]:
+        return _pade(A, b7)
+    if norm <= theta[3]:
+        return _pade(A, b9)
+    s = max(0, int(np.ceil(np.log2(norm / theta[4]))))
+    A = A / 2.0**s
+    n = A.shape[0]
+    eye = np.eye(n)
+    A2 = A @ A
+    A4 = A2 @ A2
+    A6 = A2 @ A4
+    b = b13
+    U = A @ (A6 @ (b[13] * A6 + b[11] * A4 + b[9] * A2)
+             + b[7] * A6 + b[5] * A4 + b[3] * A2 + b[1] * eye)  # fmt: skip
+    V = A6 @ (b[12] * A6 + b[10] * A4 + b[8] * A2) + b[6] * A6 + b[4] * A4 + b[2] * A2 + b[0] * eye
+    R = np.linalg.solve(V - U, V + U)
+    for _ in range(s):
+        R = R @ R
+    return R
+
+
+@njit(cache=True)
+def _zoh(Ac, Bc, Ts, theta, b3, b5, b7, b9, b13):
+    n, m = Bc.shape
+    aug = np.zeros((n + m, n + m))
+    aug[:n, :n] = Ac * Ts
+    aug[:n, n:] = Bc * Ts
+    E = expm(aug, theta, b3, b5, b7, b9, b13)
+    return E[:n, :n].copy(), E[:n, n:].copy()
+
+
+def matrix_exponential(A: np.ndarray) -> np.ndarray:
+    """e^A (n, n) by Higham's scaling-and-squaring Padé method."""
+    return expm(np.ascontiguousarray(A, dtype=float), _THETA, *_PADE)
 
 
 def zoh(Ac: np.ndarray, Bc: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
@@ -22,12 +103,7 @@ def zoh(Ac: np.ndarray, Bc: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarr
 
     Ac (n, n), Bc (n, m), Ts [s] → A_d (n, n), B_d (n, m).
     """
-    n, m = Bc.shape
-    aug = np.zeros((n + m, n + m))
-    aug[:n, :n] = Ac
-    aug[:n, n:] = Bc
-    E = expm(aug * Ts)
-    return E[:n, :n], E[:n, n:]
+    return _zoh(Ac, Bc, float(Ts), _THETA, *_PADE)
 
 
 def euler(Ac: np.ndarray, Bc: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
@@ -44,23 +120,35 @@ def discretizer(method: str) -> Callable[[np.ndarray, np.ndarray, float], tuple]
     raise ValueError(f"unknown discretization {method!r}; expected one of {DISCRETIZATIONS}")
 
 
-def rk4(
-    deriv: Callable[[np.ndarray, np.ndarray], np.ndarray],
-    x: np.ndarray,
-    u: np.ndarray,
-    Ts: float,
-    substeps: int,
-) -> np.ndarray:
-    """Integrate ẋ = deriv(x, u) over [0, Ts] with u held, by ``substeps`` RK4 steps.
-
-    The local error is O(h⁵) and the global error O(h⁴), h = Ts/substeps, so halving h
-    divides the error by ≈16.
-    """
+@njit(cache=True)
+def _rk4(P, A_pts, b_body, x, u, Ts, substeps):
+    """``substeps`` RK4 steps of the PKM model over Ts → (code, arm, value, x(Ts))."""
     h = Ts / substeps
     for _ in range(substeps):
-        k1 = deriv(x, u)
-        k2 = deriv(x + 0.5 * h * k1, u)
-        k3 = deriv(x + 0.5 * h * k2, u)
-        k4 = deriv(x + h * k3, u)
+        c, a, v, k1 = derivative_kernel(P, A_pts, b_body, x, u)
+        if c != OK:
+            return c, a, v, x
+        c, a, v, k2 = derivative_kernel(P, A_pts, b_body, x + 0.5 * h * k1, u)
+        if c != OK:
+            return c, a, v, x
+        c, a, v, k3 = derivative_kernel(P, A_pts, b_body, x + 0.5 * h * k2, u)
+        if c != OK:
+            return c, a, v, x
+        c, a, v, k4 = derivative_kernel(P, A_pts, b_body, x + h * k3, u)
+        if c != OK:
+            return c, a, v, x
         x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    return x
+    return OK, -1, 0.0, x
+
+
+def rk4(robot: PKM, x: np.ndarray, u: np.ndarray, Ts: float, substeps: int) -> np.ndarray:
+    """Integrate the PKM's ẋ = [ẏ; f + g u] over [0, Ts] with u held, by ``substeps`` RK4 steps.
+
+    Raises :class:`~ubfmpc.pkm.KinematicsError` if a stage leaves the workspace.
+    """
+    x = np.asarray(x, dtype=float)
+    code, arm, val, x_end = _rk4(
+        robot.P, robot.A_pts, robot.b_body, x, np.asarray(u, dtype=float), float(Ts), int(substeps)
+    )
+    robot.raise_for(code, arm, val, x_end)
+    return x_end

@@ -191,7 +191,7 @@ def run_experiment(
                 A_true, B_true = disc(*robot.linear_like(x_k), Ts)
                 x_next = A_true @ x_k + B_true @ sol.u
             else:
-                x_next = rk4(robot.state_derivative, x_k, sol.u, Ts, substeps)
+                x_next = rk4(robot, x_k, sol.u, Ts, substeps)
             if w_bound is not None:
                 x_next = x_next + rng.uniform(-w_bound, w_bound)
             t3 = clock()
