@@ -286,3 +286,22 @@ def test_paper_labels_and_colours():
     assert plots.paper_colour("KF & InCF") is None
     fake = dataclasses.make_dataclass("R", [("estimator", str), ("cost", str)])
     assert plots.paper_label(fake("ubf", "incf")) == "UBF & InCF"  # type: ignore[arg-type]
+
+
+def test_failed_run_plots_what_was_computed(run, tmp_path):
+    result, params = run
+    n = 50
+    nan_tail = {
+        name: np.where(np.arange(result.n_steps)[:, None] < n, getattr(result, name), np.nan)
+        for name in ("x", "y", "x_hat", "x_lo", "x_hi", "u")
+    }
+    failed = dataclasses.replace(
+        result, status="failed", error="step 50: NumericalFault: test", steps=n, **nan_tail
+    )
+    paths = plots.save_run_figures(failed, params, tmp_path, "bad")
+    assert len(paths) == 5
+    fig = plots.plot_tracking_error(failed)
+    assert "failed" in fig.get_suptitle()
+    label = _line(fig.axes[0], "error_measured").get_label()
+    rmse31 = 1e3 * np.sqrt(np.mean((failed.y[1:n, 0] - failed.w[1:n, 0]) ** 2))
+    assert f"{rmse31:.3g}" in label
