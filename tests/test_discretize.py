@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from ubfmpc.config import load_config, reference_of
-from ubfmpc.discretize import discretizer, euler, rk4, zoh
+from ubfmpc.discretize import discretizer, euler, matrix_exponential, rk4, zoh
 from ubfmpc.pkm import PKM
 
 TS = 0.01
@@ -77,3 +77,14 @@ def test_rk4_error_falls_sixteen_fold_when_substep_halves(robot: PKM) -> None:
     errs = [np.linalg.norm(rk4(robot, x, u, Ts, n) - truth) for n in (4, 8, 16)]
     ratios = np.array(errs[:-1]) / np.array(errs[1:])
     assert np.all((ratios > 13) & (ratios < 19)), ratios
+
+
+@pytest.mark.parametrize("scale", [1e-3, 0.05, 0.3, 1.0, 2.0, 4.0, 30.0])
+def test_matrix_exponential_matches_scipy_on_every_pade_branch(scale: float) -> None:
+    """Higham's degrees 3, 5, 7, 9 and 13 (with scaling) against scipy.linalg.expm."""
+    from scipy.linalg import expm
+
+    A = np.random.default_rng(7).standard_normal((10, 10))
+    A *= scale / np.abs(A).sum(axis=0).max()  # ‖A‖₁ = scale picks the branch
+    ref = expm(A)
+    np.testing.assert_allclose(matrix_exponential(A), ref, rtol=0, atol=1e-14 * np.abs(ref).max())

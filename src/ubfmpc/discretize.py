@@ -77,7 +77,7 @@ def expm(A, theta, b3, b5, b7, b9, b13):
     U = A @ (A6 @ (b[13] * A6 + b[11] * A4 + b[9] * A2)
              + b[7] * A6 + b[5] * A4 + b[3] * A2 + b[1] * eye)  # fmt: skip
     V = A6 @ (b[12] * A6 + b[10] * A4 + b[8] * A2) + b[6] * A6 + b[4] * A4 + b[2] * A2 + b[0] * eye
-    R = np.linalg.solve(V - U, V + U)
+    R = np.ascontiguousarray(np.linalg.solve(V - U, V + U))
     for _ in range(s):
         R = R @ R
     return R
