@@ -535,7 +535,7 @@ def plot_comparison_inputs(
         ax.grid(True, alpha=0.3)
         if window is not None:
             ax.set_xlim(*window)
-    axes[0].legend(loc="best", fontsize="small")
+    fig.legend(handles=axes[0].get_lines(), loc="outside lower center", ncols=5, fontsize="small")
     span = "" if window is None else f", zoom {window[0]:g}–{window[1]:g} s"
     fig.suptitle(f"Drive torques compared{span}")
     return fig
@@ -583,9 +583,10 @@ def plot_comparison_outputs(
         ax.grid(True, alpha=0.3)
         if window is not None:
             ax.set_xlim(*window)
-    axes[0].legend(loc="best", fontsize="small")
+    fig.legend(handles=axes[0].get_lines(), loc="outside lower center", ncols=5, fontsize="small")
     span = "" if window is None else f", zoom {window[0]:g}–{window[1]:g} s"
-    fig.suptitle(f"Outputs compared{span}")
+    what = "measured y" if measured else "true C x"
+    fig.suptitle(f"Outputs compared ({what}){span}")
     return fig
 
 
