@@ -193,7 +193,8 @@ def run(
             figures = save_run_figures(result, pkm_params(cfg), out_dir, path.stem)
         except OSError as exc:
             _fail([f"could not write the figures to {out_dir}: {exc}"])
-        err.print(f"[green]figures:[/] {', '.join(str(f) for f in figures)}")
+        names = ", ".join(f.name.removeprefix(path.stem + "-") for f in figures)
+        err.print(f"[green]figures:[/] {out_dir}/{path.stem}-{{{names}}}", highlight=False)
     _summary_table(cfg, result, metrics)
     if result.status != "complete":
         _fail([f"the run failed at {result.error}"], code=1)
