@@ -15,8 +15,11 @@ import typer
 from rich.console import Console
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
     from .config import Config
     from .experiment import RunResult
+    from .sweep import RunOutcome, SweepSummary, Task
 
 app = typer.Typer(
     name="ubfmpc",
@@ -31,8 +34,9 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     rich_markup_mode="markdown",
 )
-err = Console(stderr=True)
-out = Console()
+# Full-width tables when the output goes to a file or a pipe, not rich's 80-column default.
+err = Console(stderr=True, width=None if sys.stderr.isatty() else 160)
+out = Console(width=None if sys.stdout.isatty() else 160)
 
 ConfigArg = Annotated[
     Path, typer.Argument(help="YAML experiment config, e.g. configs/exp1.yaml.", show_default=False)
@@ -194,7 +198,9 @@ def run(
         except OSError as exc:
             _fail([f"could not write the figures to {out_dir}: {exc}"])
         names = ", ".join(f.name.removeprefix(path.stem + "-") for f in figures)
-        err.print(f"[green]figures:[/] {out_dir}/{path.stem}-{{{names}}}", highlight=False)
+        err.print(
+            f"[green]figures:[/] {out_dir}/{path.stem}-{{{names}}}", highlight=False, soft_wrap=True
+        )
     _summary_table(cfg, result, metrics)
     if result.status != "complete":
         _fail([f"the run failed at {result.error}"], code=1)
@@ -205,6 +211,8 @@ def show(
     archive: Annotated[Path, typer.Argument(help="An HDF5 archive written by ubfmpc.")],
 ) -> None:
     """Print what an archive holds: its runs, their status, config summary and metrics."""
+    import numpy as np
+    from rich import box
     from rich.table import Table
 
     from .archive import ArchiveError, list_runs
@@ -213,20 +221,170 @@ def show(
         runs = list_runs(archive)
     except ArchiveError as exc:
         _fail([str(exc)])
-    t = Table(title=f"{archive}: {len(runs)} run(s)")
-    for col in ("run_id", "name", "estimator", "cost", "seed", "status", "steps"):
-        t.add_column(col)
-    t.add_column("rmse_y [10⁻³]", justify="right")
-    t.add_column("wall [s]", justify="right")
+    t = Table(title=f"{archive}: {len(runs)} run(s)", box=box.SIMPLE_HEAD)
+    t.add_column("run_id", no_wrap=True)
+    t.add_column("name")
+    t.add_column("estimator & cost", no_wrap=True)
+    t.add_column("seed", justify="right")
+    t.add_column("steps", justify="right")
+    t.add_column("rmse_y [10⁻³]", justify="right", no_wrap=True)
+    t.add_column("status")
     for r in runs:
         rmse = r.metrics.get("rmse_y")
-        rmse_s = "—" if rmse is None else " ".join(f"{v * 1e3:.3f}" for v in rmse)  # type: ignore[union-attr]
-        status = r.status if not r.failed else f"[red]failed[/]: {r.error}"
+        rmse_s = "—" if rmse is None else " ".join(f"{v * 1e3:.3f}" for v in np.ravel(rmse))
+        status = "complete" if not r.failed else f"[red]failed[/]: {r.error}"
         t.add_row(
-            r.run_id, r.name, r.estimator, r.cost, str(r.seed), status, str(r.steps), rmse_s,
-            f"{r.wall_s:.1f}",
-        )  # fmt: skip
+            r.run_id, r.name, f"{r.estimator} & {r.cost}", str(r.seed), str(r.steps), rmse_s, status
+        )
     out.print(t)
+
+
+def _csv(text: str | None) -> list[str] | None:
+    return None if text is None else [v.strip() for v in text.split(",") if v.strip()]
+
+
+@app.command()
+def sweep(
+    configs: Annotated[
+        list[Path] | None,
+        typer.Argument(
+            help="Experiment configs, or one sweep file (a YAML with `configs:`, like "
+            "configs/paper.yaml). None: the paper sweep, configs/paper.yaml.",
+            show_default=False,
+        ),
+    ] = None,
+    estimators: Annotated[
+        str | None, typer.Option(help="Comma-separated estimators. [default: ubf,win]")
+    ] = None,
+    costs: Annotated[
+        str | None, typer.Option(help="Comma-separated costs. [default: stcf,incf]")
+    ] = None,
+    seeds: Annotated[
+        str | None, typer.Option(help="Seeds: `a:b` (b exclusive), `a,b,c` or one. [default: 0:5]")
+    ] = None,
+    set_: SetOpt = None,
+    grid: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="Another grid axis, `key.path=v1,v2,…`, repeatable; e.g. "
+            "`--grid controller.horizon=5,10,20`.",
+            show_default=False,
+        ),
+    ] = None,
+    jobs: Annotated[
+        int, typer.Option("--jobs", "-j", min=1, help="Parallel worker processes.")
+    ] = 1,
+    dask: Annotated[
+        str | None,
+        typer.Option(
+            help="Run on a Dask cluster: a scheduler address `tcp://host:port`, or `local` for a "
+            "LocalCluster of --jobs workers on 127.0.0.1 (needs `pip install 'ubfmpc[dask]'`).",
+            show_default=False,
+        ),
+    ] = None,
+    out_path: Annotated[
+        Path | None,
+        typer.Option("--out", "-o", help="The archive. [default: results/sweep.h5]"),
+    ] = None,
+    fail_fast: Annotated[bool, typer.Option(help="Stop at the first failed run.")] = False,
+    retry_failed: Annotated[
+        bool, typer.Option(help="Recompute runs the archive holds as failed.")
+    ] = False,
+) -> None:
+    """Run the grid configs × estimators × costs × grid axes × seeds into one archive.
+
+    Resumable: runs already finished in the archive are skipped, so rerunning an interrupted
+    sweep computes only what is missing (a run is identified by the hash of its resolved
+    config). Failed runs are archived with their error and listed at the end; the exit status
+    is 1 if any failed, 2 on bad input.
+    """
+    from .config import ConfigError
+    from .sweep import (
+        SweepError,
+        SweepSpec,
+        expand,
+        is_sweep_file,
+        load_sweep_file,
+        parse_grid,
+        parse_seeds,
+    )
+
+    paths = list(configs or [Path("configs/paper.yaml")])
+    try:
+        if len(paths) == 1 and paths[0].is_file() and is_sweep_file(paths[0]):
+            spec = load_sweep_file(paths[0])
+        else:
+            spec = SweepSpec(configs=paths)
+        spec.estimators = _csv(estimators) or spec.estimators
+        spec.costs = _csv(costs) or spec.costs
+        if seeds is not None:
+            spec.seeds = parse_seeds(seeds)
+        spec.grid.update(parse_grid(grid or []))
+        spec.overrides += list(set_ or [])
+        spec.out = out_path or spec.out
+        tasks = expand(spec)
+    except ConfigError as exc:
+        _fail(exc.problems)
+    except SweepError as exc:
+        _fail([str(exc)])
+    try:
+        summary = _run_sweep_with_progress(tasks, spec.out, jobs, dask, fail_fast, retry_failed)
+    except SweepError as exc:
+        _fail([str(exc)])
+    err.print(
+        f"[green]{spec.out}:[/] {summary.total} runs — {summary.skipped} already done, "
+        f"{len(summary.completed)} computed, {len(summary.failed)} failed",
+        highlight=False,
+    )
+    for task, error in summary.failed:
+        err.print(f"[red]failed:[/] {task.run_id} {task.label}: {error}", highlight=False)
+    if summary.failed:
+        raise typer.Exit(1)
+
+
+def _run_sweep_with_progress(
+    tasks: Sequence[Task],
+    out: Path,
+    jobs: int,
+    dask: str | None,
+    fail_fast: bool,
+    retry_failed: bool,
+) -> SweepSummary:
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    from .sweep import run_sweep
+
+    columns = (
+        TextColumn("[bold]sweep"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("runs  [red]{task.fields[failed]} failed[/]  {task.fields[last]}"),
+        TimeElapsedColumn(),
+        TextColumn("eta"),
+        TimeRemainingColumn(),
+    )
+    with Progress(*columns, console=err) as bar:
+        task_id = bar.add_task("sweep", total=len(tasks), failed=0, last="")
+        failed = 0
+
+        def start(total: int, todo: int) -> None:
+            bar.update(task_id, total=todo)
+            err.print(f"{total} runs in the grid, {total - todo} already in {out}, {todo} to run")
+
+        def done(outcome: RunOutcome) -> None:
+            nonlocal failed
+            failed += outcome.result.status != "complete"
+            bar.update(task_id, advance=1, failed=failed, last=outcome.task.label)
+
+        return run_sweep(tasks, out, jobs=jobs, dask=dask, fail_fast=fail_fast,
+                         retry_failed=retry_failed, on_start=start, on_done=done)  # fmt: skip
 
 
 def main() -> None:
@@ -236,3 +394,7 @@ def main() -> None:
     except KeyboardInterrupt:
         err.print("interrupted")
         sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()
