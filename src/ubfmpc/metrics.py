@@ -16,7 +16,9 @@ HOLD_SETTLING = 1.0
 
 
 def rmse(e: np.ndarray) -> np.ndarray:
-    """Root mean square per column over the rows (paper eq. 31)."""
+    """Root mean square per column over the rows (paper eq. 31); NaN without rows."""
+    if e.shape[0] == 0:
+        return np.full(e.shape[1:], np.nan)
     return np.sqrt(np.mean(e**2, axis=0))
 
 

@@ -1,0 +1,123 @@
+"""The command line: what each command writes and prints, and how it refuses bad input."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from ubfmpc.archive import list_runs, load_run
+from ubfmpc.cli import app
+
+SHORT = ["--set", "reference.hold=0.3", "--set", "reference.segment_time=1.0"]
+runner = CliRunner()
+
+
+def test_validate_prints_the_resolved_config() -> None:
+    result = runner.invoke(app, ["validate", "configs/exp1.yaml", "--set", "controller.horizon=20"])
+    assert result.exit_code == 0, result.output
+    assert "horizon: 20" in result.stdout
+    printed = yaml.safe_load(result.stdout)
+    assert printed["controller"]["horizon"] == 20 and printed["estimator"]["kind"] == "ubf"
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--set", "estimator.rho=[1, 1, 1, 1, 1]"], "estimator.rho: expected 6 values, got 5"),
+        (["--set", "controller.horizn=3"], "controller.horizn: unknown key"),
+        (["--set", "controller.horizon"], "expected key.path=value"),
+    ],
+)
+def test_bad_config_is_one_line_status_two_no_traceback(args: list[str], needle: str) -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "ubfmpc.cli", "validate", "configs/exp1.yaml", *args],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    assert needle in proc.stderr
+    assert "Traceback" not in proc.stderr + proc.stdout
+    assert len([line for line in proc.stderr.splitlines() if line.startswith("error:")]) == 1
+
+
+def test_run_writes_archive_and_figures_and_prints_the_table(tmp_path: Path) -> None:
+    result = runner.invoke(
+        app, ["run", "configs/exp2.yaml", "--out", str(tmp_path), "--seed", "2", *SHORT]
+    )
+    assert result.exit_code == 0, result.output
+    archive = tmp_path / "exp2-ubf-incf-s2.h5"
+    (info,) = list_runs(archive)
+    assert info.status == "complete" and info.seed == 2
+    stored = load_run(archive, info.run_id)
+    assert stored.config["reference"]["hold"] == 0.3
+    pngs = sorted(p.name for p in tmp_path.glob("*.png"))
+    assert pngs == sorted(
+        f"exp2-ubf-incf-s2-{k}.png" for k in ("outputs", "error", "inputs", "estimate", "path")
+    )
+    assert "rmse_y" in result.stdout and "real-time factor" in result.stdout
+    assert not list(tmp_path.glob(".*tmp*"))
+
+
+def test_run_without_plots_and_table_one_beside_experiment_one(tmp_path: Path) -> None:
+    args = ["run", "configs/exp1.yaml", "--out", str(tmp_path), "--no-plot",
+            "--set", "reference.points=[[0, 0, 0], [0.02, 0.01, 0.0]]"]  # fmt: skip
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    assert "paper Table I" in result.stdout
+    assert not list(tmp_path.glob("*.png"))
+
+
+def test_run_refuses_a_missing_output_directory_and_writes_nothing(tmp_path: Path) -> None:
+    result = runner.invoke(
+        app, ["run", "configs/exp2.yaml", "--out", str(tmp_path / "nope"), *SHORT]
+    )
+    assert result.exit_code == 2
+    assert "does not exist" in result.output
+    assert not (tmp_path / "nope").exists()
+
+
+def test_failed_run_exits_one_and_is_archived_as_failed(tmp_path: Path) -> None:
+    bad = ["--set", "estimator.r=[1e-9, 1e-9, 1e-9]", "--set", "estimator.ubf.on_empty=raise"]
+    result = runner.invoke(
+        app, ["run", "configs/exp2.yaml", "--out", str(tmp_path), "--no-plot", *SHORT, *bad]
+    )
+    assert result.exit_code == 1
+    assert "failed" in result.output
+    (info,) = list_runs(tmp_path / "exp2-ubf-incf-s0.h5")
+    assert info.failed and info.error.startswith("step ")
+
+
+def test_show_lists_runs(tmp_path: Path) -> None:
+    runner.invoke(app, ["run", "configs/exp2.yaml", "--out", str(tmp_path), "--no-plot", *SHORT])
+    result = runner.invoke(app, ["show", str(tmp_path / "exp2-ubf-incf-s0.h5")])
+    assert result.exit_code == 0, result.output
+    assert (
+        "1 run(s)" in result.stdout
+        and "ubf & incf" in result.stdout
+        and "complete" in result.stdout
+    )
+
+
+@pytest.mark.parametrize("kind", ["missing", "text", "foreign"])
+def test_show_refuses_bad_files_with_status_two(tmp_path: Path, kind: str) -> None:
+    path = tmp_path / "x.h5"
+    if kind == "text":
+        path.write_text("not hdf5")
+    elif kind == "foreign":
+        with h5py.File(path, "w") as f:
+            f["data"] = [1, 2, 3]
+    result = runner.invoke(app, ["show", str(path)])
+    assert result.exit_code == 2
+    assert str(path) in result.output
+
+
+def test_help_teaches_every_command() -> None:
+    result = runner.invoke(app, ["--help"])
+    assert result.exit_code == 0
+    for command in ("run", "sweep", "validate", "show"):
+        assert command in result.stdout
+    run_help = runner.invoke(app, ["run", "--help"]).stdout
+    assert "--set" in run_help and "--seed" in run_help and "--out" in run_help
