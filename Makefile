@@ -28,6 +28,14 @@ type: $(STAMP)
 
 check: lint type test  ## ruff, mypy, tests
 
+bench: $(STAMP)  ## speed and memory against the targets → results/bench.json, docs/benchmarks.md
+	$(PY) benchmarks/bench.py
+
+paper: $(STAMP)  ## the paper sweep (Exp. I and II × UBF/WIN × StCF/InCF × 10 seeds) and its report
+	mkdir -p results/paper
+	$(VENV)/bin/ubfmpc sweep configs/paper.yaml --jobs $(JOBS)
+	$(VENV)/bin/ubfmpc report results/paper/sweep.h5 --out results/paper
+
 clean:
 	rm -rf $(VENV) build dist src/*.egg-info .pytest_cache .mypy_cache .ruff_cache .hypothesis
 	find results -mindepth 1 ! -name .gitignore -delete 2>/dev/null || true
