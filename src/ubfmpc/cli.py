@@ -370,21 +370,25 @@ def _run_sweep_with_progress(
         TextColumn("eta"),
         TimeRemainingColumn(),
     )
-    with Progress(*columns, console=err) as bar:
-        task_id = bar.add_task("sweep", total=len(tasks), failed=0, last="")
-        failed = 0
+    bar = Progress(*columns, console=err)
+    task_id = bar.add_task("sweep", total=len(tasks), failed=0, last="")
+    failed = 0
 
-        def start(total: int, todo: int) -> None:
-            bar.update(task_id, total=todo)
-            err.print(f"{total} runs in the grid, {total - todo} already in {out}, {todo} to run")
+    def start(total: int, todo: int) -> None:  # the archive is locked and open: show progress
+        err.print(f"{total} runs in the grid, {total - todo} already in {out}, {todo} to run")
+        bar.update(task_id, total=todo)
+        bar.start()
 
-        def done(outcome: RunOutcome) -> None:
-            nonlocal failed
-            failed += outcome.result.status != "complete"
-            bar.update(task_id, advance=1, failed=failed, last=outcome.task.label)
+    def done(outcome: RunOutcome) -> None:
+        nonlocal failed
+        failed += outcome.result.status != "complete"
+        bar.update(task_id, advance=1, failed=failed, last=outcome.task.label)
 
+    try:
         return run_sweep(tasks, out, jobs=jobs, dask=dask, fail_fast=fail_fast,
                          retry_failed=retry_failed, on_start=start, on_done=done)  # fmt: skip
+    finally:
+        bar.stop()
 
 
 def main() -> None:
