@@ -121,3 +121,19 @@ def test_help_teaches_every_command() -> None:
         assert command in result.stdout
     run_help = runner.invoke(app, ["run", "--help"]).stdout
     assert "--set" in run_help and "--seed" in run_help and "--out" in run_help
+
+
+def test_report_renders_table_and_claims_from_a_sweep(tmp_path: Path) -> None:
+    archive = tmp_path / "sweep.h5"
+    sweep = ["sweep", "configs/exp2.yaml", "--seeds", "0", "--out", str(archive),
+             "--set", "reference.hold=1.3", "--set", "reference.segment_time=1.0"]  # fmt: skip
+    assert runner.invoke(app, sweep).exit_code == 0
+    result = runner.invoke(
+        app, ["report", str(archive), "--out", str(tmp_path / "rep"), "-f", "md"]
+    )
+    assert result.exit_code == 0, result.output
+    assert "Table I" in result.stdout and "(d)" in result.stdout
+    assert (tmp_path / "rep" / "report.md").is_file() and (tmp_path / "rep" / "table1.md").is_file()
+    assert not (tmp_path / "rep" / "table1.csv").exists()
+    bad = runner.invoke(app, ["report", str(archive), "-f", "docx"])
+    assert bad.exit_code == 2 and "docx" in bad.output

@@ -391,6 +391,60 @@ def _run_sweep_with_progress(
         bar.stop()
 
 
+@app.command()
+def report(
+    archive: Annotated[Path, typer.Argument(help="An HDF5 archive of ubfmpc runs (a sweep).")],
+    out_dir: Annotated[
+        Path | None,
+        typer.Option("--out", "-o", help="Directory for the report. [default: beside the archive]"),
+    ] = None,
+    formats: Annotated[
+        str, typer.Option("--format", "-f", help="Comma-separated table formats: md, csv, tex.")
+    ] = "md,csv,tex",
+) -> None:
+    """Regenerate the paper's Table I, Figs. 2–4 and check its claims (a)–(d), from an archive.
+
+    Never re-simulates: everything comes from the archived runs. Writes `report.md`,
+    `table1.{md,csv,tex}`, the figures as PNG and PDF, and `/tables/table1` into the archive.
+    Runs are grouped by experiment (I: the whole path, II: stop and hold), estimator and cost;
+    seeds are replicates (mean ± std).
+    """
+    from rich import box
+    from rich.table import Table
+
+    from .archive import ArchiveError
+    from .report import FORMATS, ReportError, make_report
+
+    chosen = _csv(formats) or []
+    unknown = sorted(set(chosen) - set(FORMATS))
+    if unknown:
+        _fail([f"--format: unknown {', '.join(unknown)}; expected some of {', '.join(FORMATS)}"])
+    target = out_dir or archive.parent
+    try:
+        rep = make_report(archive, target, chosen)
+    except (ArchiveError, ReportError) as exc:
+        _fail([str(exc)])
+    except OSError as exc:
+        _fail([f"could not write the report to {target}: {exc}"])
+    header, rows = rep.table1_grid()
+    t = Table(title="Table I — Experiment I, RMSE_i (eq. 31) × 10⁻³: ours (mean ± std, n) | paper",
+              box=box.SIMPLE_HEAD)  # fmt: skip
+    for head in header:
+        t.add_column(head, justify="right" if head != header[0] else "left")
+    for row in rows:
+        t.add_row(*row)
+    out.print(t)
+    colour = {"holds": "green", "does not hold": "red", "cannot be checked": "yellow"}
+    for claim in rep.claims:
+        c = colour.get(claim.verdict, "white")
+        out.print(f"({claim.key}) {claim.statement}: [{c}]{claim.verdict}[/]", highlight=False)
+    for note in rep.notes:
+        err.print(f"[yellow]note:[/] {note}", highlight=False)
+    if rep.failed:
+        err.print(f"[red]{len(rep.failed)} run(s) failed or unreadable — listed in report.md[/]")
+    err.print(f"[green]report:[/] {target / 'report.md'} ({len(rep.files)} files)")
+
+
 def main() -> None:
     """Console-script entry point."""
     try:
