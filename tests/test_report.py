@@ -477,3 +477,21 @@ def test_fig3_window_centres_on_the_largest_input_activity(archive):
     t0, t1 = rp.fig3_window([replace(result, u=calm), replace(result, u=burst)], width=0.5)
     assert t1 - t0 == pytest.approx(0.5)
     assert t0 <= result.t[k] <= t1
+
+
+def test_groups_pooling_different_configs_are_flagged(archive, tmp_path):
+    path = tmp_path / "pooled.h5"
+    _subset(
+        archive["path"],
+        path,
+        lambda s: s.result.name == "exp1" and s.result.status == "complete",
+    )
+    _run(path, "exp1", [*EXP1, "controller.horizon=5", "seed=5"])  # UBF & InCF, another N
+    report = rp.make_report(path, tmp_path / "out", formats=(), table_in_archive=False)
+    assert any(
+        "UBF & InCF, Exp. I pools runs whose configs differ in controller.horizon" in n
+        for n in report.notes
+    )
+    assert report.table1_rows[0]["n"] == len(SEEDS) + 1
+    with h5py.File(path, "r") as f:
+        assert "tables" not in f  # table_in_archive=False: the archive is only read

@@ -397,7 +397,8 @@ def claim_smoother_control(groups: GroupedMetrics) -> Claim:
             "<",
             _side(groups, GroupKey("I", "ubf", c), f),
             _side(groups, GroupKey("I", "win", c), f),
-            unit="N·m",
+            unit="10⁻³ N·m",
+            scale=1e3,
         )
         for c in ("incf", "stcf")
     ]
@@ -1089,7 +1090,7 @@ def make_report(
         figures=figures,
         notes=notes,
         files=files,
-        provenance=_provenance(archive_path, entries),
+        provenance={**_provenance(archive_path, entries), "table_in_archive": table_in_archive},
     )
     files.append(_write_text(out / "report.md", render_markdown(report)))
     if table_in_archive:
@@ -1153,6 +1154,13 @@ def _relation_text(c: Comparison) -> str:
     return f"A {c.relation} B"
 
 
+def _table1_links(report: Report) -> str:
+    files = [f"[{f.name}]({f.name})" for f in report.files if f.stem == "table1"]
+    where = "Also as " + ", ".join(files) + "; " if files else ""
+    stored = report.provenance.get("table_in_archive", True)
+    return where + ("stored in the archive as `/tables/table1` (SI units)." if stored else "")
+
+
 def render_markdown(report: Report) -> str:
     """``report.md``: provenance, Table I, the claims, the figures, the runs."""
     p = report.provenance
@@ -1172,9 +1180,7 @@ def render_markdown(report: Report) -> str:
         TABLE1_CAPTION,
         "",
         _table1_markdown(report.table1_rows),
-        "Also as "
-        + ", ".join(f"[{f.name}]({f.name})" for f in report.files if f.stem == "table1")
-        + "; stored in the archive as `/tables/table1` (SI units).",
+        _table1_links(report),
         "",
         "## Claims (DESIGN §7)",
         "",
