@@ -635,7 +635,7 @@ def _table1_tex(rows: Sequence[Mapping[str, Any]]) -> str:
     by = {(r["estimator"], r["cost"], r["output"]): r for r in rows}
     heads = [combo_name(e, c).replace("&", r"\&") for e, c in cols]
     lines = [
-        "% ubfmpc report: Table I (paper: Kuklisova Pavelkova & Belda, CoDIT 2020)",
+        "% ubfmpc report: Table I (paper: Kuklisova Pavelkova & Belda, CoDIT 2020); needs booktabs",
         r"\begin{table}[t]",
         r"\centering",
         r"\caption{Experiment (I): $\mathrm{RMSE}_i$ (31) $\times 10^{-3}$, mean $\pm$ std over "
