@@ -15,21 +15,35 @@ box only. Rows are scaled by 1/ρ̄_i and 1/r̄_k so that the solver's tolerance
 the bounds.
 
 Outputs: ``rho_hat = θ*ρ̄``, ``r_hat = θ*r̄`` and the window-end box: the bounding box of x_k
-over the window polytope with the bounds relaxed to θ ≤ (1 + δ)θ* + THETA_FLOOR (δ =
-``box_inflation``, default 0.1; 2n more LPs, §3.4). x̂_k is the centre of that box. Reason: the
-min-θ LP fixes θ* but in general not the whole trajectory — its optimal set is a face, and the
-simplex vertex returned depends on the solver's path (warm start, history). The box centre of
-the near-optimal set is unique, so the estimate is independent of warm starts, and the box is a
-set estimate of the states consistent with the window under bounds (1 + δ)θ*ρ̄, (1 + δ)θ*r̄
-(an enclosure of the true state whenever (1 + δ)θ* ≥ the true scale). If an LP fails, the
-estimate is the prediction A x̂ + B u with the previous box propagated by interval arithmetic
-(with ρ = θ*ρ̄ of the last success), and the event is counted.
+over the window polytope with the bounds relaxed to θ_b = (1 + δ)θ* + THETA_FLOOR (δ =
+``box_inflation``, default 0.1; 2n more LPs, §3.4)::
 
-Implementation: one HiGHS model of fixed size is built once. The state of time τ lives in
-column block τ mod (M+1), the transition into x_τ in row slot (τ−1) mod M; unused blocks are
-fixed at 0 and unused rows are free. A step therefore only rewrites one transition slot
-(coefficients −A_{k−1} and I), the bounds of one state block and of its measurement rows; the
-dual simplex then starts from the previous basis (``warm_start``).
+    x_lo,i = min x_{k,i},  x_hi,i = max x_{k,i}   s.t.
+        (x_τ − A_{τ−1} x_{τ−1} − B_{τ−1} u_{τ−1}) / ρ̄ ∈ [−θ_b, θ_b]     (τ = k−W+1 … k)
+        (y_τ − C x_τ) / r̄ ∈ [−θ_b, θ_b]                                 (τ = k−W … k, τ ≥ 1)
+        prior_lo ≤ x_0 ≤ prior_hi                                        (while k−W = 0)
+
+x̂_k is the centre of that box. Reason: the min-θ LP fixes θ* but in general not the whole
+trajectory — its optimal set is a face, and the simplex vertex returned depends on the solver's
+path (warm start, history). The box centre of the near-optimal set is unique, so the estimate is
+independent of warm starts, and the box is a set estimate of the states consistent with the
+window under bounds θ_b ρ̄, θ_b r̄ (an enclosure of the true state whenever θ_b ≥ the true scale).
+If an LP fails, the estimate is the prediction A x̂ + B u with the previous box propagated by
+interval arithmetic (with ρ = θ*ρ̄ of the last success), and the event is counted.
+
+Implementation: two HiGHS models of fixed size are built once, both in the same ring layout. The
+state of time τ lives in column block τ mod (M+1), the transition into x_τ in row slot
+(τ−1) mod M; unused blocks are fixed at 0 and unused rows are free. A step therefore only
+rewrites one transition slot (coefficients −A_{k−1} and I), the bounds of one state block and
+of its measurement rows.
+
+* The θ model (``_RingLP(scaled=True)``) has the column θ and each two-sided constraint as two
+  one-sided rows ``a·x − θ ≤ c``, ``a·x + θ ≥ c``; it solves only the min-θ LP, always from its
+  own basis of the previous step (primal simplex: a new sample leaves most of it feasible).
+* The box model (``_RingLP(scaled=False)``) has θ fixed at θ_b, so each constraint is a single
+  ranged row ``c − θ_b ≤ a·x ≤ c + θ_b``: half the rows, a basis half the size. Each of its 2n
+  LPs restarts from the basis the same LP ended with one step earlier (the ring keeps a time
+  at its place, so that basis is nearly optimal: typically 0–2 simplex iterations).
 """
 
 from __future__ import annotations
@@ -47,20 +61,145 @@ THETA_FLOOR = 1e-6
 """Added to (1 + δ)θ* so that noise-free data (θ* = 0) leave a non-degenerate polytope."""
 
 
+class _RingLP:
+    """One HiGHS model of the window polytope in ring layout (see the module docstring).
+
+    ``scaled=True``: column 0 is θ (cost 1), then block b holds columns 1 + n·b …; each
+    constraint ``|a·x − c| ≤ θ`` is the row pair ``a·x − θ ≤ c``, ``a·x + θ ≥ c``.
+    ``scaled=False``: block b holds columns n·b …; each constraint is one ranged row
+    ``c − θ_b ≤ a·x ≤ c + θ_b`` with θ_b set by ``set_theta``. Rows: the measurement rows of
+    block b, then those of transition slot j (``meas_row``, ``trans_row``).
+    """
+
+    def __init__(self, settings: EstimatorSettings, M: int, *, scaled: bool):
+        self.settings, self.M, self.scaled = settings, M, scaled
+        n, ny = settings.n, settings.ny
+        self.off, self.per = (1, 2) if scaled else (0, 1)
+        self.nrows = self.per * (ny * (M + 1) + n * M)
+        self.ncols = self.off + n * (M + 1)
+        self.centre = np.zeros(self.nrows)  # c of each constraint (ranged form; unused rows: 0)
+        self.used = np.zeros(self.nrows, dtype=bool)
+        self.slot_blocks = np.full((M, 2), -1)  # (from, to) block of each transition slot
+        h = self.h = highspy.Highs()
+        h.setOptionValue("output_flag", False)
+        h.setOptionValue("presolve", "off")
+        h.setOptionValue("solver", "simplex")
+        h.setOptionValue("simplex_strategy", 4)  # primal: warm bases stay (nearly) feasible
+        h.setOptionValue("primal_feasibility_tolerance", 1e-9)
+        h.setOptionValue("dual_feasibility_tolerance", 1e-9)
+        if scaled:
+            h.addVar(0.0, INF)
+            h.changeColCost(0, 1.0)
+        nx = n * (M + 1)
+        h.addVars(nx, np.zeros(nx), np.zeros(nx))
+        Cs = settings.C / settings.r[:, None]
+        theta_col = np.array([0], np.int32)
+        for b in range(M + 1):
+            cols = self.col(b) + np.arange(n, dtype=np.int32)
+            for k in range(ny):  # C x/r̄ − θ ≤ y/r̄, C x/r̄ + θ ≥ y/r̄ or one ranged row (free)
+                if scaled:
+                    for sign in (-1.0, 1.0):
+                        h.addRow(-INF, INF, n + 1, np.r_[theta_col, cols], np.r_[sign, Cs[k]])
+                else:
+                    h.addRow(-INF, INF, n, cols, Cs[k])
+        for _ in range(n * M):  # transition rows: only θ until their slot is used
+            if scaled:
+                for sign in (-1.0, 1.0):
+                    h.addRow(-INF, INF, 1, theta_col, np.array([sign]))
+            else:
+                h.addRow(-INF, INF, 0, np.empty(0, np.int32), np.empty(0))
+
+    def col(self, block: int) -> int:
+        return self.off + self.settings.n * block
+
+    def meas_row(self, block: int) -> int:
+        return self.per * self.settings.ny * block
+
+    def trans_row(self, slot: int) -> int:
+        s = self.settings
+        return self.per * (s.ny * (self.M + 1) + s.n * slot)
+
+    def reset(self) -> None:
+        """All rows free, all blocks fixed at 0 but block 0 (x_0 ∈ prior box), no transitions."""
+        s, h, n = self.settings, self.h, self.settings.n
+        for slot in range(self.M):
+            self.set_transition(slot, -1, -1, np.zeros((n, n)), np.zeros(n))
+        self.used[:] = False
+        self.centre[:] = 0.0
+        rows = np.arange(self.nrows, dtype=np.int32)
+        h.changeRowsBounds(  # type: ignore[attr-defined]
+            self.nrows, rows, np.full(self.nrows, -INF), np.full(self.nrows, INF)
+        )
+        nx = n * (self.M + 1)
+        idx = self.off + np.arange(nx, dtype=np.int32)
+        h.changeColsBounds(nx, idx, np.zeros(nx), np.zeros(nx))
+        self.set_block_bounds(0, s.prior_lo, s.prior_hi)
+        h.clearSolver()
+
+    def set_block_bounds(self, block: int, lo: np.ndarray, hi: np.ndarray) -> None:
+        n = self.settings.n
+        self.h.changeColsBounds(n, self.col(block) + np.arange(n, dtype=np.int32), lo, hi)
+
+    def _set_constraints(self, first: int, c: np.ndarray) -> None:
+        """Constraints |a·x − c_i| ≤ θ in rows from ``first`` on (c scaled like a)."""
+        m = c.size
+        if self.scaled:
+            rows = first + np.arange(2 * m, dtype=np.int32)
+            lo = np.c_[np.full(m, -INF), c].ravel()
+            hi = np.c_[c, np.full(m, INF)].ravel()
+            self.h.changeRowsBounds(2 * m, rows, lo, hi)  # type: ignore[attr-defined]
+        else:  # bounds c ± θ_b are set by set_theta
+            self.centre[first : first + m] = c
+            self.used[first : first + m] = True
+
+    def set_measurement(self, block: int, ys: np.ndarray) -> None:
+        """|C x_b / r̄ − y / r̄| ≤ θ, with ys = y / r̄."""
+        self._set_constraints(self.meas_row(block), ys)
+
+    def set_transition(self, slot: int, frm: int, to: int, A: np.ndarray, Bus: np.ndarray) -> None:
+        """Rows of slot: |(x_to − A x_from)/ρ̄ − Bu/ρ̄| ≤ θ (Bus = Bu/ρ̄); frm < 0 clears the
+        slot. Clears the previous from/to coefficients."""
+        h, n, rho = self.h, self.settings.n, self.settings.rho
+        old_from, old_to = self.slot_blocks[slot]
+        As = A / rho[:, None]
+        first = self.trans_row(slot)
+        for i in range(n):
+            for row in range(first + self.per * i, first + self.per * (i + 1)):
+                if old_from >= 0:
+                    for j in range(n):
+                        h.changeCoeff(row, self.col(old_from) + j, 0.0)
+                    h.changeCoeff(row, self.col(old_to) + i, 0.0)
+                if frm >= 0:
+                    for j in range(n):
+                        h.changeCoeff(row, self.col(frm) + j, -float(As[i, j]))
+                    h.changeCoeff(row, self.col(to) + i, 1.0 / float(rho[i]))
+        self.slot_blocks[slot] = (frm, to)
+        if frm >= 0:
+            self._set_constraints(first, Bus)
+
+    def set_theta(self, theta: float) -> None:
+        """Ranged form: the bounds c ± θ of all used rows."""
+        lo = np.where(self.used, self.centre - theta, -INF)
+        hi = np.where(self.used, self.centre + theta, INF)
+        rows = np.arange(self.nrows, dtype=np.int32)
+        self.h.changeRowsBounds(self.nrows, rows, lo, hi)  # type: ignore[attr-defined]
+
+
 class WIN:
-    """Moving-window LP estimator; keeps the HiGHS model and ring buffers of the window data.
+    """Moving-window LP estimator; keeps the two HiGHS models, their bases and the window data.
 
     Parameters
     ----------
     settings : ``rho`` (= ρ̄), ``r`` (= r̄), the prior box, ``C`` and ``win_window`` (= M).
-    warm_start : start each LP from the previous basis (default); without it the solver is
-        cleared before every solve. The estimate agrees to solver tolerance either way whenever
-        the window is observable (the box optima are unique).
+    warm_start : start each LP from its basis of the previous step (default); without it the
+        solvers are cleared before every solve. The estimate agrees to solver tolerance either
+        way whenever the window is observable (θ* and the box optima are unique).
     box_inflation : δ of the window-end box (see the module docstring).
 
     Attributes
     ----------
     k : time index of the current estimate.  n_events : failed LPs so far.
+    theta : θ* of the last successful step.
     A_buf (M, n, n), Bu_buf (M, n), y_buf (M+1, ny) : ring buffers of A_{τ−1}, B_{τ−1}u_{τ−1}
         (transition slot (τ−1) mod M) and y_τ (block τ mod (M+1)).
     """
@@ -80,94 +219,28 @@ class WIN:
         self.A_buf = np.zeros((M, n, n))
         self.Bu_buf = np.zeros((M, n))
         self.y_buf = np.zeros((M + 1, ny))
-        self._h = highspy.Highs()
-        self._build()
+        self._theta_lp = _RingLP(settings, M, scaled=True)
+        self._box_lp = _RingLP(settings, M, scaled=False)
+        self._h = self._theta_lp.h
         self.initial()
-
-    # -- model layout: column 0 is θ, block b holds columns 1 + n·b …; rows: measurement rows of
-    # -- block b at 2·ny·b …, then transition slot j at 2·ny·(M+1) + 2·n·j …
-
-    def _col(self, block: int) -> int:
-        return 1 + self.settings.n * block
-
-    def _meas_row(self, block: int) -> int:
-        return 2 * self.settings.ny * block
-
-    def _trans_row(self, slot: int) -> int:
-        return 2 * self.settings.ny * (self.M + 1) + 2 * self.settings.n * slot
-
-    def _build(self) -> None:
-        """The fixed part: θ with cost 1; C x_b ∓ θ r̄ (scaled by 1/r̄) and x_to ∓ θρ̄ (by 1/ρ̄)."""
-        s, h, M = self.settings, self._h, self.M
-        n, ny = s.n, s.ny
-        h.setOptionValue("output_flag", False)
-        h.setOptionValue("presolve", "off")
-        h.setOptionValue("solver", "simplex")
-        h.setOptionValue("simplex_strategy", 4)  # primal: a step keeps most of the basis feasible
-        h.setOptionValue("primal_feasibility_tolerance", 1e-9)
-        h.setOptionValue("dual_feasibility_tolerance", 1e-9)
-        h.addVar(0.0, INF)
-        h.changeColCost(0, 1.0)
-        h.addVars(n * (M + 1), np.zeros(n * (M + 1)), np.zeros(n * (M + 1)))
-        Cs = s.C / s.r[:, None]
-        for b in range(M + 1):
-            cols = np.r_[0, self._col(b) + np.arange(n)].astype(np.int32)
-            for k in range(ny):
-                for sign in (-1.0, 1.0):  # C x − θ r̄ ≤ y and C x + θ r̄ ≥ y (free until used)
-                    h.addRow(-INF, INF, n + 1, cols, np.r_[sign, Cs[k]])
-        for _ in range(M):
-            for _i in range(n):
-                for sign in (-1.0, 1.0):
-                    h.addRow(-INF, INF, 1, np.array([0], np.int32), np.array([sign]))
-        self._slot_blocks = np.full((M, 2), -1)  # (from, to) block of each transition slot
 
     def initial(self) -> Estimate:
         """The prior centre and box at k = 0; resets the window (x_0 ∈ prior box only)."""
-        s, h = self.settings, self._h
-        n = s.n
+        s, n = self.settings, self.settings.n
         self.k = 0
         self.n_events = 0
         self.theta = 0.0
-        for slot in range(self.M):
-            self._set_transition(slot, -1, -1, np.zeros((n, n)))
-        nrows = 2 * s.ny * (self.M + 1) + 2 * n * self.M
-        h.changeRowsBounds(  # type: ignore[attr-defined]
-            nrows, np.arange(nrows, dtype=np.int32), np.full(nrows, -INF), np.full(nrows, INF)
-        )
-        ncols = n * (self.M + 1)
-        idx = np.arange(1, ncols + 1, dtype=np.int32)
-        h.changeColsBounds(ncols, idx, np.zeros(ncols), np.zeros(ncols))
-        self._set_block_bounds(0, s.prior_lo, s.prior_hi)
-        h.clearSolver()
+        self._theta_lp.reset()
+        self._box_lp.reset()
+        self._box_bases: list[highspy.HighsBasis | None] = [None] * (2 * n)
         est = prior_estimate(s, rho_hat=np.zeros(n), r_hat=np.zeros(s.ny))
         self._last = est
         return est
 
-    def _set_block_bounds(self, block: int, lo: np.ndarray, hi: np.ndarray) -> None:
-        n = self.settings.n
-        self._h.changeColsBounds(n, self._col(block) + np.arange(n, dtype=np.int32), lo, hi)
-
-    def _set_transition(self, slot: int, frm: int, to: int, A: np.ndarray) -> None:
-        """Rows of slot: (x_to − A x_from)/ρ̄ ∓ θ; clears the previous from/to coefficients."""
-        h, n = self._h, self.settings.n
-        old_from, old_to = self._slot_blocks[slot]
-        As = A / self.settings.rho[:, None]
-        for i in range(n):
-            for row in (self._trans_row(slot) + 2 * i, self._trans_row(slot) + 2 * i + 1):
-                if old_from >= 0:
-                    for j in range(n):
-                        h.changeCoeff(row, self._col(old_from) + j, 0.0)
-                    h.changeCoeff(row, self._col(old_to) + i, 0.0)
-                if frm >= 0:
-                    for j in range(n):
-                        h.changeCoeff(row, self._col(frm) + j, -float(As[i, j]))
-                    h.changeCoeff(row, self._col(to) + i, 1.0 / float(self.settings.rho[i]))
-        self._slot_blocks[slot] = (frm, to)
-
-    def _run(self) -> bool:
-        """One LP solve from the current basis (or from scratch); True when optimal. A warm
+    def _run(self, h: highspy.Highs) -> bool:
+        """One LP solve from the basis in ``h`` (or from scratch); True when optimal. A warm
         start that does not end optimal (e.g. from a degenerate basis) is retried from scratch."""
-        h, optimal = self._h, highspy.HighsModelStatus.kOptimal
+        optimal = highspy.HighsModelStatus.kOptimal
         if not self.warm_start:
             h.clearSolver()
         h.run()
@@ -178,29 +251,34 @@ class WIN:
 
     def _solve(self, block: int, A: np.ndarray, Bu: np.ndarray) -> Estimate:
         """Stage 1: θ* = min θ. Stage 2: the window-end bbox of the window polytope with
-        θ ≤ (1 + box_inflation)·θ* + THETA_FLOOR (2n LPs); x̂ is its centre."""
-        s, h, n = self.settings, self._h, self.settings.n
-        cols = self._col(block) + np.arange(n, dtype=np.int32)
+        θ_b = (1 + box_inflation)·θ* + THETA_FLOOR (2n LPs); x̂ is its centre."""
+        s, n = self.settings, self.settings.n
         ends = np.empty((2, n))
-        ok = self._run()
+        ok = self._run(self._h)
         if ok:
-            theta = max(h.getInfo().objective_function_value, 0.0)
-            h.changeColCost(0, 0.0)
-            h.changeColBounds(0, 0.0, (1.0 + self.box_inflation) * theta + THETA_FLOOR)
+            theta = max(self._h.getInfo().objective_function_value, 0.0)
+            box = self._box_lp
+            hb, cols = box.h, box.col(block) + np.arange(n, dtype=np.int32)
+            box.set_theta((1.0 + self.box_inflation) * theta + THETA_FLOOR)
             for i in range(n):
                 for side, sign in enumerate((1.0, -1.0)):
-                    h.changeColCost(int(cols[i]), sign)
-                    ok = ok and self._run()
-                    ends[side, i] = sign * h.getInfo().objective_function_value
-                    h.changeColCost(int(cols[i]), 0.0)
-            h.changeColBounds(0, 0.0, INF)
-            h.changeColCost(0, 1.0)
+                    lp = 2 * i + side
+                    basis = self._box_bases[lp]
+                    if self.warm_start and basis is not None:
+                        hb.setBasis(basis)
+                    hb.changeColCost(int(cols[i]), sign)
+                    ok = ok and self._run(hb)
+                    ends[side, i] = sign * hb.getInfo().objective_function_value
+                    hb.changeColCost(int(cols[i]), 0.0)
+                    self._box_bases[lp] = hb.getBasis() if ok else None
         if ok:
             self.theta = theta
             lo, hi = np.minimum(ends[0], ends[1]), np.maximum(ends[0], ends[1])
             return Estimate(0.5 * (lo + hi), lo, hi, 0, theta * s.rho, theta * s.r)
         self.n_events += 1
-        h.clearSolver()  # do not warm-start from a failed solve
+        for ring in (self._theta_lp, self._box_lp):  # do not warm-start from a failed solve
+            ring.h.clearSolver()
+        self._box_bases = [None] * (2 * n)
         last = self._last
         lo, hi = ubf_time_update(last.x_lo, last.x_hi, A, Bu, self.theta * s.rho)
         x_hat = A @ last.x_hat + Bu
@@ -214,29 +292,19 @@ class WIN:
         )
 
     def step(self, u_prev: np.ndarray, A: np.ndarray, B: np.ndarray, y: np.ndarray) -> Estimate:
-        """Slide the window to k (data u_{k−1}, A_{k−1}, B_{k−1}, y_k) and solve the LP."""
-        s, h, M, n = self.settings, self._h, self.M, self.settings.n
+        """Slide the window to k (data u_{k−1}, A_{k−1}, B_{k−1}, y_k) and solve the LPs."""
+        s, M, n = self.settings, self.M, self.settings.n
         self.k += 1
         k = self.k
         block, prev_block, slot = k % (M + 1), (k - 1) % (M + 1), (k - 1) % M
         Bu = B @ u_prev
         self.A_buf[slot], self.Bu_buf[slot], self.y_buf[block] = A, Bu, y
-        # the new state block (it held x_{k−M−1}, possibly x_0 with the prior box): free
-        self._set_block_bounds(block, np.full(n, -INF), np.full(n, INF))
-        ys = y / s.r
-        mrows = self._meas_row(block) + np.arange(2 * s.ny, dtype=np.int32)
-        h.changeRowsBounds(  # type: ignore[attr-defined]
-            2 * s.ny,
-            mrows,
-            np.c_[np.full(s.ny, -INF), ys].ravel(),
-            np.c_[ys, np.full(s.ny, INF)].ravel(),
-        )
-        self._set_transition(slot, prev_block, block, A)
-        Bus = Bu / s.rho
-        trows = self._trans_row(slot) + np.arange(2 * n, dtype=np.int32)
-        h.changeRowsBounds(  # type: ignore[attr-defined]
-            2 * n, trows, np.c_[np.full(n, -INF), Bus].ravel(), np.c_[Bus, np.full(n, INF)].ravel()
-        )
+        free = np.full(n, INF)
+        for ring in (self._theta_lp, self._box_lp):
+            # the new state block (it held x_{k−M−1}, possibly x_0 with the prior box): free
+            ring.set_block_bounds(block, -free, free)
+            ring.set_measurement(block, y / s.r)
+            ring.set_transition(slot, prev_block, block, A, Bu / s.rho)
         est = self._solve(block, A, Bu)
         self._last = est
         return est
