@@ -766,8 +766,11 @@ class Archive:
         ``config`` is the fully resolved config as a plain dict; its canonical JSON gives the
         run_id and config_sha256. A half-written group of the same id (a killed writer's) is
         deleted and rewritten; a finished one (complete or failed) is an error unless
-        ``replace=True``. If writing fails, the partial group is removed and the error re-raised.
-        (libhdf5 does not reclaim the space of deleted groups; ``h5repack`` compacts a file.)
+        ``replace=True``. The run is written as an unlinked group, flushed, its ``status`` set
+        and flushed, and only then linked as ``/runs/<run_id>`` (replacing an old group) in a
+        last, small flush; if writing fails, nothing is linked and the error is re-raised.
+        The space of a deleted group is not reused (see the module docstring); :func:`compact`
+        reclaims it.
         """
         file = self._writable()
         payload = _prepare(result, config, metrics)
@@ -781,35 +784,35 @@ class Archive:
                     f"{payload.attrs['seed']}) already exists with status {status!r}; pass "
                     "replace=True to overwrite it"
                 )
-            try:
-                del runs[rid]
-            except Exception as exc:
-                raise ArchiveError(
-                    f"{self.path}: the half-written group of run {rid} is damaged ({exc}) and "
-                    "libhdf5 cannot remove it; copy the finished runs into a fresh file with "
-                    f"`ubfmpc.archive.compact({str(self.path)!r}, <new path>)` and resume there"
-                ) from None
-            file.flush()  # on disk, nothing may reference freed space once it is reused
         with _no_evictions(file):
-            try:
-                g = runs.create_group(rid)
-                for name, arr in payload.arrays.items():
-                    _write_array(g, name, arr)
-                g.require_group("extras")
-                metrics_group = g.create_group("metrics")
-                for name, arr in payload.metrics.items():
-                    metrics_group.create_dataset(name, data=arr)
-                for key, value in payload.attrs.items():
-                    g.attrs[key] = value
-                file.flush()
-                _commit_status(g, payload.status)
-                file.flush()
-            except BaseException:
-                with contextlib.suppress(Exception):
-                    if rid in runs:
-                        del runs[rid]
-                    file.flush()
-                raise
+            # Stage the run as an anonymous (unlinked) group: the big flush below writes only
+            # new objects, so a kill inside it leaves unreachable bytes and an intact index.
+            g = h5py.Group(h5py.h5g.create(file.id, None))
+            for name, arr in payload.arrays.items():
+                _write_array(g, name, arr)
+            if "extras" not in g:
+                g.create_group("extras")
+            metrics_group = g.create_group("metrics")
+            for name, arr in payload.metrics.items():
+                metrics_group.create_dataset(name, data=arr)
+            for key, value in payload.attrs.items():
+                g.attrs[key] = value
+            file.flush()
+            _commit_status(g, payload.status)
+            file.flush()
+            # Publish: swap the link /runs/<rid> in one small flush.
+            if rid in runs:
+                try:
+                    del runs[rid]
+                except Exception as exc:
+                    raise ArchiveError(
+                        f"{self.path}: the old group of run {rid} is damaged ({exc}) and "
+                        "libhdf5 cannot remove it; copy the finished runs into a fresh file "
+                        f"with `ubfmpc.archive.compact({str(self.path)!r}, <new path>)` and "
+                        "resume there"
+                    ) from None
+            runs[rid] = g
+            file.flush()
         return rid
 
     def write_table(
