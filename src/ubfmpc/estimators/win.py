@@ -158,21 +158,25 @@ class _RingLP:
 
     def set_transition(self, slot: int, frm: int, to: int, A: np.ndarray, Bus: np.ndarray) -> None:
         """Rows of slot: |(x_to − A x_from)/ρ̄ − Bu/ρ̄| ≤ θ (Bus = Bu/ρ̄); frm < 0 clears the
-        slot. Clears the previous from/to coefficients."""
+        slot. The previous from/to coefficients are zeroed unless overwritten (in the sliding
+        ring the old ``from`` block is the new ``to`` block)."""
         h, n, rho = self.h, self.settings.n, self.settings.rho
         old_from, old_to = self.slot_blocks[slot]
-        As = A / rho[:, None]
         first = self.trans_row(slot)
+        coeffs: dict[tuple[int, int], float] = {}
         for i in range(n):
             for row in range(first + self.per * i, first + self.per * (i + 1)):
                 if old_from >= 0:
-                    for j in range(n):
-                        h.changeCoeff(row, self.col(old_from) + j, 0.0)
-                    h.changeCoeff(row, self.col(old_to) + i, 0.0)
+                    c0 = self.col(old_from)
+                    coeffs.update(((row, c0 + j), 0.0) for j in range(n))
+                    coeffs[row, self.col(old_to) + i] = 0.0
                 if frm >= 0:
-                    for j in range(n):
-                        h.changeCoeff(row, self.col(frm) + j, -float(As[i, j]))
-                    h.changeCoeff(row, self.col(to) + i, 1.0 / float(rho[i]))
+                    c0 = self.col(frm)
+                    a_i = (-A[i] / rho[i]).tolist()
+                    coeffs.update(((row, c0 + j), a_i[j]) for j in range(n))
+                    coeffs[row, self.col(to) + i] = 1.0 / float(rho[i])
+        for (row, col), value in coeffs.items():
+            h.changeCoeff(row, col, value)
         self.slot_blocks[slot] = (frm, to)
         if frm >= 0:
             self._set_constraints(first, Bus)
@@ -256,7 +260,7 @@ class WIN:
         ends = np.empty((2, n))
         ok = self._run(self._h)
         if ok:
-            theta = max(self._h.getInfo().objective_function_value, 0.0)
+            theta = max(self._h.getObjectiveValue(), 0.0)
             box = self._box_lp
             hb, cols = box.h, box.col(block) + np.arange(n, dtype=np.int32)
             box.set_theta((1.0 + self.box_inflation) * theta + THETA_FLOOR)
@@ -268,7 +272,7 @@ class WIN:
                         hb.setBasis(basis)
                     hb.changeColCost(int(cols[i]), sign)
                     ok = ok and self._run(hb)
-                    ends[side, i] = sign * hb.getInfo().objective_function_value
+                    ends[side, i] = sign * hb.getObjectiveValue()
                     hb.changeColCost(int(cols[i]), 0.0)
                     self._box_bases[lp] = hb.getBasis() if ok else None
         if ok:
