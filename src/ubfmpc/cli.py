@@ -7,6 +7,7 @@ Bad input (a config, an override, an archive) exits with status 2 and one line p
 
 from __future__ import annotations
 
+import signal
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, NoReturn
@@ -57,6 +58,27 @@ def _fail(lines: list[str], code: int = 2) -> NoReturn:
     for line in lines:
         err.print(f"[bold red]error:[/] {line}", highlight=False, soft_wrap=True)
     raise typer.Exit(code)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM as an exception, raised by the handler :func:`main` installs, so that it unwinds
+    like Ctrl-C: ``finally`` blocks and context managers close the archive and drop the lock."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise Terminated()
+
+
+def _interrupted(exc: BaseException, message: str) -> NoReturn:
+    """Ctrl-C (exit 130) or SIGTERM (exit 143, 128 + the signal) stopped a command."""
+    cause = getattr(exc, "cause", exc)
+    term = isinstance(cause, Terminated)
+    err.print(
+        f"[yellow]interrupted{' (SIGTERM)' if term else ''}[/]{message}",
+        highlight=False,
+        soft_wrap=True,
+    )
+    raise typer.Exit(128 + (signal.SIGTERM if term else signal.SIGINT))
 
 
 def _load(config: Path, overrides: list[str]) -> Config:
@@ -110,6 +132,8 @@ def _simulate(cfg: Config) -> RunResult:
         TimeRemainingColumn(),
     )
     label = f"{cfg.name} {cfg.estimator.kind}&{cfg.controller.cost} seed {cfg.seed}"
+    if not err.is_terminal:  # no live bar in a log: say that the run has started
+        err.print(f"running {label}: {total} steps", highlight=False)
     with Progress(*columns, console=err, transient=True) as bar:
         task = bar.add_task(label, total=total)
         return run_experiment(cfg, progress=lambda k: bar.update(task, completed=k + 1))
@@ -178,25 +202,33 @@ def run(
     from .archive import ArchiveError, write_single_run
     from .config import pkm_params, reference_of, resolved_dict
     from .metrics import compute_metrics
+    from .sweep import require_free_space
 
     overrides = list(set_ or []) + ([f"seed={seed}"] if seed is not None else [])
     cfg = _load(config, overrides)
     _check_out_dir(out_dir)
-    result = _simulate(cfg)
-    metrics = compute_metrics(result, cfg.sampling_period, reference_of(cfg).hold_start)
     path = _archive_path(out_dir, cfg)
-    try:
+    try:  # the archive is written to a temporary file renamed into place: all or nothing
+        result = _simulate(cfg)
+        metrics = compute_metrics(result, cfg.sampling_period, reference_of(cfg).hold_start)
+        require_free_space(out_dir, result)
         write_single_run(path, result, config=resolved_dict(cfg), metrics=metrics)
+    except KeyboardInterrupt as exc:
+        _interrupted(exc, "; nothing was written")
     except (ArchiveError, OSError) as exc:
-        _fail([f"could not write {path}: {exc}"])
+        _fail([f"could not write {path}: {exc}; nothing was written"])
     err.print(f"[green]archive:[/] {path}")
     if plot:
         from .plots import save_run_figures
 
-        try:
+        try:  # each figure is written to a temporary file renamed into place
             figures = save_run_figures(result, pkm_params(cfg), out_dir, path.stem)
+        except KeyboardInterrupt as exc:
+            _interrupted(exc, f" while writing the figures; the archive {path} is complete")
         except OSError as exc:
-            _fail([f"could not write the figures to {out_dir}: {exc}"])
+            _fail([f"could not write the figures to {out_dir}: {exc}; the archive {path} is "
+                   "complete, figures written before the error are complete, no partial file "
+                   "is left"])  # fmt: skip
         names = ", ".join(f.name.removeprefix(path.stem + "-") for f in figures)
         err.print(
             f"[green]figures:[/] {out_dir}/{path.stem}-{{{names}}}", highlight=False, soft_wrap=True
@@ -301,6 +333,7 @@ def sweep(
     from .config import ConfigError
     from .sweep import (
         SweepError,
+        SweepInterrupted,
         SweepSpec,
         expand,
         is_sweep_file,
@@ -327,10 +360,23 @@ def sweep(
         _fail(exc.problems)
     except SweepError as exc:
         _fail([str(exc)])
+    except KeyboardInterrupt as exc:
+        _interrupted(exc, "; nothing was written")
     try:
         summary = _run_sweep_with_progress(tasks, spec.out, jobs, dask, fail_fast, retry_failed)
     except SweepError as exc:
         _fail([str(exc)])
+    except SweepInterrupted as exc:
+        _interrupted(
+            exc,
+            f" after {exc.done} of {exc.todo} runs; rerun the same command to resume "
+            f"(the archive {spec.out} keeps every run finished, {exc.summary.skipped + exc.done} "
+            f"of the {exc.summary.total} in the grid)",
+        )
+    except KeyboardInterrupt as exc:  # while the archive was opened or closed
+        _interrupted(
+            exc, f"; rerun the same command to resume ({spec.out} keeps every run finished)"
+        )
     err.print(
         f"[green]{spec.out}:[/] {summary.total} runs — {summary.skipped} already done, "
         f"{len(summary.completed)} computed, {len(summary.failed)} failed",
@@ -426,6 +472,8 @@ def report(
         _fail([str(exc)])
     except OSError as exc:
         _fail([f"could not write the report to {target}: {exc}"])
+    except KeyboardInterrupt as exc:
+        _interrupted(exc, f"; the report in {target} is incomplete, rerun the same command")
     header, rows = rep.table1_grid()
     t = Table(title="Table I — Experiment I, RMSE_i (eq. 31) × 10⁻³: ours (mean ± std, n) | paper",
               box=box.SIMPLE_HEAD)  # fmt: skip
@@ -446,12 +494,23 @@ def report(
 
 
 def main() -> None:
-    """Console-script entry point."""
+    """Console-script entry point.
+
+    SIGTERM is made to behave like Ctrl-C (see :class:`Terminated`); each command says what was
+    kept and exits with 128 + the signal number (130 for SIGINT, 143 for SIGTERM).
+    """
+    signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         app()
-    except KeyboardInterrupt:
-        err.print("interrupted")
-        sys.exit(130)
+    except KeyboardInterrupt as exc:  # outside a command (e.g. while parsing arguments)
+        _exit_interrupted(exc)
+
+
+def _exit_interrupted(exc: KeyboardInterrupt) -> NoReturn:
+    try:
+        _interrupted(exc, "")
+    except typer.Exit as stop:
+        sys.exit(stop.exit_code)
 
 
 if __name__ == "__main__":

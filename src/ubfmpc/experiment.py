@@ -91,12 +91,41 @@ class NumericalFaultError(RuntimeError):
     """A run cannot go on: non-finite numbers, a diverging plant or a failed solver."""
 
 
-def _finite(name: str, value: np.ndarray, k: int) -> None:
+#: Divergence guard: the largest plausible speed of the platform, |ẋ|, |ẏ| [m/s] and |ψ̇|
+#: [rad/s]. The workspace spans ≈ 0.3 m and the paper's moves take seconds (≈ 0.1 m/s, 0.1 rad/s),
+#: so a true state or an estimate beyond these bounds (100× the typical speeds) is a diverging
+#: loop, stopped as a numerical fault before it turns into overflow or a kinematic singularity.
+VELOCITY_BOUND = np.array([10.0, 10.0, 100.0])
+
+
+def _finite(name: str, value: np.ndarray | float, k: int) -> None:
     if not np.all(np.isfinite(value)):
         raise NumericalFaultError(f"{name} became non-finite at step {k}")
 
 
-_RUN_FAULTS = (KinematicsError, EmptyIntersectionError, NumericalFaultError, np.linalg.LinAlgError)
+def _bounded(name: str, x: np.ndarray, k: int) -> None:
+    """``x`` (6,) finite and its velocity within :data:`VELOCITY_BOUND`, else a fault."""
+    _finite(name, x, k)
+    too_fast = np.abs(x[3:]) > VELOCITY_BOUND
+    if np.any(too_fast):
+        i = int(np.flatnonzero(too_fast)[0])
+        raise NumericalFaultError(
+            f"{name} diverged at step {k}: |velocity {('ẋ', 'ẏ', 'ψ̇')[i]}| = {abs(x[3 + i]):.3g} "
+            f"> {VELOCITY_BOUND[i]:g} (the divergence guard, experiment.VELOCITY_BOUND)"
+        )
+
+
+#: Faults that end a run as "failed" (the loop's numerics, never a bug of the caller's input):
+#: kinematics (workspace, singularity), UBF empty intersections under ``on_empty: raise``, our
+#: own checks, LAPACK, and solver failures — HiGHS LPs raise RuntimeError, numba kernels
+#: ArithmeticError (ZeroDivisionError) — NumericalFaultError is itself a RuntimeError.
+_RUN_FAULTS = (
+    KinematicsError,
+    EmptyIntersectionError,
+    np.linalg.LinAlgError,
+    RuntimeError,
+    ArithmeticError,
+)
 
 
 def run_experiment(
@@ -119,9 +148,11 @@ def run_experiment(
 
     The run's ``numpy.random.Generator`` (seeded by ``cfg.seed``) is the only source of
     randomness; per step it draws the process noise (if any), then the measurement noise.
-    A numerical fault (the estimate leaving the workspace, non-finite numbers, a solver failure,
-    an empty intersection under ``on_empty: raise``) ends the run with ``status = "failed"`` and
-    the step and reason in ``error``; the arrays keep what was computed (NaN after).
+    A numerical fault (the estimate or the plant leaving the workspace or reaching a singular
+    pose, non-finite numbers, a velocity beyond :data:`VELOCITY_BOUND`, a solver failure, an
+    empty intersection under ``on_empty: raise``) ends the run with ``status = "failed"`` and
+    ``error = "step k: <part of the loop>: <exception>: <reason>"``; the arrays keep what was
+    computed (NaN after).
 
     ``progress(k)`` is called after each completed step. ``state_feedback=True`` hands the
     controller and the model update the true state instead of the estimate (exact state
@@ -166,27 +197,37 @@ def run_experiment(
     est = estimator.initial()
     status, error, steps = "complete", "", 0
     clock = time.perf_counter
+    stage = "the estimator"  # which part of the loop a fault comes from (its message)
     try:
         for k in range(T):
             x_hat[k], x_lo[k], x_hi[k] = est.x_hat, est.x_lo, est.x_hi
             if est.rho_hat is not None and est.r_hat is not None:
                 rho_hat[k], r_hat[k] = est.rho_hat, est.r_hat
                 has_bounds = True
-            _finite("the state estimate", est.x_hat, k)
+            _bounded("the state estimate", est.x_hat, k)
+            _finite("the estimate's box x_lo", est.x_lo, k)
+            _finite("the estimate's box x_hi", est.x_hi, k)
 
             x_ctrl = x_k if state_feedback else est.x_hat
+            what = "true state" if state_feedback else "estimate"
+            stage = f"the model update at the {what}"
             t0 = clock()
             A_k, B_k = disc(*robot.linear_like(x_ctrl), Ts)  # step 2, eq. 30
+            _finite("the discrete model A_k", A_k, k)
+            _finite("the discrete model B_k", B_k, k)
+            stage = "the MPC"
             t1 = clock()
             sol = mpc.solve(A_k, B_k, x_ctrl, ref.preview(k, N))  # step 3, eq. 24–28
             t2 = clock()
             A_rec[k], B_rec[k], u[k], cost[k] = A_k, B_k, sol.u, sol.J
             timing["model"][k], timing["controller"][k] = t1 - t0, t2 - t1
             _finite("the control input", sol.u, k)
+            _finite("the MPC cost J", sol.J, k)
             if k == T - 1:
                 steps = T
                 break
 
+            stage = "the plant"
             if linear_plant:  # step 4: the model itself at the true state (no mismatch)
                 A_true, B_true = disc(*robot.linear_like(x_k), Ts)
                 x_next = A_true @ x_k + B_true @ sol.u
@@ -195,9 +236,10 @@ def run_experiment(
             if w_bound is not None:
                 x_next = x_next + rng.uniform(-w_bound, w_bound)
             t3 = clock()
-            _finite("the plant state", x_next, k + 1)
+            _bounded("the plant state", x_next, k + 1)
             robot.check_pose(x_next[:3])
             y_next = C_OUT @ x_next + rng.uniform(-r_true, r_true)  # step 5
+            stage = "the estimator"
             est = estimator.step(sol.u, A_k, B_k, y_next)  # step 6
             t4 = clock()
             timing["plant"][k], timing["estimator"][k] = t3 - t2, t4 - t3
@@ -208,7 +250,7 @@ def run_experiment(
                 progress(k)
     except _RUN_FAULTS as exc:
         status = "failed"
-        error = f"step {steps}: {type(exc).__name__}: {exc}"
+        error = f"step {steps}: {stage}: {type(exc).__name__}: {exc}"
     finished = datetime.now(UTC)
     extras = {"rho_hat": rho_hat, "r_hat": r_hat} if has_bounds else {}
     return RunResult(

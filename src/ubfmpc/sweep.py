@@ -14,8 +14,11 @@ Results do not depend on the executor: each run is a pure function of its config
 
 from __future__ import annotations
 
+import errno
 import itertools
 import os
+import signal
+import threading
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -26,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from .archive import Archive, canonical_json, run_id
+from .archive import Archive, ArchiveError, canonical_json, run_id
 from .config import (
     ConfigError,
     apply_overrides,
@@ -45,7 +48,34 @@ DEFAULT_SEEDS = "0:5"
 
 
 class SweepError(ValueError):
-    """A sweep cannot start: bad grid, bad sweep file, or the archive is in use."""
+    """A sweep cannot start or go on: bad grid, bad sweep file, the archive is in use or cannot
+    be written (its message says what to do)."""
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """A KeyboardInterrupt (Ctrl-C, or SIGTERM turned into one by the CLI) stopped the sweep;
+    the runs archived before it are kept.
+
+    Raised by :func:`run_sweep` after the archive is closed and its lock released; ``summary``
+    says what was done of the ``todo`` runs, ``cause`` is the original interrupt.
+    """
+
+    def __init__(self, summary: SweepSummary, todo: int, cause: KeyboardInterrupt) -> None:
+        self.summary, self.todo, self.cause = summary, todo, cause
+        super().__init__(f"interrupted after {self.done} of {todo} runs")
+
+    @property
+    def done(self) -> int:
+        """Runs computed and archived before the interrupt."""
+        return len(self.summary.completed) + len(self.summary.failed)
+
+
+#: Free space a run needs before it is written: twice its raw bytes (HDF5's chunk indices
+#: and attributes add ≈ 15 % to short runs; compression saves more on long ones) plus this
+#: margin for the file's own metadata flushes. libhdf5 does not fail cleanly when the disk
+#: fills (it reports some write errors only when objects are freed, and can crash), so the
+#: sweep never lets it get there.
+FREE_SPACE_MARGIN = 512 * 1024
 
 
 @dataclass(frozen=True)
@@ -124,33 +154,54 @@ def _yaml_value(value: Any) -> str:
     return canonical_json(value)  # JSON is YAML: an unambiguous override value
 
 
+def _str_list(path: Path, key: str, value: Any) -> list[str]:
+    if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+        raise SweepError(f"{path}: {key}: expected a non-empty list of names, got {value!r}")
+    return list(value)
+
+
 def load_sweep_file(path: Path) -> SweepSpec:
     """A sweep file: ``configs`` (paths relative to the file), ``estimators``, ``costs``,
-    ``seeds``, ``grid`` (key → list), ``set`` (list of key=value) and ``out``."""
+    ``seeds``, ``grid`` (key → list), ``set`` (list of key=value) and ``out``.
+
+    Every malformed key is a :class:`SweepError` naming the file and the key.
+    """
     data = read_yaml(path)
     known = {"configs", "estimators", "costs", "seeds", "grid", "set", "out"}
-    unknown = sorted(set(data) - known)
+    unknown = sorted(str(k) for k in set(data) - known)
     if unknown:
         raise SweepError(
             f"{path}: unknown sweep key(s) {', '.join(unknown)}; known: {sorted(known)}"
         )
     configs = data.get("configs")
-    if not isinstance(configs, list) or not configs:
+    if not isinstance(configs, list) or not configs or not all(isinstance(c, str) for c in configs):
         raise SweepError(f"{path}: configs: expected a list of config files")
     grid = data.get("grid") or {}
-    if not isinstance(grid, dict) or not all(isinstance(v, list) for v in grid.values()):
+    if not isinstance(grid, dict) or not all(
+        isinstance(k, str) and isinstance(v, list) and v for k, v in grid.items()
+    ):
         raise SweepError(f"{path}: grid: expected a mapping of config keys to lists of values")
     spec = SweepSpec(configs=[path.parent / c for c in configs], grid=grid)
     if "estimators" in data:
-        spec.estimators = list(data["estimators"])
+        spec.estimators = _str_list(path, "estimators", data["estimators"])
     if "costs" in data:
-        spec.costs = list(data["costs"])
+        spec.costs = _str_list(path, "costs", data["costs"])
     if "seeds" in data:
-        spec.seeds = parse_seeds(
-            data["seeds"] if isinstance(data["seeds"], list) else str(data["seeds"])
-        )
-    spec.overrides = [str(s) for s in data.get("set") or []]
+        seeds = data["seeds"]
+        if isinstance(seeds, list) and not all(
+            isinstance(v, int) and not isinstance(v, bool) for v in seeds
+        ):
+            raise SweepError(f"{path}: seeds: expected integers ≥ 0, got {seeds!r}")
+        if not isinstance(seeds, list | str | int) or isinstance(seeds, bool):
+            raise SweepError(f"{path}: seeds: expected a:b, a,b,c, one seed or a list")
+        spec.seeds = parse_seeds(seeds if isinstance(seeds, list) else str(seeds))
+    overrides = data.get("set") or []
+    if not isinstance(overrides, list) or not all(isinstance(o, str) for o in overrides):
+        raise SweepError(f"{path}: set: expected a list of key.path=value strings")
+    spec.overrides = list(overrides)
     if "out" in data:
+        if not isinstance(data["out"], str) or not data["out"]:
+            raise SweepError(f"{path}: out: expected the path of the archive, got {data['out']!r}")
         spec.out = Path(data["out"])
     return spec
 
@@ -234,28 +285,66 @@ def _serial(tasks: Sequence[Task]) -> Iterator[RunOutcome]:
         yield run_task(task)
 
 
+def _ignore_interrupts() -> None:
+    """Pool initializer: Ctrl-C is the driver's business (it stops the workers itself), so a
+    worker never prints a KeyboardInterrupt traceback of its own."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@contextmanager
+def _spawning_without_sigint() -> Iterator[None]:
+    """Ignore SIGINT while worker processes are started: a spawned interpreter inherits the
+    ignored disposition (CPython installs its KeyboardInterrupt handler only where SIGINT is
+    at its default), which covers a worker's start-up before its initializer runs. Only the
+    few milliseconds of ``fork``/``exec`` are covered, so no Ctrl-C of the user is lost."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Cancel what has not started and kill the workers now (the runs in flight are discarded:
+    a rerun redoes them), so that Ctrl-C or --fail-fast does not wait for long runs."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in processes:
+        if proc.is_alive():
+            proc.terminate()
+    for proc in processes:
+        proc.join(timeout=5)
+
+
 def _processes(tasks: Sequence[Task], jobs: int) -> Iterator[RunOutcome]:
     import multiprocessing
 
     ctx = multiprocessing.get_context("spawn")  # no fork of the driver's threads and locks
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-        pending: dict[Future[RunOutcome], Task] = {}
-        queue = list(tasks)
-        try:
-            while queue or pending:
-                while queue and len(pending) < 2 * jobs:
-                    task = queue.pop(0)
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_ignore_interrupts)
+    pending: dict[Future[RunOutcome], Task] = {}
+    queue = list(tasks)
+    try:
+        while queue or pending:
+            while queue and len(pending) < 2 * jobs:
+                task = queue.pop(0)
+                with _spawning_without_sigint():  # submit() starts the workers on demand
                     pending[pool.submit(run_task, task)] = task
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    task = pending.pop(fut)
-                    try:
-                        yield fut.result()
-                    except Exception as exc:  # the worker process died
-                        yield RunOutcome(task, failed_result(task, f"worker died: {exc}"), {})
-        finally:
-            for fut in pending:
-                fut.cancel()
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                task = pending.pop(fut)
+                try:
+                    outcome = fut.result()
+                except Exception as exc:  # the worker process died
+                    outcome = RunOutcome(task, failed_result(task, f"worker died: {exc}"), {})
+                yield outcome
+    finally:
+        if pending or queue:  # stopped early: interrupted, --fail-fast or an archive error
+            _stop_workers(pool)
+        else:
+            pool.shutdown(wait=True)
 
 
 @contextmanager
@@ -315,41 +404,100 @@ def execute(tasks: Sequence[Task], jobs: int = 1, dask: str | None = None) -> It
 def archive_lock(path: Path) -> Iterator[None]:
     """An exclusive lock file ``<archive>.lock`` so two sweeps never write one archive.
 
-    A lock left by a process that no longer runs (killed) is taken over.
+    The lock is an ``flock`` on the file, held while the sweep runs; the kernel drops it when
+    its process ends, however it ends, so a lock file left by a killed sweep is stale and
+    taken over (no guessing from pid numbers, which the system reuses). The file holds the
+    owner's pid, for the message. It is removed when the sweep ends.
     """
+    import fcntl
+
     lock = path.with_name(path.name + ".lock")
-    for _ in range(2):
+    while True:
         try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        except FileExistsError:
+            fd = os.open(lock, os.O_CREAT | os.O_RDWR, 0o644)
+        except OSError as exc:
+            raise SweepError(
+                f"cannot create the lock file {lock} ({exc.strerror}); is {lock.parent} "
+                "writable? pass another --out"
+            ) from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
             try:
-                pid = int(lock.read_text().strip() or "0")
-            except (OSError, ValueError):
-                pid = 0
-            if pid and _alive(pid):
-                raise SweepError(
-                    f"{path} is being written by another ubfmpc sweep (pid {pid}); wait for it "
-                    f"to finish, or use another --out (remove {lock} only if no sweep runs)"
-                ) from None
-            lock.unlink(missing_ok=True)  # stale: its writer is gone
-            continue
-        with os.fdopen(fd, "w") as f:
-            f.write(str(os.getpid()))
-        break
+                pid = os.read(fd, 32).decode(errors="replace").strip() or "?"
+            finally:
+                os.close(fd)
+            raise SweepError(
+                f"{path} is being written by another ubfmpc sweep (pid {pid}); wait for it to "
+                "finish, or use another --out"
+            ) from None
+        try:  # the file we locked may have been removed by its last owner meanwhile
+            same = os.fstat(fd).st_ino == os.stat(lock).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
     try:
+        os.ftruncate(fd, 0)
+        os.write(fd, str(os.getpid()).encode())
         yield
     finally:
         lock.unlink(missing_ok=True)
+        os.close(fd)
 
 
-def _alive(pid: int) -> bool:
+@contextmanager
+def _signals_held(deliver: bool = True) -> Iterator[None]:
+    """Hold SIGINT and SIGTERM while the block runs (one run being written into the archive,
+    or the cleanup after an interrupt), then deliver them (``deliver=False``: drop them).
+
+    A no-op outside the main thread, where Python cannot change signal handlers.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous: dict[int, Any] = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        handler = signal.getsignal(sig)
+        if handler is None or handler == signal.SIG_IGN:  # set outside Python, or ignored
+            continue
+        previous[sig] = signal.signal(sig, lambda signum, frame: caught.append(signum))
     try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
+        yield
+    finally:
+        for held, handler in previous.items():
+            signal.signal(held, handler)
+        if deliver:
+            for signum in dict.fromkeys(caught):
+                signal.raise_signal(signum)
+
+
+def _raw_bytes(result: RunResult) -> int:
+    arrays = [result.t, result.w, result.x, result.y, result.x_hat, result.x_lo, result.x_hi,
+              result.u, result.A, result.B, result.cost_J, result.events_empty,
+              *result.timing.values(), *result.extras.values()]  # fmt: skip
+    return sum(np.asarray(a).nbytes for a in arrays) + len(result.config_yaml.encode())
+
+
+def require_free_space(directory: Path, result: RunResult) -> None:
+    """Raise ``OSError(ENOSPC)`` unless ``directory`` has room to archive ``result``.
+
+    Needs ``2 × raw bytes + FREE_SPACE_MARGIN`` free (see :data:`FREE_SPACE_MARGIN`).
+    """
+    needed = 2 * _raw_bytes(result) + FREE_SPACE_MARGIN
+    try:
+        st = os.statvfs(directory)
+    except (OSError, AttributeError):  # no statvfs: let the write itself fail
+        return
+    free = st.f_bavail * st.f_frsize
+    if free < needed:
+        raise OSError(
+            errno.ENOSPC,
+            f"No space left on device: {free / 1024:.0f} KiB free in {directory}, writing a run "
+            f"needs {needed / 1024:.0f} KiB",
+        )
 
 
 @dataclass
@@ -379,31 +527,65 @@ def run_sweep(
     ``on_start(total, to_run)`` is called once before computing, ``on_done(outcome)`` after each
     run is archived. Failed runs are archived with status "failed" and their error; the sweep
     goes on unless ``fail_fast``. ``retry_failed`` recomputes runs archived as failed.
+
+    Nothing stops it without leaving the archive closed, readable, holding every run finished
+    before, and the lock released: a run is written with SIGINT and SIGTERM held; an interrupt
+    (``KeyboardInterrupt``, or SIGTERM turned into one) discards the runs in flight, stops the
+    workers and raises :class:`SweepInterrupted`; an archive that cannot be written (disk full,
+    I/O error; checked with :func:`require_free_space` before each run) stops the sweep with a
+    :class:`SweepError`. A rerun computes only what is missing.
     """
     if not out.parent.is_dir():
         raise SweepError(f"output directory {out.parent} does not exist; create it or pass --out")
-    with archive_lock(out), Archive(out, "a") as archive:
-        finished = archive.completed_ids(include_failed=not retry_failed)
-        todo = [t for t in tasks if t.run_id not in finished]
-        summary = SweepSummary(total=len(tasks), skipped=len(tasks) - len(todo))
-        if on_start is not None:
-            on_start(len(tasks), len(todo))
-        outcomes = execute(todo, jobs=jobs, dask=dask)
+    if out.is_dir():
+        raise SweepError(f"{out} is a directory; --out expects the path of an .h5 archive")
+    interrupted: KeyboardInterrupt | None = None
+    write_error: str | None = None
+    with archive_lock(out):
         try:
-            for outcome in outcomes:
-                archive.add_run(outcome.result, config=outcome.task.config,
-                                metrics=outcome.metrics, replace=True)  # fmt: skip
-                if outcome.result.status == "complete":
-                    summary.completed.append(outcome.task.run_id)
-                else:
-                    summary.failed.append((outcome.task, outcome.result.error))
-                if on_done is not None:
-                    on_done(outcome)
-                if fail_fast and summary.failed:
-                    summary.stopped_early = True
-                    break
-        finally:
-            close = getattr(outcomes, "close", None)
-            if close is not None:
-                close()
+            archive = Archive(out, "a")
+        except ArchiveError as exc:
+            raise SweepError(str(exc)) from None
+        with archive:
+            finished = archive.completed_ids(include_failed=not retry_failed)
+            todo = [t for t in tasks if t.run_id not in finished]
+            summary = SweepSummary(total=len(tasks), skipped=len(tasks) - len(todo))
+            if on_start is not None:
+                on_start(len(tasks), len(todo))
+            outcomes = execute(todo, jobs=jobs, dask=dask)
+            try:
+                for outcome in outcomes:
+                    with _signals_held():
+                        try:
+                            require_free_space(out.parent, outcome.result)
+                            archive.add_run(outcome.result, config=outcome.task.config,
+                                            metrics=outcome.metrics, replace=True)  # fmt: skip
+                        except (OSError, RuntimeError, ArchiveError) as exc:
+                            write_error = f"{outcome.task.label}: {exc}"
+                            break
+                        if outcome.result.status == "complete":
+                            summary.completed.append(outcome.task.run_id)
+                        else:
+                            summary.failed.append((outcome.task, outcome.result.error))
+                        if on_done is not None:
+                            on_done(outcome)
+                    if fail_fast and summary.failed:
+                        summary.stopped_early = True
+                        break
+            except KeyboardInterrupt as exc:
+                interrupted = exc
+            finally:
+                with _signals_held(deliver=interrupted is None):
+                    close = getattr(outcomes, "close", None)
+                    if close is not None:
+                        close()
+    if interrupted is not None:
+        raise SweepInterrupted(summary, len(todo), interrupted) from None
+    if write_error is not None:
+        done = len(summary.completed) + len(summary.failed)
+        raise SweepError(
+            f"could not write to {out}: {write_error}; the sweep stopped after {done} of "
+            f"{len(todo)} runs, and the archive keeps every run finished before — free space "
+            "(or fix the disk) and rerun the same command to resume"
+        )
     return summary
