@@ -39,21 +39,29 @@ Run identity. ``config_sha256 = sha256(canonical_json(config))`` of the fully re
 (a plain JSON-able dict that the caller passes beside the result); ``run_id`` is its first 16 hex
 digits, so the stored ``config_sha256`` is exactly the digest the ``run_id`` truncates.
 
-Crash safety. A run group is visible to readers only once its ``status`` attribute is
-``"complete"`` or ``"failed"``; that attribute is written after every dataset and every other
-attribute, and after a flush. :meth:`Archive.add_run` flushes the file after each run, with
-libhdf5's metadata-cache evictions switched off while the run is written, so between two flushes
-nothing reaches the disk but raw data in newly allocated space; archives are created with the
-file-space strategy "none" (``fs_strategy="none"``: freed space is never reused), so that raw
-data cannot land on bytes the last flushed state still references. A writer killed with SIGKILL
-therefore leaves the file as it was at its last flush: it loses at most the run in flight.
-Files keep the HDF5 1.8 superblock (version 2) on purpose: with ``libver="latest"`` libhdf5
-marks the superblock "open for writing" and a killed writer leaves a file nobody can open
-without ``h5clear``. libhdf5 has no atomic commit, so a kill landing *inside* a flush (a few
-milliseconds per run) can tear the group being written; readers treat a group they cannot open
-as not written, and :func:`compact` copies the finished runs into a clean file if such a group
-is ever in the way. Single-run files are written to a temporary file renamed into place, so
-readers never see one half-written.
+Crash safety (a writer killed with SIGKILL loses at most the run in flight).
+
+1. A run group is visible to readers only once its ``status`` attribute is ``"complete"`` or
+   ``"failed"``; readers ignore groups without it, and groups they cannot open.
+2. :meth:`Archive.add_run` writes a run as an *unlinked* group — every dataset, every other
+   attribute, flush, then ``status``, flush — and only then links it as ``/runs/<run_id>``
+   (replacing an older group of that id) and flushes once more. The two big flushes write only
+   new objects; the index of runs changes in the last flush alone, which touches a few small
+   blocks.
+3. While a run is written, libhdf5's metadata-cache evictions are off, so nothing but raw data
+   in newly allocated space reaches the disk between flushes; archives are created with the
+   file-space strategy "none" (freed space is never reused), so no write lands on bytes that
+   the last flushed state still references.
+4. Files keep the HDF5 1.8 superblock (version 2): with ``libver="latest"`` libhdf5 marks the
+   superblock "open for writing" and a killed writer leaves a file nobody can open without
+   ``h5clear``.
+
+libhdf5 has no atomic commit, so a kill landing inside the last, small flush can in principle
+still tear the index; that is the residual risk (none seen in 800 random kills of a writer
+appending runs back to back). :func:`compact` copies the finished runs of an archive into a
+clean file, dropping torn or stale groups and reclaiming the space of replaced runs. Single-run
+files are written to a temporary file that is renamed into place, so readers never see one
+half-written.
 """
 
 from __future__ import annotations
