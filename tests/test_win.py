@@ -125,3 +125,18 @@ def test_failed_lp_falls_back_to_prediction(monkeypatch: pytest.MonkeyPatch) -> 
     assert est.events == 1 and win.n_events == 1
     np.testing.assert_allclose(est.x_hat, A @ last.x_hat + B @ u)
     assert np.all(est.x_lo <= est.x_hat) and np.all(est.x_hat <= est.x_hi)
+
+
+def test_a_differently_sized_highs_scheduler_is_accepted() -> None:
+    # HiGHS keeps one thread scheduler per process; a model asking for another thread count is
+    # refused (run() → kError). WIN then retries with the default and gives the same estimates.
+    rng = np.random.default_rng(5)
+    s = win_settings(2, rho=1e-3, r=1e-2, M=5)
+    _, data = simulate(s, rng, 12)
+    ref, odd = WIN(s), WIN(s)
+    for ring in (odd._theta_lp, odd._box_lp):
+        ring.h.setOptionValue("threads", 1000)
+    for d in data:
+        a, b = ref.step(*d), odd.step(*d)
+        assert b.events == 0
+        np.testing.assert_array_equal(a.x_hat, b.x_hat)

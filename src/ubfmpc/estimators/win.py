@@ -48,6 +48,8 @@ of its measurement rows.
 
 from __future__ import annotations
 
+import os
+
 import highspy
 import numpy as np
 
@@ -59,6 +61,19 @@ BOX_INFLATION = 0.1
 """δ: the window-end box is computed with the bounds (1 + δ)·θ*ρ̄, (1 + δ)·θ*r̄."""
 THETA_FLOOR = 1e-6
 """Added to (1 + δ)θ* so that noise-free data (θ* = 0) leave a non-degenerate polytope."""
+HIGHS_THREADS = os.cpu_count() or 1
+"""``threads`` of the WIN models: the size HiGHS (1.16) gives its process-wide scheduler by
+default, so it coexists with default-option users; set explicitly, it spares HiGHS querying
+the CPU count (a /sys read) on every run. If another user sized the scheduler differently, the
+run is refused and repeated with the default (see ``_run_lp``)."""
+
+
+def _run_lp(h: highspy.Highs) -> None:
+    """``h.run()``; a run refused because the process-wide HiGHS scheduler was sized with another
+    thread count than ``HIGHS_THREADS`` is repeated with the default ``threads`` (0)."""
+    if h.run() == highspy.HighsStatus.kError:
+        h.setOptionValue("threads", 0)
+        h.run()
 
 
 class _RingLP:
@@ -82,6 +97,7 @@ class _RingLP:
         self.slot_blocks = np.full((M, 2), -1)  # (from, to) block of each transition slot
         h = self.h = highspy.Highs()
         h.setOptionValue("output_flag", False)
+        h.setOptionValue("threads", HIGHS_THREADS)
         h.setOptionValue("presolve", "off")
         h.setOptionValue("solver", "simplex")
         h.setOptionValue("simplex_strategy", 4)  # primal: warm bases stay (nearly) feasible
@@ -247,10 +263,10 @@ class WIN:
         optimal = highspy.HighsModelStatus.kOptimal
         if not self.warm_start:
             h.clearSolver()
-        h.run()
+        _run_lp(h)
         if h.getModelStatus() != optimal and self.warm_start:
             h.clearSolver()
-            h.run()
+            _run_lp(h)
         return h.getModelStatus() == optimal
 
     def _solve(self, block: int, A: np.ndarray, Bu: np.ndarray) -> Estimate:
