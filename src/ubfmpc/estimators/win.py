@@ -179,20 +179,21 @@ class _RingLP:
         h, n, rho = self.h, self.settings.n, self.settings.rho
         old_from, old_to = self.slot_blocks[slot]
         first = self.trans_row(slot)
-        coeffs: dict[tuple[int, int], float] = {}
+        a = (-A / rho[:, None]).tolist()
+        inv_rho = (1.0 / rho).tolist()
         for i in range(n):
+            coeffs: dict[int, float] = {}  # column → coefficient of the rows of x_to,i
+            if old_from >= 0:
+                c0 = self.col(old_from)
+                coeffs.update(zip(range(c0, c0 + n), [0.0] * n, strict=True))
+                coeffs[self.col(old_to) + i] = 0.0
+            if frm >= 0:
+                c0 = self.col(frm)
+                coeffs.update(zip(range(c0, c0 + n), a[i], strict=True))
+                coeffs[self.col(to) + i] = inv_rho[i]
             for row in range(first + self.per * i, first + self.per * (i + 1)):
-                if old_from >= 0:
-                    c0 = self.col(old_from)
-                    coeffs.update(((row, c0 + j), 0.0) for j in range(n))
-                    coeffs[row, self.col(old_to) + i] = 0.0
-                if frm >= 0:
-                    c0 = self.col(frm)
-                    a_i = (-A[i] / rho[i]).tolist()
-                    coeffs.update(((row, c0 + j), a_i[j]) for j in range(n))
-                    coeffs[row, self.col(to) + i] = 1.0 / float(rho[i])
-        for (row, col), value in coeffs.items():
-            h.changeCoeff(row, col, value)
+                for col, value in coeffs.items():
+                    h.changeCoeff(row, col, value)
         self.slot_blocks[slot] = (frm, to)
         if frm >= 0:
             self._set_constraints(first, Bus)
