@@ -111,11 +111,19 @@ ROWS: tuple[Row, ...] = (
     Row(
         "loop", "closed-loop step UBF & InCF (Σ parts)", "loop_ubf_incf_step_s", "ms", "<=", 0.5e-3
     ),
+    Row(
+        "loop",
+        "  mean of Σ parts",
+        "loop_ubf_incf_step_mean_s",
+        "ms",
+        note="mean > median: preemption on a loaded machine",
+    ),
     Row("loop", "  wall time / steps", "loop_ubf_incf_wall_per_step_s", "ms"),
     Row("loop", "  real-time factor at Ts = 10 ms", "loop_ubf_incf_rtf", "", ">=", 20.0),
     Row(
         "loop", "closed-loop step WIN & InCF (Σ parts)", "loop_win_incf_step_s", "ms", "<=", 3.5e-3
     ),
+    Row("loop", "  mean of Σ parts", "loop_win_incf_step_mean_s", "ms"),
     Row("loop", "  wall time / steps", "loop_win_incf_wall_per_step_s", "ms"),
     Row("loop", "  real-time factor at Ts = 10 ms", "loop_win_incf_rtf", ""),
     Row("cli", "ubfmpc --help start-up", "help_s", "s", "<=", 0.5),
@@ -124,6 +132,13 @@ ROWS: tuple[Row, ...] = (
         "cli", "ubfmpc run configs/exp1.yaml, peak RSS", "run_exp1_maxrss_bytes", "MB", "<=", 250e6
     ),
     Row("cli", "make paper sweep, 80 runs, --jobs 2", "sweep_paper_s", "s", "<=", 180.0),
+    Row(
+        "cli",
+        "  Σ of the 80 runs' own wall times",
+        "sweep_paper_run_wall_sum_s",
+        "s",
+        note="the sweep's CPU work; details in bench.json",
+    ),
     Row("cli", "  peak RSS (largest process)", "sweep_paper_maxrss_bytes", "MB"),
 )
 
@@ -240,6 +255,7 @@ def collect(
         details["closed_loop"] = r
         for case, fig in r.items():
             figures[f"loop_{case}_step_s"] = fig["step_median_s"]
+            figures[f"loop_{case}_step_mean_s"] = fig["step_mean_s"]
             figures[f"loop_{case}_wall_per_step_s"] = fig["wall_per_step_s"]
             figures[f"loop_{case}_rtf"] = fig["real_time_factor"]
 
@@ -252,10 +268,11 @@ def collect(
         details["cli"] = {"help": h.as_dict(), "run_exp1": t.as_dict(), "run_exp1_maxrss": rss}
 
     def sweep() -> None:
-        t, rss = bench_cli.paper_sweep(jobs=2)
+        t, rss, by_kind = bench_cli.paper_sweep(jobs=2)
         figures["sweep_paper_s"] = t.median_s
         figures["sweep_paper_maxrss_bytes"] = float(rss)
-        details["sweep"] = {"timing": t.as_dict(), "maxrss": rss, "jobs": 2}
+        figures["sweep_paper_run_wall_sum_s"] = sum(d["wall_s"] for d in by_kind.values())
+        details["sweep"] = {"timing": t.as_dict(), "maxrss": rss, "jobs": 2, "runs": by_kind}
 
     plan: list[tuple[str, Callable[[], None]]] = [
         ("recording (exp1, UBF & InCF)", record),

@@ -63,20 +63,29 @@ def run_exp1(reps: int = 3, warmup: int = 1) -> tuple[Timing, int]:
     )
 
 
-def paper_sweep(jobs: int = 2) -> tuple[Timing, int]:
-    """Wall time of the paper sweep (80 runs) with ``jobs`` processes, from an empty archive."""
-    return time_command(
-        lambda tmp: [
-            str(UBFMPC),
-            "sweep",
-            "configs/paper.yaml",
-            "--jobs",
-            str(jobs),
-            "--out",
-            str(tmp / "sweep.h5"),
-        ],
-        reps=1,
-    )
+def paper_sweep(jobs: int = 2) -> tuple[Timing, int, dict[str, dict[str, float]]]:
+    """Wall time and peak RSS of the paper sweep (80 runs) with ``jobs`` processes, from an
+    empty archive, and the runs' own wall times summed by experiment & estimator (where the
+    sweep's time goes)."""
+    from ubfmpc.archive import list_runs
+
+    by_kind: dict[str, dict[str, float]] = {}
+
+    def args(tmp: Path) -> list[str]:
+        out = tmp / "sweep.h5"
+        return [str(UBFMPC), "sweep", "configs/paper.yaml", "--jobs", str(jobs), "--out", str(out)]
+
+    rss = [0]
+
+    def call(i: int) -> None:
+        with tempfile.TemporaryDirectory(prefix="ubfmpc-bench-") as tmp:
+            rss[0] = max(rss[0], run_child(args(Path(tmp))))
+            for r in list_runs(Path(tmp) / "sweep.h5"):
+                d = by_kind.setdefault(f"{r.name}-{r.estimator}", {"runs": 0, "wall_s": 0.0})
+                d["runs"] += 1
+                d["wall_s"] += r.wall_s
+
+    return median_time(call, reps=1), rss[0], by_kind
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@ estimator this reports
 
 - ``step_median_s``: the median over k of the sum of the four parts (the figure the real-time
   targets refer to), and the median of each part;
+- ``step_mean_s``: the mean of the same sums (above the median when the machine preempts);
 - ``wall_per_step_s``: ``RunResult.wall_s / steps`` — everything ``run_experiment`` does,
   including set-up, recording and the checks between the timed parts;
 - ``real_time_factor``: ``Ts / step_median_s``.
@@ -34,6 +35,7 @@ def closed_loop_figures(result: object, Ts: float) -> dict[str, float]:
     out = {f"{p}_median_s": float(np.median(v)) for p, v in parts.items()}
     out.update(
         step_median_s=med,
+        step_mean_s=float(np.mean(total)),
         step_p99_s=float(np.percentile(total, 99)),
         wall_per_step_s=float(result.wall_s) / n,  # type: ignore[attr-defined]
         real_time_factor=Ts / med if med > 0 else float("inf"),
