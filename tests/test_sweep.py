@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import yaml
 
+from helpers import finished_while_writing
 from ubfmpc.archive import Archive, list_runs, load_run
 from ubfmpc.config import ConfigError
 from ubfmpc.sweep import (
@@ -146,17 +147,6 @@ def test_a_second_writer_is_refused(tmp_path: Path) -> None:
     assert len(run_sweep(expand(_spec(tmp_path, seeds=[0])), out).completed) == 2
 
 
-def _finished_while_writing(path: Path) -> int:
-    """Finished runs in an archive that a live writer holds (HDF5 locks it against readers)."""
-    import h5py
-
-    try:
-        with h5py.File(path, "r", locking=False) as f:
-            return sum("status" in g.attrs for g in f.get("runs", {}).values())
-    except Exception:
-        return 0
-
-
 @pytest.mark.slow
 def test_sigkill_mid_sweep_leaves_a_readable_archive_and_resume_fills_it(tmp_path: Path) -> None:
     out = tmp_path / "sweep.h5"
@@ -166,7 +156,7 @@ def test_sigkill_mid_sweep_leaves_a_readable_archive_and_resume_fills_it(tmp_pat
     cmd += [a for s in longer for a in ("--set", s)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
-    while time.time() < deadline and _finished_while_writing(out) < 3:
+    while time.time() < deadline and finished_while_writing(out) < 3:
         time.sleep(0.1)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()

@@ -1,0 +1,64 @@
+"""Helpers shared by the tests that drive real `ubfmpc` processes."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+EXP2 = Path("configs/exp2.yaml")
+SHORT = ["reference.hold=0.3", "reference.segment_time=1.0"]  # 0.5 + 1.0 + 0.3 s: 181 steps
+
+
+def finished_while_writing(path: Path) -> int:
+    """Finished runs in an archive that a live writer holds (HDF5 locks it against readers)."""
+    import h5py
+
+    try:
+        with h5py.File(path, "r", locking=False) as f:
+            return sum("status" in g.attrs for g in f.get("runs", {}).values())
+    except Exception:
+        return 0
+
+
+def ubfmpc(*args: str) -> list[str]:
+    """The command line of a real `ubfmpc` process (the console script's `main`)."""
+    return [sys.executable, "-m", "ubfmpc.cli", *args]
+
+
+def sets(overrides: list[str]) -> list[str]:
+    """`--set` options for overrides."""
+    return [a for s in overrides for a in ("--set", s)]
+
+
+def start(cmd: list[str], stderr_path: Path) -> subprocess.Popen[bytes]:
+    """Start ``cmd`` in its own session (so a signal can go to its whole process group, as
+    Ctrl-C in a terminal does), stderr to a file."""
+    with stderr_path.open("wb") as err:
+        return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)
+
+
+def wait_for_text(
+    path: Path, text: str, proc: subprocess.Popen[bytes], timeout: float = 120
+) -> None:
+    """Wait until file ``path`` contains ``text`` (or fail if ``proc`` ends first)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if path.exists() and text in path.read_text(errors="replace"):
+            return
+        if proc.poll() is not None:
+            raise AssertionError(
+                f"process ended ({proc.returncode}) before printing {text!r}: "
+                f"{path.read_text(errors='replace')}"
+            )
+        time.sleep(0.05)
+    raise AssertionError(f"no {text!r} within {timeout} s: {path.read_text(errors='replace')}")
+
+
+def signal_group(proc: subprocess.Popen[bytes], signum: int) -> None:
+    """Send ``signum`` to the process group of ``proc`` (all of a sweep's processes)."""
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(proc.pid, signum)

@@ -1,0 +1,543 @@
+"""Bad input, numerical faults, interruptions and output trouble never cost a user results.
+
+Every test drives the real commands: typer's CliRunner where speed matters (the property tests),
+real `ubfmpc` processes (``python -m ubfmpc.cli``) where signals, locks and exit codes matter.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import re
+import shutil
+import subprocess
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+from typer.testing import CliRunner
+
+from helpers import (
+    EXP2,
+    SHORT,
+    sets,
+    ubfmpc,
+)
+from ubfmpc.archive import list_runs
+from ubfmpc.cli import app
+from ubfmpc.config import load_config
+from ubfmpc.experiment import RunResult, run_experiment
+
+runner = CliRunner()
+BASE: dict[str, Any] = yaml.safe_load(EXP2.read_text())
+PROPERTY = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+# =============================================================================== bad configs
+def _flow(value: Any) -> str:
+    """``value`` as a one-line YAML flow value (``.nan``, ``.inf`` as YAML spells them)."""
+    text = yaml.safe_dump(value, default_flow_style=True, width=10**6)
+    return text.removesuffix("\n").removesuffix("\n...").strip()
+
+
+def _label(path: list[str | int]) -> str:
+    """The key as error messages spell it: ``reference.points[2]``."""
+    out = ""
+    for p in path:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else p)
+    return out
+
+
+POSITIVE = [
+    ["sampling_period"],
+    ["reference", "segment_time"],
+    *(["plant", "params", k] for k in ("b", "r_p", "l1", "l2", "m1", "m2", "mp", "N_g")),
+]
+NON_NEGATIVE = [["reference", k] for k in ("dwell", "lead_in", "tail", "hold")] + [
+    ["plant", "params", "J_m"],
+    ["plant", "params", "b_v"],
+]
+INTEGERS = [
+    ["controller", "horizon"],
+    ["plant", "integrator", "substeps"],
+    ["estimator", "win", "window"],
+    ["seed"],
+]
+#: vector fields: path → (length, elements must be > 0, a scalar is allowed)
+VECTORS: dict[tuple[str, ...], tuple[int, bool, bool]] = {
+    ("estimator", "rho"): (6, True, False),
+    ("estimator", "r"): (3, True, False),
+    ("estimator", "prior_halfwidth"): (6, True, False),
+    ("plant", "x0"): (6, False, False),
+    ("plant", "process_noise"): (6, True, False),
+    ("sensor", "noise_bound"): (3, False, False),
+    ("controller", "q_yw"): (3, False, True),
+    ("controller", "q_dy"): (3, False, True),
+    ("controller", "q_u"): (4, False, True),
+    ("controller", "u_max"): (4, True, True),
+}
+ENUMS = [
+    ["estimator", "kind"],
+    ["controller", "cost"],
+    ["model", "discretization"],
+    ["estimator", "ubf", "update"],
+    ["estimator", "ubf", "on_empty"],
+    ["plant", "integrator", "method"],
+]
+SECTIONS = [
+    [],
+    ["plant"],
+    ["plant", "params"],
+    ["reference"],
+    ["estimator"],
+    ["estimator", "ubf"],
+    ["controller"],
+    ["sensor"],
+    ["model"],
+]
+SCHEMA_WORDS = {
+    "name",
+    "seed",
+    "plant",
+    "params",
+    "x0",
+    "sensor",
+    "reference",
+    "points",
+    "model",
+    "estimator",
+    "controller",
+    "win",
+    "ubf",
+    "kind",
+    "rho",
+    "r",
+    "b",
+    "hold",
+}
+
+finite = st.floats(-1e3, 1e3, allow_nan=False)
+non_finite = st.sampled_from([float("nan"), float("inf"), float("-inf")])
+wrong_type = st.sampled_from(["abc", {"a": 1}, "1 m", [[1.0]]])
+
+
+@st.composite
+def breakage(draw: st.DrawFn) -> tuple[list[str | int], Any, str]:
+    """One broken key: (path, value, the key the error must name)."""
+    kind = draw(
+        st.sampled_from(
+            [
+                "type",
+                "nan",
+                "bound",
+                "length",
+                "unknown",
+                "enum",
+                "reach",
+                "singular",
+                "stop_at",
+                "x0",
+            ]
+        )
+    )
+    if kind == "type":
+        path: list[str | int] = list(
+            draw(
+                st.sampled_from(
+                    POSITIVE + NON_NEGATIVE + INTEGERS + [list(k) for k in VECTORS] + [["name"]]
+                )
+            )
+        )
+        value = draw(st.sampled_from([{"a": 1}, ""]) if path == ["name"] else wrong_type)
+        if path in INTEGERS:
+            value = draw(st.sampled_from(["abc", {"a": 1}, 1.5, [1]]))
+        return path, value, _label(path)
+    if kind == "nan":
+        if draw(st.booleans()):
+            path = list(draw(st.sampled_from(POSITIVE + NON_NEGATIVE + INTEGERS)))
+            return path, draw(non_finite), _label(path)
+        key = draw(st.sampled_from(sorted(VECTORS)))
+        n = VECTORS[key][0]
+        vec: list[float] = [1e-3] * n
+        vec[draw(st.integers(0, n - 1))] = draw(non_finite)
+        return list(key), vec, _label(list(key))
+    if kind == "bound":
+        choice = draw(st.integers(0, 2))
+        if choice == 0:
+            path = list(draw(st.sampled_from(POSITIVE + INTEGERS[:3])))
+            return path, draw(st.sampled_from([0, 0.0, -1, -1e-9, -5.5])), _label(path)
+        if choice == 1:
+            path = list(draw(st.sampled_from([*NON_NEGATIVE, ["seed"]])))
+            return path, draw(st.sampled_from([-1, -1e-3, -100])), _label(path)
+        key = draw(
+            st.sampled_from(
+                [k for k, (_, pos, _) in VECTORS.items() if pos] + [("sensor", "noise_bound")]
+            )
+        )
+        n = VECTORS[key][0]
+        vec = [1e-3] * n
+        vec[draw(st.integers(0, n - 1))] = draw(st.sampled_from([0.0, -1e-3, -2.0]))
+        if key == ("sensor", "noise_bound"):
+            vec = [abs(v) for v in vec]
+            vec[0] = -1e-3
+        return list(key), vec, _label(list(key))
+    if kind == "length":
+        if draw(st.booleans()):
+            i = draw(st.integers(0, 5))
+            n = draw(st.sampled_from([0, 1, 2, 4, 5]))
+            return ["reference", "points", i], [0.0] * n, f"reference.points[{i}]"
+        key = draw(st.sampled_from(sorted(VECTORS)))
+        n, _, scalar = VECTORS[key]
+        wrong = draw(st.integers(0, 8).filter(lambda m: m != n and not (scalar and m == 0)))
+        return list(key), [1.0] * wrong, _label(list(key))
+    if kind == "unknown":
+        section = list(draw(st.sampled_from(SECTIONS)))
+        word = draw(st.from_regex(r"[a-z][a-z_]{2,10}", fullmatch=True))
+        node = BASE
+        for part in section:
+            node = node[part]
+        word = word if word not in node and word not in SCHEMA_WORDS else f"{word}_x"
+        return [*section, word], draw(st.sampled_from([1, "x", [1, 2]])), _label([*section, word])
+    if kind == "enum":
+        path = list(draw(st.sampled_from(ENUMS)))
+        return path, draw(st.sampled_from(["pf", "UBF", "rk45", "", "1"])), _label(path)
+    if kind in ("reach", "singular"):
+        i = draw(st.integers(1, 5))
+        if kind == "singular":
+            point = [-0.1242, -0.1242, 0.0]
+        else:
+            x = draw(st.floats(0.45, 5.0)) * draw(st.sampled_from([-1, 1]))
+            point = [x, draw(st.floats(-0.05, 0.05)), draw(st.floats(-0.1, 0.1))]
+        return ["reference", "points", i], point, f"reference.points[{i}]"
+    if kind == "stop_at":
+        return (
+            ["reference", "stop_at"],
+            draw(st.sampled_from([0, -1, 6, 7, 100])),
+            "reference.stop_at",
+        )
+    x = draw(st.floats(0.45, 3.0)) * draw(st.sampled_from([-1, 1]))
+    return ["plant", "x0"], [x, 0, 0, 0, 0, 0], "plant.x0"
+
+
+def _set_path(data: Any, path: list[str | int], value: Any) -> None:
+    node = data
+    for part in path[:-1]:
+        node = node[part]
+    node[path[-1]] = value
+
+
+def _command(which: str, cfg: Path, out: Path) -> list[str]:
+    if which == "validate":
+        return ["validate", str(cfg)]
+    if which == "run":
+        return ["run", str(cfg), "--out", str(out)]
+    return [
+        "sweep",
+        str(cfg),
+        "--estimators",
+        "ubf",
+        "--costs",
+        "incf",
+        "--seeds",
+        "0",
+        "--out",
+        str(out / "sweep.h5"),
+    ]
+
+
+def _assert_refused(result: Any, out: Path, key: str | None) -> list[str]:
+    """Status 2, only one-line ``error:`` messages (naming ``key``), no traceback, no files."""
+    assert result.exit_code == 2, (result.exit_code, result.output, result.exception)
+    assert result.exception is None or isinstance(result.exception, SystemExit)
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert lines and all(line.startswith("error: ") for line in lines), lines
+    assert "Traceback" not in result.output
+    if key is not None:
+        assert any(f": {key}: " in line for line in lines), (key, lines)
+    assert list(out.iterdir()) == [], "a refused command wrote files"
+    return lines
+
+
+@contextlib.contextmanager
+def _scratch() -> Iterator[Path]:
+    with tempfile.TemporaryDirectory() as d:
+        (Path(d) / "out").mkdir()
+        yield Path(d)
+
+
+@PROPERTY
+@given(
+    broken=breakage(),
+    how=st.sampled_from(["file", "set"]),
+    which=st.sampled_from(["validate", "run", "sweep"]),
+)
+def test_a_broken_config_is_refused_with_one_line_naming_the_key(
+    broken: tuple[list[str | int], Any, str], how: str, which: str
+) -> None:
+    path, value, key = broken
+    # a sweep sets these three itself (--estimators, --costs, --seeds): not broken there
+    assume(
+        which != "sweep" or path not in (["estimator", "kind"], ["controller", "cost"], ["seed"])
+    )
+    with _scratch() as d:
+        out = d / "out"
+        if how == "file":
+            data = yaml.safe_load(yaml.safe_dump(BASE))
+            _set_path(data, path, value)
+            cfg = d / "c.yaml"
+            cfg.write_text(yaml.safe_dump(data))
+            args = _command(which, cfg, out)
+        else:
+            dotted = ".".join(str(p) for p in path)
+            args = [*_command(which, EXP2, out), "--set", f"{dotted}={_flow(value)}"]
+        lines = _assert_refused(runner.invoke(app, args), out, key)
+        assert len(lines) == 1, lines  # one broken key, one problem, one line
+        if which == "validate":
+            assert runner.invoke(app, args).stdout == ""
+
+
+@PROPERTY
+@given(
+    content=st.one_of(
+        st.sampled_from(
+            [
+                b"",
+                b"   \n",
+                b"# only a comment\n",
+                b"- 1\n- 2\n",
+                b"a: [1, 2\n",
+                b"\xff\xfe\x00\x81",
+                b"\x89HDF\r\n\x1a\n\x00\x00",
+                b"42",
+                b"~",
+            ]
+        ),
+        st.binary(max_size=64),
+        st.text(max_size=40).map(lambda s: s.encode("utf-8")),
+    ),
+    which=st.sampled_from(["validate", "run", "sweep"]),
+)
+def test_an_empty_or_non_yaml_file_is_refused(content: bytes, which: str) -> None:
+    with _scratch() as d:
+        cfg = d / "c.yaml"
+        cfg.write_bytes(content)
+        result = runner.invoke(app, _command(which, cfg, d / "out"))
+        lines = _assert_refused(result, d / "out", None)
+        assert all(str(cfg) in line for line in lines), lines
+
+
+@PROPERTY
+@given(
+    data=st.fixed_dictionaries(
+        {},
+        optional={
+            "configs": st.one_of(st.just(["exp2.yaml"]), st.integers(), st.lists(st.integers())),
+            "estimators": st.one_of(
+                st.just(["ubf"]), st.integers(), st.just("ubf"), st.lists(st.integers(), min_size=1)
+            ),
+            "costs": st.one_of(st.just(["pid"]), st.just({"a": 1}), st.just([])),
+            "seeds": st.one_of(
+                st.just("x:y"), st.just([-1]), st.just({"a": 1}), st.just([1.5]), st.just(True)
+            ),
+            "grid": st.one_of(
+                st.just({"controller.horizon": [0]}),
+                st.just([1]),
+                st.just({"controller.horizon": 5}),
+            ),
+            "set": st.one_of(st.just(5), st.just(["controller.horizon"]), st.just([{"a": 1}])),
+            "out": st.one_of(st.just(5), st.just([1])),
+            "colour": st.just(1),
+        },
+    ).map(lambda d: {"configs": ["exp2.yaml"], **d}),
+)
+def test_a_broken_sweep_file_is_refused(data: dict[str, Any]) -> None:
+    valid = (
+        data.get("configs") == ["exp2.yaml"] and len(data) == 1
+    )  # only the configs key: a valid sweep (not generated as broken)
+    if valid:
+        return
+    with _scratch() as d:
+        shutil.copy(EXP2, d / "exp2.yaml")
+        sweep = d / "sweep.yaml"
+        sweep.write_text(yaml.safe_dump(data))
+        result = runner.invoke(app, ["sweep", str(sweep), "--out", str(d / "out" / "s.h5")])
+        _assert_refused(result, d / "out", None)
+
+
+@pytest.mark.parametrize(
+    ("command", "override", "key"),
+    [
+        ("validate", "estimator.rho=[1, 1, 1, 1, 1]", "estimator.rho"),
+        ("run", "sampling_period=-0.01", "sampling_period"),
+        ("sweep", "reference.points.2=[0.9, 0, 0]", "reference.points[2]"),
+    ],
+)
+def test_real_processes_refuse_broken_configs(
+    tmp_path: Path, command: str, override: str, key: str
+) -> None:
+    out = tmp_path / "out"
+    out.mkdir()
+    args = [*_command(command, EXP2, out), "--set", override]
+    proc = subprocess.run(ubfmpc(*args), capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr + proc.stdout
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: ") and f": {key}: " in lines[0], lines
+    assert list(out.iterdir()) == []
+
+
+# =============================================================================== numerical faults
+def _run(*overrides: str) -> RunResult:
+    return run_experiment(load_config(EXP2, [*SHORT, *overrides]))
+
+
+def _assert_failed(result: RunResult, stage: str, reason: str) -> None:
+    """A failed run that says at which step, in which part of the loop and why."""
+    assert result.status == "failed", result.error
+    match = re.match(r"step (\d+): ([^:]+): (\w+): (.+)", result.error)
+    assert match, result.error
+    assert int(match.group(1)) == result.steps
+    assert match.group(2) == stage, result.error
+    assert reason in result.error, result.error
+    k = result.steps
+    assert np.all(np.isfinite(result.x[: k + 1])) and np.all(np.isnan(result.x[k + 2 :]))
+
+
+def test_the_plant_leaving_the_workspace_fails_the_run() -> None:
+    # velocity kicks of up to 0.5 m/s per step: the robot is thrown out of its workspace
+    result = _run("plant.process_noise=[1e-9, 1e-9, 1e-9, 0.5, 0.5, 0.5]")
+    _assert_failed(result, "the plant", "KinematicsError")
+    assert 0 < result.steps < result.n_steps - 1
+
+
+def test_a_singular_pose_of_the_plant_fails_the_run() -> None:
+    result = _run("plant.x0=[0, 0, 0, 5, 0, 0]")  # starts at 5 m/s towards the edge
+    _assert_failed(result, "the plant", "singular")
+
+
+def test_an_estimate_outside_the_workspace_fails_the_run() -> None:
+    # WIN fits the bounds to data 300× noisier than the model says: its estimate wanders off
+    result = _run("sensor.noise_bound=[0.3, 0.3, 0.3]", "estimator.kind=win")
+    _assert_failed(result, "the model update at the estimate", "KinematicsError")
+
+
+def test_a_diverging_but_finite_plant_is_stopped_by_the_guard(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import ubfmpc.experiment as experiment
+
+    real_rk4 = experiment.rk4
+
+    def exploding(robot: Any, x: np.ndarray, u: np.ndarray, Ts: float, n: int) -> np.ndarray:
+        x_next = real_rk4(robot, x, u, Ts, n)
+        return x_next * [1, 1, 1, 1e4, 1, 1] if x[0] > 1e-3 else x_next  # pose stays in place
+
+    monkeypatch.setattr(experiment, "rk4", exploding)
+    result = _run()
+    _assert_failed(result, "the plant", "diverged")
+    assert "VELOCITY_BOUND" in result.error and np.all(np.isfinite(result.x[: result.steps + 1]))
+
+
+def test_a_failing_ubf_lp_fails_the_run(monkeypatch: pytest.MonkeyPatch) -> None:
+    import ubfmpc.estimators.ubf as ubf
+
+    def broken(*args: Any) -> float:
+        raise RuntimeError("inflation LP failed: HiGHS time limit reached")
+
+    monkeypatch.setattr(ubf, "min_inflation", broken)
+    result = _run("estimator.r=[1e-9, 1e-9, 1e-9]")  # empty intersections → the inflation LP
+    _assert_failed(result, "the estimator", "inflation LP failed")
+
+
+def test_a_tiny_rho_with_on_empty_raise_fails_the_run() -> None:
+    result = _run(
+        "estimator.rho=[1e-12, 1e-12, 1e-12, 1e-12, 1e-12, 1e-12]",
+        "estimator.r=[1e-9, 1e-9, 1e-9]",
+        "estimator.ubf.on_empty=raise",
+    )
+    _assert_failed(result, "the estimator", "EmptyIntersectionError")
+
+
+def test_a_non_finite_mpc_solution_fails_the_run(monkeypatch: pytest.MonkeyPatch) -> None:
+    import ubfmpc.mpc as mpc
+
+    real = mpc.MPC.solve
+    calls = {"n": 0}
+
+    def nan_at_step_5(self: Any, *args: Any) -> Any:
+        calls["n"] += 1
+        sol = real(self, *args)
+        return mpc.MPCSolution(u=sol.u * np.nan, U=sol.U, J=sol.J) if calls["n"] == 6 else sol
+
+    monkeypatch.setattr(mpc.MPC, "solve", nan_at_step_5)
+    result = _run()
+    _assert_failed(result, "the MPC", "the control input became non-finite at step 5")
+    assert result.steps == 5
+
+
+def test_a_failing_bounded_solver_fails_the_run(monkeypatch: pytest.MonkeyPatch) -> None:
+    import ubfmpc.mpc as mpc
+
+    class Broken:
+        x = np.full(40, np.nan)
+
+    monkeypatch.setattr(mpc, "lsq_linear", lambda *a, **k: Broken())
+    result = _run("controller.u_max=1e-3")  # the bound is active: the bounded solver runs
+    _assert_failed(result, "the MPC", "non-finite")
+
+
+def test_cli_run_of_a_faulty_config_archives_the_failure(tmp_path: Path) -> None:
+    bad = ["--set", "plant.process_noise=[1e-9, 1e-9, 1e-9, 0.5, 0.5, 0.5]"]
+    result = runner.invoke(app, ["run", str(EXP2), "--out", str(tmp_path), *sets(SHORT), *bad])
+    assert result.exit_code == 1, result.output
+    assert "the run failed at step" in result.stderr and "the plant" in result.stderr
+    (info,) = list_runs(tmp_path / "exp2-ubf-incf-s0.h5")
+    assert info.failed and re.match(r"step \d+: the plant: KinematicsError", info.error)
+    assert len(list(tmp_path.glob("*.png"))) == 5  # figures of a failed run show what happened
+
+
+def test_a_sweep_archives_faulty_runs_and_goes_on(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Every kind of fault in one sweep: each is archived as failed, the others complete."""
+    import ubfmpc.mpc as mpc
+    from ubfmpc.sweep import SweepSpec, expand, run_sweep
+
+    real = mpc.MPC.solve
+
+    def nan_for_horizon_7(self: Any, *args: Any) -> Any:
+        sol = real(self, *args)
+        return mpc.MPCSolution(u=sol.u * np.nan, U=sol.U, J=sol.J) if self.N == 7 else sol
+
+    monkeypatch.setattr(mpc.MPC, "solve", nan_for_horizon_7)
+    faults = [
+        ["plant.process_noise=[1e-9, 1e-9, 1e-9, 0.5, 0.5, 0.5]"],
+        ["plant.x0=[0, 0, 0, 5, 0, 0]"],
+        ["estimator.r=[1e-9, 1e-9, 1e-9]", "estimator.ubf.on_empty=raise"],
+        ["controller.horizon=7"],
+        [],  # a good run between the faulty ones
+    ]
+    tasks = [
+        t
+        for extra in faults
+        for t in expand(
+            SweepSpec(
+                configs=[EXP2],
+                estimators=["ubf"],
+                costs=["stcf"],
+                seeds=[0],
+                overrides=[*SHORT, *extra],
+            )
+        )
+    ]
+    summary = run_sweep(tasks, tmp_path / "s.h5")
+    assert len(summary.failed) == 4 and len(summary.completed) == 1
+    runs = {r.run_id: r for r in list_runs(tmp_path / "s.h5")}
+    assert len(runs) == 5
+    errors = sorted(runs[t.run_id].error.split(": ")[1] for t, _ in summary.failed)
+    assert errors == ["the MPC", "the estimator", "the plant", "the plant"]
