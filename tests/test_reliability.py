@@ -7,8 +7,10 @@ real `ubfmpc` processes (``python -m ubfmpc.cli``) where signals, locks and exit
 from __future__ import annotations
 
 import contextlib
+import random
 import re
 import shutil
+import signal
 import subprocess
 import tempfile
 from collections.abc import Iterator
@@ -25,10 +27,14 @@ from typer.testing import CliRunner
 from helpers import (
     EXP2,
     SHORT,
+    finished_while_writing,
     sets,
+    signal_group,
+    start,
     ubfmpc,
+    wait_for_text,
 )
-from ubfmpc.archive import list_runs
+from ubfmpc.archive import list_runs, load_run
 from ubfmpc.cli import app
 from ubfmpc.config import load_config
 from ubfmpc.experiment import RunResult, run_experiment
@@ -336,9 +342,9 @@ def test_an_empty_or_non_yaml_file_is_refused(content: bytes, which: str) -> Non
     data=st.fixed_dictionaries(
         {},
         optional={
-            "configs": st.one_of(st.just(["exp2.yaml"]), st.integers(), st.lists(st.integers())),
+            "configs": st.one_of(st.integers(), st.lists(st.integers()), st.just("exp2.yaml")),
             "estimators": st.one_of(
-                st.just(["ubf"]), st.integers(), st.just("ubf"), st.lists(st.integers(), min_size=1)
+                st.integers(), st.just("ubf"), st.lists(st.integers(), min_size=1)
             ),
             "costs": st.one_of(st.just(["pid"]), st.just({"a": 1}), st.just([])),
             "seeds": st.one_of(
@@ -353,14 +359,11 @@ def test_an_empty_or_non_yaml_file_is_refused(content: bytes, which: str) -> Non
             "out": st.one_of(st.just(5), st.just([1])),
             "colour": st.just(1),
         },
-    ).map(lambda d: {"configs": ["exp2.yaml"], **d}),
+    )
+    .filter(bool)  # at least one broken key
+    .map(lambda d: {"configs": ["exp2.yaml"], **d}),
 )
 def test_a_broken_sweep_file_is_refused(data: dict[str, Any]) -> None:
-    valid = (
-        data.get("configs") == ["exp2.yaml"] and len(data) == 1
-    )  # only the configs key: a valid sweep (not generated as broken)
-    if valid:
-        return
     with _scratch() as d:
         shutil.copy(EXP2, d / "exp2.yaml")
         sweep = d / "sweep.yaml"
@@ -541,3 +544,128 @@ def test_a_sweep_archives_faulty_runs_and_goes_on(
     assert len(runs) == 5
     errors = sorted(runs[t.run_id].error.split(": ")[1] for t, _ in summary.failed)
     assert errors == ["the MPC", "the estimator", "the plant", "the plant"]
+
+
+# =============================================================================== interruptions
+def _no_traceback(text: str) -> None:
+    assert "Traceback" not in text and "KeyboardInterrupt" not in text, text
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupted_run_writes_nothing(tmp_path: Path, signum: int) -> None:
+    out = tmp_path / "out"
+    out.mkdir()
+    cmd = ubfmpc("run", str(EXP2), "--out", str(out), *sets(["reference.hold=1000"]))
+    proc = start(cmd, tmp_path / "err.txt")
+    try:
+        wait_for_text(tmp_path / "err.txt", "running exp2", proc)  # 100 000 steps: minutes
+        signal_group(proc, signum)  # Ctrl-C in a terminal signals the whole group
+        rc = proc.wait(timeout=60)
+    finally:
+        signal_group(proc, signal.SIGKILL)
+    err = (tmp_path / "err.txt").read_text()
+    assert rc == 128 + signum, err
+    assert "nothing was written" in err and err.count("interrupted") == 1, err
+    _no_traceback(err)
+    assert list(out.iterdir()) == []
+
+
+GRID = ["--estimators", "ubf", "--seeds", "0:15"]  # × stcf, incf: 30 runs of ≈ 0.2 s
+N_GRID = 30
+LONGER = ["reference.hold=1.0", "reference.segment_time=1.0"]
+
+
+def _sweep_cmd(out: Path, jobs: int) -> list[str]:
+    return ubfmpc("sweep", str(EXP2), *GRID, "--out", str(out), "--jobs", str(jobs), *sets(LONGER))
+
+
+def _check_archive(out: Path) -> set[str]:
+    """Every listed run loads, is complete, and appears once; returns the run ids."""
+    infos = list_runs(out)
+    ids = [i.run_id for i in infos]
+    assert len(ids) == len(set(ids))
+    assert len({(i.cost, i.seed) for i in infos}) == len(infos)  # no grid point twice
+    for info in infos:
+        stored = load_run(out, info.run_id)
+        assert stored.result.status == "complete" and stored.result.steps == stored.result.n_steps
+        assert np.all(np.isfinite(stored.result.x))
+    return set(ids)
+
+
+@pytest.mark.slow
+def test_a_sweep_killed_again_and_again_keeps_its_runs_and_resumes(tmp_path: Path) -> None:
+    out = tmp_path / "sweep.h5"
+    rng = random.Random(20200707)
+    kills = [signal.SIGKILL, signal.SIGTERM, signal.SIGINT, signal.SIGINT, signal.SIGKILL]
+    rng.shuffle(kills)
+    done: set[str] = set()
+    for i, signum in enumerate(kills):
+        log = tmp_path / f"err{i}.txt"
+        proc = start(_sweep_cmd(out, jobs=1 + i % 2), log)
+        try:
+            wait_for_text(log, "to run", proc)  # the archive is locked and open
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                proc.wait(timeout=rng.uniform(0.2, 1.5))
+            signal_group(proc, signum)
+            rc = proc.wait(timeout=60)
+        finally:
+            signal_group(proc, signal.SIGKILL)
+        err = log.read_text()
+        now = _check_archive(out)
+        assert done <= now  # nothing finished is ever lost
+        if rc == 0:  # finished before the signal came
+            assert len(now) == N_GRID
+        elif signum == signal.SIGKILL:
+            assert rc == -signal.SIGKILL
+        else:
+            assert rc == 128 + signum, err
+            _no_traceback(err)
+            match = re.search(
+                r"interrupted(?: \(SIGTERM\))? after (\d+) of (\d+) runs; rerun the "
+                r"same command to resume",
+                err,
+            )
+            assert match, err
+            assert len(now) == len(done) + int(match.group(1))
+            assert int(match.group(2)) == N_GRID - len(done)
+            assert not out.with_name("sweep.h5.lock").exists()
+        done = now
+    final = subprocess.run(_sweep_cmd(out, jobs=2), capture_output=True, text=True, timeout=300)
+    assert final.returncode == 0, final.stderr
+    _no_traceback(final.stderr)
+    assert (
+        f"{N_GRID} runs — {len(done)} already done, {N_GRID - len(done)} computed, 0 failed"
+        in final.stderr
+    )
+    assert len(_check_archive(out)) == N_GRID
+    assert not out.with_name("sweep.h5.lock").exists()
+
+
+@pytest.mark.slow
+def test_a_second_sweep_is_refused_and_a_stale_lock_is_taken_over(tmp_path: Path) -> None:
+    out = tmp_path / "sweep.h5"
+    log = tmp_path / "err.txt"
+    first = start(_sweep_cmd(out, jobs=1), log)
+    try:
+        wait_for_text(log, "to run", first)
+        second = subprocess.run(
+            _sweep_cmd(out, jobs=1), capture_output=True, text=True, timeout=120
+        )
+        assert second.returncode == 2
+        assert f"being written by another ubfmpc sweep (pid {first.pid})" in second.stderr
+        _no_traceback(second.stderr)
+        # the archive is locked by libhdf5 while the sweep writes: readers are told so
+        show = runner.invoke(app, ["show", str(out)])
+        assert show.exit_code == 2 and "locked by another process" in show.stderr
+        assert finished_while_writing(out) < N_GRID  # polling past the lock still works
+        signal_group(first, signal.SIGKILL)  # a power cut: the lock file stays behind
+        first.wait(timeout=60)
+    finally:
+        signal_group(first, signal.SIGKILL)
+    assert out.with_name("sweep.h5.lock").exists()
+    kept = _check_archive(out)
+    rerun = subprocess.run(_sweep_cmd(out, jobs=2), capture_output=True, text=True, timeout=300)
+    assert rerun.returncode == 0, rerun.stderr
+    assert f"{len(kept)} already done, {N_GRID - len(kept)} computed" in rerun.stderr
+    assert not out.with_name("sweep.h5.lock").exists()
