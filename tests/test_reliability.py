@@ -7,6 +7,8 @@ real `ubfmpc` processes (``python -m ubfmpc.cli``) where signals, locks and exit
 from __future__ import annotations
 
 import contextlib
+import errno
+import os
 import random
 import re
 import shutil
@@ -17,6 +19,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import h5py
 import numpy as np
 import pytest
 import yaml
@@ -34,10 +37,11 @@ from helpers import (
     ubfmpc,
     wait_for_text,
 )
-from ubfmpc.archive import list_runs, load_run
+from ubfmpc.archive import Archive, list_runs, load_run, write_single_run
 from ubfmpc.cli import app
-from ubfmpc.config import load_config
+from ubfmpc.config import load_config, reference_of, resolved_dict
 from ubfmpc.experiment import RunResult, run_experiment
+from ubfmpc.metrics import compute_metrics
 
 runner = CliRunner()
 BASE: dict[str, Any] = yaml.safe_load(EXP2.read_text())
@@ -669,3 +673,283 @@ def test_a_second_sweep_is_refused_and_a_stale_lock_is_taken_over(tmp_path: Path
     assert rerun.returncode == 0, rerun.stderr
     assert f"{len(kept)} already done, {N_GRID - len(kept)} computed" in rerun.stderr
     assert not out.with_name("sweep.h5.lock").exists()
+
+
+# =============================================================================== bad archive files
+@pytest.fixture(scope="module")
+def archive_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A one-run archive written as `ubfmpc run` writes it."""
+    cfg = load_config(EXP2, SHORT)
+    result = run_experiment(cfg)
+    metrics = compute_metrics(result, cfg.sampling_period, reference_of(cfg).hold_start)
+    path = tmp_path_factory.mktemp("archive") / "run.h5"
+    write_single_run(path, result, config=resolved_dict(cfg), metrics=metrics)
+    return path
+
+
+BAD_FILES = {
+    "missing": "no such file",
+    "text": "not an HDF5 file",
+    "foreign": "an HDF5 file of another program",
+    "truncated": "truncated HDF5 file",
+    "newer": "written by a newer ubfmpc (format_version 2 > 1)",
+}
+
+
+def _bad_file(kind: str, good: Path, path: Path) -> Path:
+    if kind == "text":
+        path.write_text("run,rmse\n1,0.001\n")
+    elif kind == "foreign":
+        with h5py.File(path, "w") as f:
+            f["data"] = np.arange(3)
+            f.attrs["format"] = "someone-else"
+    elif kind == "truncated":  # a copy cut short, as by a full disk or a broken transfer
+        path.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    elif kind == "newer":
+        shutil.copy(good, path)
+        with h5py.File(path, "a") as f:
+            f.attrs["format_version"] = np.int64(2)
+    return path
+
+
+@pytest.mark.parametrize("command", ["show", "report"])
+@pytest.mark.parametrize("kind", sorted(BAD_FILES))
+def test_show_and_report_refuse_bad_files(
+    tmp_path: Path, archive_file: Path, command: str, kind: str
+) -> None:
+    path = _bad_file(kind, archive_file, tmp_path / "x.h5")
+    before = sorted(tmp_path.iterdir())
+    args = [command, str(path)] + (["--out", str(tmp_path / "rep")] if command == "report" else [])
+    result = runner.invoke(app, args)
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert result.exit_code == 2, result.output
+    assert result.exception is None or isinstance(result.exception, SystemExit)
+    assert len(lines) == 1 and lines[0].startswith("error: ") and str(path) in lines[0], lines
+    assert BAD_FILES[kind] in lines[0], lines
+    assert sorted(tmp_path.iterdir()) == before  # no report directory, no files
+
+
+def test_report_of_a_truncated_archive_in_a_real_process(
+    tmp_path: Path, archive_file: Path
+) -> None:
+    path = _bad_file("truncated", archive_file, tmp_path / "cut.h5")
+    proc = subprocess.run(ubfmpc("report", str(path)), capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert "truncated HDF5 file" in proc.stderr and str(path) in proc.stderr
+    _no_traceback(proc.stderr + proc.stdout)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cut.h5"]
+
+
+# =============================================================================== output trouble
+@contextlib.contextmanager
+def _mounted(path: Path, options: str) -> Iterator[Path]:
+    """A tmpfs at ``path`` (root only; skips the test where mounting is impossible)."""
+    path.mkdir(exist_ok=True)
+    if shutil.which("mount") is None or os.geteuid() != 0:
+        pytest.skip("mounting a tmpfs needs root and mount(8)")
+    done = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(path)], capture_output=True, text=True
+    )
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.strip()}")
+    try:
+        yield path
+    finally:
+        subprocess.run(["umount", "-l", str(path)], capture_output=True)
+
+
+@pytest.fixture
+def read_only_dir(tmp_path: Path) -> Iterator[Path]:
+    """A directory nobody may write to: chmod for a normal user, a read-only mount for root."""
+    path = tmp_path / "ro"
+    if os.geteuid() != 0:
+        path.mkdir()
+        path.chmod(0o555)
+        yield path
+        path.chmod(0o755)
+        return
+    with _mounted(path, "ro,size=64k") as mounted:
+        yield mounted
+
+
+def _enospc_for(suffix: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Make ``os.replace`` onto a file ending in ``suffix`` fail as on a full disk."""
+    real = os.replace
+
+    def replace(src: Any, dst: Any, *args: Any, **kwargs: Any) -> None:
+        if str(dst).endswith(suffix):
+            raise OSError(errno.ENOSPC, "No space left on device", str(dst))
+        real(src, dst, *args, **kwargs)
+
+    monkeypatch.setattr(os, "replace", replace)
+
+
+def _run_args(out: Path) -> list[str]:
+    return ["run", str(EXP2), "--out", str(out), *sets(SHORT)]
+
+
+def test_run_into_a_read_only_directory_is_refused(read_only_dir: Path) -> None:
+    result = runner.invoke(app, _run_args(read_only_dir))
+    assert result.exit_code == 2 and "is not writable" in result.stderr, result.output
+    assert list(read_only_dir.iterdir()) == []
+
+
+def test_sweep_into_a_read_only_directory_is_refused(read_only_dir: Path) -> None:
+    result = runner.invoke(
+        app,
+        [
+            "sweep",
+            str(EXP2),
+            "--estimators",
+            "ubf",
+            "--seeds",
+            "0",
+            "--out",
+            str(read_only_dir / "s.h5"),
+            *sets(SHORT),
+        ],
+    )
+    assert result.exit_code == 2 and "cannot create the lock file" in result.stderr, result.output
+    assert result.exception is None or isinstance(result.exception, SystemExit)
+    assert list(read_only_dir.iterdir()) == []
+
+
+def test_run_with_a_full_disk_for_the_archive_writes_nothing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    _enospc_for(".h5", monkeypatch)
+    result = runner.invoke(app, _run_args(tmp_path))
+    assert result.exit_code == 2, result.output
+    assert "No space left on device" in result.stderr and "nothing was written" in result.stderr
+    assert list(tmp_path.iterdir()) == []  # the temporary archive is gone too
+
+
+def test_run_with_a_full_disk_for_the_figures_keeps_the_archive(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    _enospc_for("-estimate.png", monkeypatch)
+    result = runner.invoke(app, _run_args(tmp_path))
+    assert result.exit_code == 2, result.output
+    assert "could not write the figures" in result.stderr and "is complete" in result.stderr
+    (info,) = list_runs(tmp_path / "exp2-ubf-incf-s0.h5")
+    assert info.status == "complete"
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary files
+    assert not (tmp_path / "exp2-ubf-incf-s0-estimate.png").exists()
+
+
+def test_run_on_a_really_full_disk_writes_nothing(tmp_path: Path) -> None:
+    with _mounted(tmp_path / "tiny", "size=256k") as tiny:
+        proc = subprocess.run(ubfmpc(*_run_args(tiny)), capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 2, proc.stderr
+        assert "No space left on device" in proc.stderr and "nothing was written" in proc.stderr
+        _no_traceback(proc.stderr)
+        assert list(tiny.iterdir()) == []
+
+
+def test_a_sweep_stops_at_a_full_disk_and_keeps_its_runs(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    real, calls = Archive.add_run, []
+
+    def add_run(self: Archive, *args: Any, **kwargs: Any) -> str:
+        calls.append(1)
+        if len(calls) > 2:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(Archive, "add_run", add_run)
+    out = tmp_path / "s.h5"
+    args = ["sweep", str(EXP2), "--estimators", "ubf", "--seeds", "0:3", "--out", str(out)]
+    result = runner.invoke(app, [*args, *sets(SHORT)])
+    assert result.exit_code == 2, result.output
+    assert len(calls) == 3  # it stops at the first failed write, it does not try every run
+    (line,) = [line for line in result.stderr.splitlines() if line.startswith("error:")]
+    assert "No space left on device" in line and "after 2 of 6 runs" in line
+    assert "rerun the same command to resume" in line
+    assert len(_check_archive(out)) == 2
+    assert not out.with_name("s.h5.lock").exists()
+
+
+@pytest.mark.slow
+def test_a_sweep_on_a_really_full_disk_stops_cleanly(tmp_path: Path) -> None:
+    with _mounted(tmp_path / "tiny", "size=1500k") as tiny:
+        out = tiny / "s.h5"
+        cmd = ubfmpc(
+            "sweep",
+            str(EXP2),
+            "--estimators",
+            "ubf",
+            "--seeds",
+            "0:10",
+            "--out",
+            str(out),
+            *sets(SHORT),
+        )
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 2, proc.stderr  # not a crash of libhdf5 (negative status)
+        assert "No space left on device" in proc.stderr
+        assert "rerun the same command to resume" in proc.stderr
+        _no_traceback(proc.stderr)
+        kept = _check_archive(out)
+        assert 1 <= len(kept) < 20
+        assert sorted(p.name for p in tiny.iterdir()) == ["s.h5"]  # no lock, no temporary file
+
+
+@pytest.fixture(scope="module")
+def sweep_archive(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("sweep") / "sweep.h5"
+    args = ["sweep", str(EXP2), "--seeds", "0", "--out", str(out), *sets(SHORT)]
+    assert runner.invoke(app, args).exit_code == 0
+    return out
+
+
+def test_report_with_a_full_disk_leaves_no_partial_file(
+    tmp_path: Path, sweep_archive: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    archive = tmp_path / "sweep.h5"
+    shutil.copy(sweep_archive, archive)
+    _enospc_for(".md", monkeypatch)
+    result = runner.invoke(app, ["report", str(archive), "--out", str(tmp_path / "rep")])
+    assert result.exit_code == 2, result.output
+    assert "could not write the report" in result.stderr and "No space left" in result.stderr
+    assert result.exception is None or isinstance(result.exception, SystemExit)
+    leftovers = [p.name for p in (tmp_path / "rep").iterdir() if p.name.startswith(".")]
+    assert leftovers == []  # every file is complete or absent
+    assert list_runs(archive)  # the archive is still readable
+
+
+# =============================================================================== determinism
+def _arrays(path: Path) -> dict[str, dict[str, np.ndarray]]:
+    out = {}
+    with Archive(path, "r") as a:
+        for rid in a.run_ids():
+            r = a.load_run(rid).result
+            keys = ("x", "y", "x_hat", "x_lo", "x_hi", "u", "A", "B", "cost_J")
+            out[rid] = {k: getattr(r, k) for k in keys} | {
+                f"extras/{k}": v for k, v in r.extras.items()
+            }
+    return out
+
+
+@pytest.mark.slow
+def test_the_sweep_command_is_bit_identical_across_executors(tmp_path: Path) -> None:
+    pytest.importorskip("dask.distributed")
+    grid = ["--estimators", "ubf,win", "--costs", "stcf,incf", "--seeds", "0:2", *sets(SHORT)]
+    variants = {
+        "jobs1": ["--jobs", "1"],
+        "jobs2": ["--jobs", "2"],
+        "dask": ["--jobs", "2", "--dask", "local"],
+    }
+    for name, extra in variants.items():
+        cmd = ubfmpc("sweep", str(EXP2), *grid, *extra, "--out", str(tmp_path / f"{name}.h5"))
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, proc.stderr
+    ref = _arrays(tmp_path / "jobs1.h5")
+    assert len(ref) == 8
+    for name in ("jobs2", "dask"):
+        other = _arrays(tmp_path / f"{name}.h5")
+        assert other.keys() == ref.keys()
+        for rid, arrays in ref.items():
+            assert arrays.keys() == other[rid].keys()
+            for key, arr in arrays.items():
+                assert np.array_equal(arr, other[rid][key], equal_nan=True), (name, rid, key)
