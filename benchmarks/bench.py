@@ -152,7 +152,7 @@ def fmt(value: float | None, unit: str) -> str:
     v = value * SCALE[unit]
     if unit == "x":
         return f"{v:.3f}×"
-    digits = 0 if abs(v) >= 100 else (1 if abs(v) >= 10 else 2)
+    digits = 0 if abs(v) >= 1000 else (1 if abs(v) >= 100 else 2)
     return f"{v:.{digits}f} {unit}".rstrip()
 
 
@@ -369,7 +369,8 @@ def render_markdown(results: dict) -> str:
         f"Run {results['started_utc'][:19]} UTC at commit {results.get('git_commit', '?')}, "
         f"repetitions {results['reps']['kernel']} (kernels), {results['reps']['osqp']} (OSQP), "
         f"{results['reps']['estimator']} (UBF, KF), {results['reps']['win']} (WIN); "
-        f"{load_summary(results)} (the machine is shared, 2 cores).",
+        f"{load_summary(results)} (the machine is shared, 2 cores; the load counts the "
+        "benchmark's own process, and the sweep's 2 workers while it runs).",
         "",
         "| figure | median | target | verdict | note |",
         "|---|---:|---:|:---:|---|",
@@ -427,11 +428,24 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", type=Path, default=ROOT / "results" / "bench.json")
     p.add_argument("--md", type=Path, default=ROOT / "docs" / "benchmarks.md")
     p.add_argument("--no-md", action="store_true", help="do not rewrite docs/benchmarks.md")
+    p.add_argument(
+        "--render",
+        type=Path,
+        metavar="BENCH_JSON",
+        help="measure nothing: re-render the table and --md from a bench.json of an earlier run",
+    )
     args = p.parse_args(argv)
 
     from rich.console import Console
 
     err = Console(stderr=True)
+    if args.render is not None:
+        results = json.loads(args.render.read_text())
+        if not args.no_md:
+            args.md.write_text(render_markdown(results))
+        print_table(results)
+        err.print("" if args.no_md else f"[green]wrote[/] {args.md}")
+        return 0
     results = collect(QUICK if args.quick else FULL, skip_paper=args.skip_paper, log=err.print)
     results["git_commit"] = _git_commit()
     results["mode"] = "quick" if args.quick else "full"

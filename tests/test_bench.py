@@ -79,7 +79,7 @@ def test_table_verdicts_and_outputs(tmp_path: Path) -> None:
     assert rows["est_ubf_paper_s"]["verdict"] == "MISS"
     assert rows["loop_ubf_incf_rtf"]["verdict"] == "PASS"  # a ≥ target
     assert rows["model_update_s"]["verdict"] == "not run"
-    assert rows["mpc_step_s"]["value"] == "40.0 µs"
+    assert rows["mpc_step_s"]["value"] == "40.00 µs"
     results = {
         "started_utc": "2026-01-01T00:00:00+00:00",
         "reps": bench.QUICK.__dict__,
@@ -93,8 +93,10 @@ def test_table_verdicts_and_outputs(tmp_path: Path) -> None:
     assert json.loads(j.read_text())["figures"] == figures
     text = md.read_text()
     assert text.startswith("# Benchmarks")
-    assert "| MPC step (prediction + QR solve) | 40.0 µs | ≤ 60.0 µs | PASS |" in text
+    assert "| MPC step (prediction + QR solve) | 40.00 µs | ≤ 60.00 µs | PASS |" in text
     assert "1.00 … 2.00" in text
+    assert bench.main(["--render", str(j), "--md", str(md)]) == 0  # re-render, no measuring
+    assert md.read_text() == text
 
 
 @pytest.mark.slow
