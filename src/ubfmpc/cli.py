@@ -197,7 +197,8 @@ def run(
     Writes `OUT/<name>-<estimator>-<cost>-s<seed>.h5` and, with `--plot`, PNG figures beside it
     (outputs vs reference, tracking error, inputs, estimate with its box, XY path), then prints
     the figures of merit beside the paper's Table I. Exits 1 if the run failed numerically (the
-    failed run is archived with the step and the reason), 2 on bad input.
+    failed run is archived with the step and the reason), 2 on bad input or when the output
+    cannot be written, 130 on Ctrl-C and 143 on SIGTERM (nothing written).
     """
     from .archive import ArchiveError, write_single_run
     from .config import pkm_params, reference_of, resolved_dict
@@ -328,7 +329,8 @@ def sweep(
     Resumable: runs already finished in the archive are skipped, so rerunning an interrupted
     sweep computes only what is missing (a run is identified by the hash of its resolved
     config). Failed runs are archived with their error and listed at the end; the exit status
-    is 1 if any failed, 2 on bad input.
+    is 1 if any failed, 2 on bad input or an archive that cannot be written (disk full), 130 on
+    Ctrl-C and 143 on SIGTERM (the finished runs stay archived; rerun to resume).
     """
     from .config import ConfigError
     from .sweep import (
