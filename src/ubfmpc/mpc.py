@@ -35,7 +35,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import lapack
-from scipy.optimize import lsq_linear
 
 __all__ = [
     "MPC",
@@ -363,6 +362,8 @@ def _bounded_solve(
     J : float
         Cost of eq. 13 at the bounded optimum.
     """
+    from scipy.optimize import lsq_linear  # only with active bounds: kept off the start-up path
+
     res = lsq_linear(R1, c1, bounds=(-U_max, U_max), method="bvls", tol=1e-12)
     U = np.clip(res.x, -U_max, U_max)
     r = R1 @ U - c1

@@ -34,7 +34,7 @@ from collections.abc import Callable
 
 import highspy
 import numpy as np
-from scipy.optimize import linprog
+from numba import njit
 
 from ubfmpc.estimators.base import (
     EmptyIntersectionError,
@@ -42,6 +42,7 @@ from ubfmpc.estimators.base import (
     EstimatorSettings,
     prior_estimate,
 )
+from ubfmpc.estimators.highs import quiet_highs
 
 FEAS_TOL = 1e-9
 """Relative feasibility tolerance: a box inverted by less than ``FEAS_TOL·(1 + |x|)`` is collapsed
@@ -57,13 +58,26 @@ Box = tuple[np.ndarray, np.ndarray]
 # --------------------------------------------------------------------------- time update
 
 
+@njit(cache=True)
+def _time_update(lo, hi, A, Bu, rho):
+    n = lo.shape[0]
+    lo_n, hi_n = np.empty(n), np.empty(n)
+    for i in range(n):
+        c, d = Bu[i], rho[i]
+        for j in range(n):
+            c += A[i, j] * (0.5 * (lo[j] + hi[j]))
+            d += abs(A[i, j]) * (0.5 * (hi[j] - lo[j]))
+        lo_n[i], hi_n[i] = c - d, c + d
+    return lo_n, hi_n
+
+
 def ubf_time_update(
     lo: np.ndarray, hi: np.ndarray, A: np.ndarray, Bu: np.ndarray, rho: np.ndarray
 ) -> Box:
     """Interval-arithmetic time update, paper eq. (9)–(10), ``estimators.md`` §2.4.
 
     Centre–radius form ``c⁺ = A c + B u``, ``d⁺ = |A| d + ρ``; this is exactly the bounding box
-    of the zonotope A·[lo, hi] ⊕ {B u} ⊕ [−ρ, ρ].
+    of the zonotope A·[lo, hi] ⊕ {B u} ⊕ [−ρ, ρ]. (A numba kernel: it runs every step.)
 
     Parameters
     ----------
@@ -76,9 +90,7 @@ def ubf_time_update(
     -------
     (lo⁺, hi⁺) : the predicted box, each (n,).
     """
-    c = A @ (0.5 * (lo + hi)) + Bu
-    d = np.abs(A) @ (0.5 * (hi - lo)) + rho
-    return c - d, c + d
+    return _time_update(lo, hi, A, Bu, rho)
 
 
 # --------------------------------------------------------------------------- data update
@@ -96,16 +108,35 @@ def unit_rows(C: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     return idx, C[np.arange(C.shape[0]), idx]
 
 
+@njit(cache=True)
+def _close(lo, hi, tol):
+    """In place: False when the box is inverted beyond ``tol``; else True, with coordinates
+    inverted by rounding collapsed to their midpoint."""
+    for j in range(lo.shape[0]):
+        if lo[j] - hi[j] > tol * (1.0 + abs(lo[j]) + abs(hi[j])):
+            return False
+    for j in range(lo.shape[0]):
+        if lo[j] > hi[j]:
+            lo[j] = hi[j] = 0.5 * (lo[j] + hi[j])
+    return True
+
+
+@njit(cache=True)
+def _clip(lo, hi, idx, coef, y, r, tol):
+    lo, hi = lo.copy(), hi.copy()
+    for k in range(idx.shape[0]):
+        j = idx[k]
+        centre, half = y[k] / coef[k], r[k] / abs(coef[k])
+        lo[j] = max(lo[j], centre - half)
+        hi[j] = min(hi[j], centre + half)
+    return _close(lo, hi, tol), lo, hi
+
+
 def _close_box(lo: np.ndarray, hi: np.ndarray, tol: float) -> Box | None:
     """``None`` when the box is inverted beyond ``tol``; else the box with rounding-inverted
     coordinates collapsed to their midpoint (never an inverted box)."""
-    gap = lo - hi
-    if np.any(gap > tol * (1.0 + np.abs(lo) + np.abs(hi))):
-        return None
-    if np.any(gap > 0):
-        mid = 0.5 * (lo + hi)
-        lo, hi = np.where(gap > 0, mid, lo), np.where(gap > 0, mid, hi)
-    return lo, hi
+    lo, hi = np.array(lo, dtype=float), np.array(hi, dtype=float)
+    return (lo, hi) if _close(lo, hi, tol) else None
 
 
 def clip_unit_rows(
@@ -125,12 +156,8 @@ def clip_unit_rows(
 
     Returns the new box, or ``None`` when the intersection is empty (beyond ``tol``).
     """
-    centre = y / coef
-    half = r / np.abs(coef)
-    lo, hi = lo.copy(), hi.copy()
-    np.maximum.at(lo, idx, centre - half)
-    np.minimum.at(hi, idx, centre + half)
-    return _close_box(lo, hi, tol)
+    ok, lo, hi = _clip(lo, hi, idx, coef, y, r, tol)
+    return (lo, hi) if ok else None
 
 
 class BoxPolytopeBBox:
@@ -145,8 +172,7 @@ class BoxPolytopeBBox:
 
     def __init__(self, N: int, m: int, *, warm_start: bool = True, tol: float = FEAS_TOL):
         self.N, self.m, self.warm_start = N, m, warm_start
-        h = highspy.Highs()
-        h.setOptionValue("output_flag", False)
+        h = quiet_highs()
         h.setOptionValue("presolve", "off")
         h.setOptionValue("solver", "simplex")
         h.setOptionValue("primal_feasibility_tolerance", tol)
@@ -198,8 +224,11 @@ def min_inflation(d: np.ndarray, G: np.ndarray, s: np.ndarray, r: np.ndarray) ->
 
         λ* = max(1, min λ  s.t.  −d ≤ δ ≤ d,  |G δ − s| ≤ λ r)
 
-    An LP in (δ, λ) solved by ``scipy.optimize.linprog`` (HiGHS); it runs only on an event.
+    An LP in (δ, λ) solved by ``scipy.optimize.linprog`` (HiGHS); it runs only on an event,
+    so scipy.optimize is imported here rather than at start-up.
     """
+    from scipy.optimize import linprog
+
     N = G.shape[1]
     cost = np.r_[np.zeros(N), 1.0]
     A_ub = np.block([[G, -r[:, None]], [-G, -r[:, None]]])

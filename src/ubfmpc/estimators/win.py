@@ -54,6 +54,7 @@ import highspy
 import numpy as np
 
 from ubfmpc.estimators.base import Estimate, EstimatorSettings, prior_estimate
+from ubfmpc.estimators.highs import quiet_highs
 from ubfmpc.estimators.ubf import ubf_time_update
 
 INF = highspy.kHighsInf
@@ -95,8 +96,7 @@ class _RingLP:
         self.centre = np.zeros(self.nrows)  # c of each constraint (ranged form; unused rows: 0)
         self.used = np.zeros(self.nrows, dtype=bool)
         self.slot_blocks = np.full((M, 2), -1)  # (from, to) block of each transition slot
-        h = self.h = highspy.Highs()
-        h.setOptionValue("output_flag", False)
+        h = self.h = quiet_highs()
         h.setOptionValue("threads", HIGHS_THREADS)
         h.setOptionValue("presolve", "off")
         h.setOptionValue("solver", "simplex")
