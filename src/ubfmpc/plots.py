@@ -18,6 +18,7 @@ save_run_figures : the five one-run figures as PNGs, each written atomically
 
 from __future__ import annotations
 
+import gc
 import os
 import uuid
 from collections.abc import Mapping, Sequence
@@ -627,5 +628,6 @@ def save_run_figures(
     for kind, make in makers.items():
         path = out / f"{stem}-{kind}.png"
         _save_atomic(make(), path)
+        gc.collect()  # a Figure is a web of cycles: free each before drawing the next
         paths.append(path)
     return paths
