@@ -592,7 +592,8 @@ def _check_archive(out: Path) -> set[str]:
     assert len({(i.cost, i.seed) for i in infos}) == len(infos)  # no grid point twice
     for info in infos:
         stored = load_run(out, info.run_id)
-        assert stored.result.status == "complete" and stored.result.steps == stored.result.n_steps
+        r = stored.result
+        assert r.status == "complete" and r.steps == r.n_steps, (info.run_id, r.status, r.error)
         assert np.all(np.isfinite(stored.result.x))
     return set(ids)
 
