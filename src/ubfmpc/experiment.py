@@ -41,11 +41,12 @@ class RunResult:
     seed : int
         The seed of the run's ``numpy.random.Generator``.
     config_yaml : str
-        The fully resolved configuration as YAML (provenance; the run identity hashes it).
+        The fully resolved configuration as YAML (provenance). The run identity is the hash of
+        the canonical JSON of the same resolved config (``archive.run_id``), not of this text.
     t : (T,) s            w : (T, 3) reference        x : (T, 6) true state
     y : (T, 3) measured   x_hat, x_lo, x_hi : (T, 6) estimate and its box
     u : (T, 4) N·m        A : (T, 6, 6), B : (T, 6, 4) the discrete model step k's MPC used
-    cost : (T,) J_k = ‖c_z‖²
+    cost_J : (T,) J_k = ‖c_z‖² (archived as the dataset ``cost``)
     timing : dict part → (T,) s, parts ``TIMING_PARTS``
     events_empty : (T,) int, UBF empty intersections or WIN infeasible LPs at step k
     extras : dict name → array, optional additional trajectories (e.g. WIN ``rho_hat`` (T, 6),
