@@ -148,7 +148,7 @@ def _summary_table(cfg: Config, result: RunResult, metrics: dict) -> None:
     exp1 = cfg.reference.stop_at is None  # Table I is Experiment I
     paper = TABLE1.get((cfg.estimator.kind, cfg.controller.cost)) if exp1 else None
     t = Table(title=f"{cfg.name}: {combo_label(cfg.estimator.kind, cfg.controller.cost)}, "
-              f"seed {cfg.seed}, {result.steps} steps")  # fmt: skip
+              f"seed {cfg.seed}, {result.steps} samples")  # fmt: skip
     t.add_column("figure of merit")
     for head in ("x_TCP", "y_TCP", "ψ"):
         t.add_column(head, justify="right")
