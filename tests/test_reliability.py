@@ -488,12 +488,13 @@ def test_a_non_finite_mpc_solution_fails_the_run(monkeypatch: pytest.MonkeyPatch
 
 
 def test_a_failing_bounded_solver_fails_the_run(monkeypatch: pytest.MonkeyPatch) -> None:
-    import ubfmpc.mpc as mpc
+    import scipy.optimize
 
     class Broken:
         x = np.full(40, np.nan)
 
-    monkeypatch.setattr(mpc, "lsq_linear", lambda *a, **k: Broken())
+    # mpc imports lsq_linear when the bounds are first active, from scipy.optimize
+    monkeypatch.setattr(scipy.optimize, "lsq_linear", lambda *a, **k: Broken())
     result = _run("controller.u_max=1e-3")  # the bound is active: the bounded solver runs
     _assert_failed(result, "the MPC", "non-finite")
 
