@@ -429,8 +429,15 @@ def _run_sweep_with_progress(
 
     def done(outcome: RunOutcome) -> None:
         nonlocal failed
-        failed += outcome.result.status != "complete"
+        ok = outcome.result.status == "complete"
+        failed += not ok
         bar.update(task_id, advance=1, failed=failed, last=outcome.task.label)
+        if not err.is_terminal:  # a log (overnight sweeps): one line per archived run
+            n = int(bar.tasks[0].completed)
+            what = "done" if ok else f"FAILED: {outcome.result.error}"
+            err.print(
+                f"[{n}/{bar.tasks[0].total:.0f}] {outcome.task.label}: {what}", highlight=False
+            )
 
     try:
         return run_sweep(tasks, out, jobs=jobs, dask=dask, fail_fast=fail_fast,
