@@ -91,6 +91,8 @@ def test_overrides_are_typed_by_the_schema() -> None:
         ("reference.points.3=[0.5, 0.5, 0]", "reference.points[3]", "out of reach of arm"),
         ("reference.points.2=[-0.1242, -0.1242, 0]", "reference.points[2]", "singular"),
         ("controller.u_max=0", "controller.u_max", "positive"),
+        ("controller.q_u=0", "controller.q_u", "positive"),
+        ("controller.q_dy=-1", "controller.q_dy", "≥ 0"),
     ],
 )
 def test_each_problem_is_one_line_naming_file_and_key(

@@ -88,3 +88,13 @@ def test_matrix_exponential_matches_scipy_on_every_pade_branch(scale: float) -> 
     A *= scale / np.abs(A).sum(axis=0).max()  # ‖A‖₁ = scale picks the branch
     ref = expm(A)
     np.testing.assert_allclose(matrix_exponential(A), ref, rtol=0, atol=1e-14 * np.abs(ref).max())
+
+
+def test_rk4_failure_names_the_stage_pose_that_left_the_workspace(robot: PKM) -> None:
+    """From home at 50 m/s, the second RK4 stage (half a step on) is at x = 0.25 m: out of
+    reach. The message must name that pose, not the start of the sub-step."""
+    from ubfmpc.pkm import KinematicsError
+
+    x = np.r_[0.0, 0.0, 0.0, 50.0, 0.0, 0.0]
+    with pytest.raises(KinematicsError, match=r"pose \[0\.25, 0\.0, 0\.0\] is out of reach"):
+        rk4(robot, x, np.zeros(4), 0.01, 1)

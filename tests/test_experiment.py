@@ -131,3 +131,36 @@ def test_numerical_fault_ends_the_run_as_failed() -> None:
     assert r.error.startswith("step ") and "EmptyIntersection" in r.error
     assert r.steps < r.t.shape[0]
     assert np.all(np.isnan(r.x[r.steps + 1 :]))
+
+
+def test_each_step_wires_the_loop_of_design_section_one() -> None:
+    """Replay DESIGN §1 from the record: A_k is the model at x̂_k (step 2), u_k the MPC's move
+    from x̂_k with A_k, B_k and the preview (step 3), x̂_{k+1} the estimator fed u_k, A_k, B_k
+    and y_{k+1} (step 6) — recomputed independently, bit for bit."""
+    from ubfmpc.config import estimator_settings, mpc_settings, pkm_params
+    from ubfmpc.discretize import zoh
+    from ubfmpc.estimators import make_estimator
+    from ubfmpc.mpc import MPC
+    from ubfmpc.pkm import PKM
+
+    cfg = load_config("configs/exp2.yaml", SHORT)
+    r = run_experiment(cfg)
+    robot, ref = PKM(pkm_params(cfg)), reference_of(cfg)
+    mpc = MPC(mpc_settings(cfg), C_OUT, 4)
+    est = make_estimator("ubf", estimator_settings(cfg))
+    np.testing.assert_array_equal(est.initial().x_hat, r.x_hat[0])
+    for k in range(r.steps - 1):
+        A, B = zoh(*robot.linear_like(r.x_hat[k]), cfg.sampling_period)
+        np.testing.assert_array_equal(A, r.A[k])
+        np.testing.assert_array_equal(B, r.B[k])
+        sol = mpc.solve(A, B, r.x_hat[k], ref.preview(k, cfg.controller.horizon))
+        np.testing.assert_array_equal(sol.u, r.u[k])
+        np.testing.assert_array_equal(est.step(r.u[k], A, B, r.y[k + 1]).x_hat, r.x_hat[k + 1])
+
+
+def test_hold_statistics_need_two_samples_after_settling() -> None:
+    """A hold of 1 s leaves one sample after the 1 s of settling: no spread to judge (NaN)."""
+    cfg = load_config("configs/exp2.yaml", ["reference.hold=1.0"])
+    r = run_experiment(cfg)
+    m = compute_metrics(r, cfg.sampling_period, reference_of(cfg).hold_start)
+    assert np.all(np.isnan(m["hold_p2p"])) and np.all(np.isnan(m["hold_std"]))

@@ -408,11 +408,13 @@ def _assert_failed(result: RunResult, stage: str, reason: str) -> None:
     assert result.status == "failed", result.error
     match = re.match(r"step (\d+): ([^:]+): (\w+): (.+)", result.error)
     assert match, result.error
-    assert int(match.group(1)) == result.steps
+    k = int(match.group(1))
+    assert result.steps == k + 1  # samples 0 … k recorded
     assert match.group(2) == stage, result.error
     assert reason in result.error, result.error
-    k = result.steps
     assert np.all(np.isfinite(result.x[: k + 1])) and np.all(np.isnan(result.x[k + 2 :]))
+    if stage == "the estimator":  # the measurement it failed on is kept
+        assert np.all(np.isfinite(result.x[k + 1])) and np.all(np.isfinite(result.y[k + 1]))
 
 
 def test_the_plant_leaving_the_workspace_fails_the_run() -> None:
@@ -447,7 +449,7 @@ def test_a_diverging_but_finite_plant_is_stopped_by_the_guard(
     monkeypatch.setattr(experiment, "rk4", exploding)
     result = _run()
     _assert_failed(result, "the plant", "diverged")
-    assert "VELOCITY_BOUND" in result.error and np.all(np.isfinite(result.x[: result.steps + 1]))
+    assert "VELOCITY_BOUND" in result.error and np.all(np.isfinite(result.x[: result.steps]))
 
 
 def test_a_failing_ubf_lp_fails_the_run(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -484,7 +486,7 @@ def test_a_non_finite_mpc_solution_fails_the_run(monkeypatch: pytest.MonkeyPatch
     monkeypatch.setattr(mpc.MPC, "solve", nan_at_step_5)
     result = _run()
     _assert_failed(result, "the MPC", "the control input became non-finite at step 5")
-    assert result.steps == 5
+    assert result.steps == 6  # samples 0 … 5: the MPC failed at step 5
 
 
 def test_a_failing_bounded_solver_fails_the_run(monkeypatch: pytest.MonkeyPatch) -> None:

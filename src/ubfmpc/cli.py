@@ -166,7 +166,14 @@ def _summary_table(cfg: Config, result: RunResult, metrics: dict) -> None:
     row("enclosure velocity [%]", metrics["enclosure_rate"][3:], 100, "{:.1f}")
     if np.all(np.isfinite(metrics["hold_p2p"])):
         row("hold peak-to-peak [10⁻³]", metrics["hold_p2p"])
+        row("hold std [10⁻³]", metrics["hold_std"])
     out.print(t)
+    if cfg.reference.stop_at is not None and not np.all(np.isfinite(metrics["hold_p2p"])):
+        err.print(
+            f"[yellow]note:[/] no hold statistics: reference.hold = {cfg.reference.hold:g} s "
+            "leaves fewer than 2 samples after the 1 s of settling (DESIGN §6)",
+            highlight=False,
+        )
     step = metrics["step_median"]
     parts = ", ".join(
         f"{p} {metrics[f'timing_{p}_median'] * 1e6:.0f} µs"

@@ -77,8 +77,10 @@ def _scalar(positive: bool) -> Callable[[Any], float]:
     return lambda v: _number(v, positive)
 
 
-def _non_negative(v: list[float]) -> list[float]:
-    if any(x < 0 for x in v):
+def _non_negative(v: Any) -> Any:
+    """An after-validator: a number or a list of numbers, each ≥ 0."""
+    values = v if isinstance(v, list) else [v]
+    if any(x < 0 for x in values):
         raise ValueError(f"expected numbers ≥ 0, got {v}")
     return v
 
@@ -89,9 +91,11 @@ Vec3 = Annotated[list[float], BeforeValidator(_vector(3))]
 Vec6 = Annotated[list[float], BeforeValidator(_vector(6))]
 PosVec3 = Annotated[list[float], BeforeValidator(_vector(3, positive=True))]
 PosVec6 = Annotated[list[float], BeforeValidator(_vector(6, positive=True))]
-Weight3 = Annotated[float | list[float], BeforeValidator(_vector(3, scalar=True))]
-Weight4 = Annotated[float | list[float], BeforeValidator(_vector(4, scalar=True))]
-Bound4 = Annotated[float | list[float], BeforeValidator(_vector(4, positive=True, scalar=True))]
+Weight3 = Annotated[
+    float | list[float], BeforeValidator(_vector(3, scalar=True)), AfterValidator(_non_negative)
+]
+# Q_u > 0: with N·4 inputs and only N·3 outputs, R₁ of eq. 27 is singular without it.
+PosWeight4 = Annotated[float | list[float], BeforeValidator(_vector(4, positive=True, scalar=True))]
 
 
 class _Model(BaseModel):
@@ -211,8 +215,10 @@ class Controller(_Model):
     )
     q_yw: Weight3 = Field(1.0, description="Q_yw, scalar (x I) or diagonal (3), inside the norm")
     q_dy: Weight3 = Field(3.0, description="Q_dy, InCF only (StCF means 0), inside the norm")
-    q_u: Weight4 = Field(1.0e-2, description="Q_u, scalar (x I) or diagonal (4), inside the norm")
-    u_max: Bound4 | None = Field(None, description="optional torque bound |u| <= u_max [N m]")
+    q_u: PosWeight4 = Field(
+        1.0e-2, description="Q_u > 0, scalar (x I) or diagonal (4), inside the norm"
+    )
+    u_max: PosWeight4 | None = Field(None, description="optional torque bound |u| <= u_max [N m]")
 
 
 class Config(_Model):

@@ -122,21 +122,25 @@ def discretizer(method: str) -> Callable[[np.ndarray, np.ndarray, float], tuple]
 
 @njit(cache=True)
 def _rk4(P, A_pts, b_body, x, u, Ts, substeps):
-    """``substeps`` RK4 steps of the PKM model over Ts → (code, arm, value, x(Ts))."""
+    """``substeps`` RK4 steps of the PKM model over Ts → (code, arm, value, x(Ts)); on a
+    kinematic failure, the stage state that failed instead of x(Ts)."""
     h = Ts / substeps
     for _ in range(substeps):
         c, a, v, k1 = derivative_kernel(P, A_pts, b_body, x, u)
         if c != OK:
             return c, a, v, x
-        c, a, v, k2 = derivative_kernel(P, A_pts, b_body, x + 0.5 * h * k1, u)
+        x2 = x + 0.5 * h * k1
+        c, a, v, k2 = derivative_kernel(P, A_pts, b_body, x2, u)
         if c != OK:
-            return c, a, v, x
-        c, a, v, k3 = derivative_kernel(P, A_pts, b_body, x + 0.5 * h * k2, u)
+            return c, a, v, x2
+        x3 = x + 0.5 * h * k2
+        c, a, v, k3 = derivative_kernel(P, A_pts, b_body, x3, u)
         if c != OK:
-            return c, a, v, x
-        c, a, v, k4 = derivative_kernel(P, A_pts, b_body, x + h * k3, u)
+            return c, a, v, x3
+        x4 = x + h * k3
+        c, a, v, k4 = derivative_kernel(P, A_pts, b_body, x4, u)
         if c != OK:
-            return c, a, v, x
+            return c, a, v, x4
         x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     return OK, -1, 0.0, x
 

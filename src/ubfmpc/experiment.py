@@ -51,8 +51,10 @@ class RunResult:
     events_empty : (T,) int, UBF empty intersections or WIN infeasible LPs at step k
     extras : dict name → array, optional additional trajectories (e.g. WIN ``rho_hat`` (T, 6),
         ``r_hat`` (T, 3)); archived under the run group beside the required datasets.
-    status : ``"complete"`` or ``"failed"``; ``error`` says why a failed run stopped; ``steps``
-        is the number of steps completed (T for a complete run).
+    status : ``"complete"`` or ``"failed"``; ``error`` says why a failed run stopped, starting
+        with ``"step k: "``; ``steps`` is the number of samples recorded, k + 1 for a run that
+        failed at step k (its rows 0 … k hold x, y and x̂; later rows are NaN except x_{k+1},
+        y_{k+1} when the estimator failed on them), T for a complete run.
     started_utc, finished_utc : ISO 8601 strings; wall_s : float, wall-clock seconds.
     """
 
@@ -196,7 +198,7 @@ def run_experiment(
     x[0] = x_k
     y[0] = C_OUT @ x_k + rng.uniform(-r_true, r_true)
     est = estimator.initial()
-    status, error, steps = "complete", "", 0
+    status, error, k = "complete", "", 0
     clock = time.perf_counter
     stage = "the estimator"  # which part of the loop a fault comes from (its message)
     try:
@@ -225,7 +227,6 @@ def run_experiment(
             _finite("the control input", sol.u, k)
             _finite("the MPC cost J", sol.J, k)
             if k == T - 1:
-                steps = T
                 break
 
             stage = "the plant"
@@ -236,22 +237,23 @@ def run_experiment(
                 x_next = rk4(robot, x_k, sol.u, Ts, substeps)
             if w_bound is not None:
                 x_next = x_next + rng.uniform(-w_bound, w_bound)
-            t3 = clock()
             _bounded("the plant state", x_next, k + 1)
             robot.check_pose(x_next[:3])
             y_next = C_OUT @ x_next + rng.uniform(-r_true, r_true)  # step 5
+            x[k + 1], y[k + 1] = x_next, y_next  # recorded before the estimator may fail
             stage = "the estimator"
+            t3 = clock()
             est = estimator.step(sol.u, A_k, B_k, y_next)  # step 6
             t4 = clock()
-            timing["plant"][k], timing["estimator"][k] = t3 - t2, t4 - t3
+            timing["plant"][k], timing["estimator"][k] = t3 - t2, t4 - t3  # plant: steps 4–5
             x_k = x_next
-            x[k + 1], y[k + 1], events[k + 1] = x_next, y_next, est.events
-            steps = k + 1
+            events[k + 1] = est.events
             if progress is not None:
                 progress(k)
     except _RUN_FAULTS as exc:
         status = "failed"
-        error = f"step {steps}: {stage}: {type(exc).__name__}: {exc}"
+        error = f"step {k}: {stage}: {type(exc).__name__}: {exc}"
+    steps = k + 1  # samples 0 … k hold x_k, y_k and x̂_k (all T for a complete run)
     finished = datetime.now(UTC)
     extras = {"rho_hat": rho_hat, "r_hat": r_hat} if has_bounds else {}
     return RunResult(

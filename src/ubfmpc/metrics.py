@@ -32,7 +32,8 @@ def compute_metrics(
     rmse_x_hat (6)    estimation error x̂_k − x_k, k = 1 … T−1
     du_rms (4)        RMS of u_k − u_{k−1}: control smoothness (paper Fig. 3)
     hold_p2p (3), hold_std (3)   true output over the hold after 1 s of settling (Exp. II,
-                      paper Fig. 4); NaN without a hold
+                      paper Fig. 4); NaN without a hold, or with fewer than 2 samples after
+                      the settling (a hold of at most 1 s)
     enclosure_rate (6)  fraction of steps with x_lo ≤ x ≤ x_hi;  empty_events (total)
     timing_<part>_median / _p99 for each part, step_median, step_p99 [s], and
     real_time_factor = Ts / median step time.
@@ -44,7 +45,7 @@ def compute_metrics(
         "rmse_y": rmse(y[sl] - w[sl]),
         "rmse_y_true": rmse(x[sl] @ C_OUT.T - w[sl]),
         "rmse_x_hat": rmse(result.x_hat[sl] - x[sl]),
-        "du_rms": rmse(np.diff(result.u[:n], axis=0)) if n > 1 else np.zeros(4),
+        "du_rms": rmse(np.diff(result.u[:n], axis=0)),
     }
     inside = (result.x_lo[:n] <= x) & (x <= result.x_hi[:n])
     out["enclosure_rate"] = inside.mean(axis=0)
@@ -52,7 +53,7 @@ def compute_metrics(
     hold = np.full(3, np.nan), np.full(3, np.nan)
     if hold_start is not None:
         mask = result.t[:n] >= hold_start + HOLD_SETTLING - 1e-9
-        if mask.any():
+        if mask.sum() >= 2:  # a spread needs two samples; a hold ≤ 1 s has none to judge
             y_true = x[mask] @ C_OUT.T
             hold = np.ptp(y_true, axis=0), np.std(y_true, axis=0)
     out["hold_p2p"], out["hold_std"] = hold
