@@ -221,8 +221,8 @@ class WIN:
     ----------
     k : time index of the current estimate.  n_events : failed LPs so far.
     theta : θ* of the last successful step.
-    A_buf (M, n, n), Bu_buf (M, n), y_buf (M+1, ny) : ring buffers of A_{τ−1}, B_{τ−1}u_{τ−1}
-        (transition slot (τ−1) mod M) and y_τ (block τ mod (M+1)).
+    The window's data live in the two LP models: transition (τ−1) mod M holds A_{τ−1} and
+    B_{τ−1}u_{τ−1}, state block τ mod (M+1) the measurement y_τ.
     """
 
     def __init__(
@@ -235,11 +235,8 @@ class WIN:
         self.settings = settings
         self.warm_start = warm_start
         self.box_inflation = box_inflation
-        n, ny, M = settings.n, settings.ny, int(settings.win_window)
+        M = int(settings.win_window)
         self.M = M
-        self.A_buf = np.zeros((M, n, n))
-        self.Bu_buf = np.zeros((M, n))
-        self.y_buf = np.zeros((M + 1, ny))
         self._theta_lp = _RingLP(settings, M, scaled=True)
         self._box_lp = _RingLP(settings, M, scaled=False)
         self._h = self._theta_lp.h
@@ -319,7 +316,6 @@ class WIN:
         k = self.k
         block, prev_block, slot = k % (M + 1), (k - 1) % (M + 1), (k - 1) % M
         Bu = B @ u_prev
-        self.A_buf[slot], self.Bu_buf[slot], self.y_buf[block] = A, Bu, y
         free = np.full(n, INF)
         for ring in (self._theta_lp, self._box_lp):
             # the new state block (it held x_{k−M−1}, possibly x_0 with the prior box): free
