@@ -284,8 +284,11 @@ def test_paper_labels_and_colours():
     assert plots.paper_colour("ubf&incf") == "r"
     assert plots.paper_colour("WIN &  StCF") == "c"
     assert plots.paper_colour("KF & InCF") is None
-    fake = dataclasses.make_dataclass("R", [("estimator", str), ("cost", str)])
-    assert plots.paper_label(fake("ubf", "incf")) == "UBF & InCF"  # type: ignore[arg-type]
+    from ubfmpc.paper import combo_label
+
+    assert plots.paper_colour(combo_label("win", "incf")) == "b"
+    assert combo_label("ubf", "incf") == "UBF & InCF"
+    assert combo_label("ubf-joint", "stcf") == "UBF joint & StCF"
 
 
 def test_failed_run_plots_what_was_computed(run, tmp_path):

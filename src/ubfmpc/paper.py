@@ -23,7 +23,13 @@ TABLE1_ORDER: tuple[tuple[str, str], ...] = (
 )
 
 
+#: The paper's names of the cost functions.
+COST_NAMES = {"incf": "InCF", "stcf": "StCF"}
+
+
 def combo_label(estimator: str, cost: str) -> str:
-    """The paper's name of a combination, e.g. ``"UBF & InCF"``."""
-    costs = {"incf": "InCF", "stcf": "StCF"}
-    return f"{estimator.upper()} & {costs.get(cost, cost)}"
+    """The paper's name of an estimator × cost combination, e.g. ``"UBF & InCF"``; a variant
+    after a dash is kept (``"ubf-joint"`` → ``"UBF joint & InCF"``)."""
+    kind, _, variant = estimator.partition("-")
+    head = kind.upper() + (f" {variant}" if variant else "")
+    return f"{head} & {COST_NAMES.get(cost, cost)}"

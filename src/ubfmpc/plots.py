@@ -32,6 +32,7 @@ from matplotlib.figure import Figure
 
 from .experiment import RunResult
 from .metrics import HOLD_SETTLING, rmse
+from .paper import combo_label
 from .pkm import C_OUT, PKM, PKMParams
 
 #: Line colours of the paper's Fig. 3 and Fig. 4 captions, by run label, and the reference's.
@@ -67,12 +68,6 @@ _LABEL_KEY = {
 
 
 # --------------------------------------------------------------------------- helpers
-def paper_label(result: RunResult) -> str:
-    """The paper's name of a run's estimator × cost combination, e.g. ``"UBF & InCF"``."""
-    cost = {"stcf": "StCF", "incf": "InCF"}.get(result.cost, result.cost)
-    return f"{result.estimator.upper()} & {cost}"
-
-
 def paper_colour(label: str) -> str | None:
     """The :data:`PAPER_COLOURS` entry of a run label (spacing and case ignored), else ``None``."""
     key = _LABEL_KEY.get("".join(label.lower().split()).replace("&", ""))
@@ -96,7 +91,8 @@ def _done(result: RunResult) -> int:
 
 def _title(result: RunResult, what: str) -> str:
     status = "" if result.status == "complete" else f" — {result.status}: {result.error}"
-    return f"{what}: {result.name}, {paper_label(result)}, seed {result.seed}{status}"
+    combo = combo_label(result.estimator, result.cost)
+    return f"{what}: {result.name}, {combo}, seed {result.seed}{status}"
 
 
 def _window_mask(t: np.ndarray, window: tuple[float, float] | None) -> np.ndarray:

@@ -68,7 +68,7 @@ from matplotlib.figure import Figure
 from . import __version__
 from .archive import Archive, ArchiveError, StoredRun
 from .experiment import RunResult
-from .paper import TABLE1, TABLE1_ORDER
+from .paper import COST_NAMES, TABLE1, TABLE1_ORDER, combo_label
 
 FORMATS = ("md", "csv", "tex")
 
@@ -87,7 +87,6 @@ Verdict = Literal["holds", "does not hold", "cannot be checked"]
 
 _ESTIMATOR_ORDER = {"ubf": 0, "ubf-joint": 1, "win": 2, "kf": 3}
 _COST_ORDER = {"incf": 0, "stcf": 1}
-_COST_NAMES = {"incf": "InCF", "stcf": "StCF"}
 _OUTPUT_NAMES = ("x_TCP", "y_TCP", "ψ")
 _OUTPUT_UNITS = ("m", "m", "rad")
 _STATE_NAMES = ("x", "y", "ψ", "ẋ", "ẏ", "ψ̇")
@@ -107,14 +106,6 @@ class GroupKey(NamedTuple):
     experiment: str
     estimator: str
     cost: str
-
-
-def combo_name(estimator: str, cost: str) -> str:
-    """Display name of a variant × cost, the paper's for its four (``"UBF & InCF"``);
-    ``ubf-joint`` → ``"UBF joint & InCF"``."""
-    kind, _, variant = estimator.partition("-")
-    head = kind.upper() + (f" {variant}" if variant else "")
-    return f"{head} & {_COST_NAMES.get(cost, cost)}"
 
 
 def _sort_key(key: tuple[str, str]) -> tuple[int, str, int, str]:
@@ -149,7 +140,7 @@ class RunEntry:
     @property
     def label(self) -> str:
         """``"UBF & InCF"`` etc."""
-        return combo_name(self.estimator, self.cost)
+        return combo_label(self.estimator, self.cost)
 
 
 def classify(config: Mapping[str, Any]) -> tuple[str, str, str]:
@@ -379,7 +370,7 @@ def decide(key: str, statement: str, rule: str, comparisons: Sequence[Comparison
 def _side(
     groups: GroupedMetrics, key: GroupKey, f: Callable[[Mapping[str, Any]], float]
 ) -> tuple[str, dict[int, float]]:
-    label = combo_name(key.estimator, key.cost) + f" (Exp. {key.experiment})"
+    label = combo_label(key.estimator, key.cost) + f" (Exp. {key.experiment})"
     return label, _per_seed(groups.get(key, ()), f)
 
 
@@ -392,7 +383,7 @@ def claim_smoother_control(groups: GroupedMetrics) -> Claim:
 
     comparisons = [
         compare(
-            f"{_COST_NAMES[c]}: UBF vs WIN",
+            f"{COST_NAMES[c]}: UBF vs WIN",
             "mean du_rms (4 inputs)",
             "<",
             _side(groups, GroupKey("I", "ubf", c), f),
@@ -423,7 +414,7 @@ def claim_comparable_rmse(groups: GroupedMetrics) -> Claim:
 
             comparisons.append(
                 compare(
-                    f"{_COST_NAMES[c]}, y{i + 1} ({_OUTPUT_NAMES[i]}): UBF vs WIN",
+                    f"{COST_NAMES[c]}, y{i + 1} ({_OUTPUT_NAMES[i]}): UBF vs WIN",
                     f"rmse_y[{i + 1}]",
                     "≈",
                     _side(groups, GroupKey("I", "ubf", c), f),
@@ -485,7 +476,7 @@ def claim_better_stabilisation(groups: GroupedMetrics) -> Claim:
 
                 comparisons.append(
                     compare(
-                        f"{_COST_NAMES[c]}, y{i + 1} ({_OUTPUT_NAMES[i]}): UBF vs WIN",
+                        f"{COST_NAMES[c]}, y{i + 1} ({_OUTPUT_NAMES[i]}): UBF vs WIN",
                         f"{metric}[{i + 1}]",
                         "<",
                         _side(groups, GroupKey("II", "ubf", c), f),
@@ -540,7 +531,7 @@ def table1_rows(groups: GroupedMetrics) -> list[dict[str, Any]]:
                 {
                     "estimator": est,
                     "cost": cost,
-                    "label": combo_name(est, cost),
+                    "label": combo_label(est, cost),
                     "output": i + 1,
                     "mean": st.mean,
                     "std": st.std,
@@ -577,7 +568,7 @@ def table1_grid(rows: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[list
     then a row ``n`` of the number of runs per column. Ready for rich or Markdown."""
     cols = _columns(rows)
     by = {(r["estimator"], r["cost"], r["output"]): r for r in rows}
-    header = ["i", *(combo_name(e, c) for e, c in cols)]
+    header = ["i", *(combo_label(e, c) for e, c in cols)]
     body = [[str(i), *(_cell(by[(e, c, i)]) for e, c in cols)] for i in (1, 2, 3)]
     body.append(["n", *(str(by[(e, c, 1)]["n"]) for e, c in cols)])
     return header, body
@@ -633,7 +624,7 @@ def _tex_cell(row: Mapping[str, Any]) -> str:
 def _table1_tex(rows: Sequence[Mapping[str, Any]]) -> str:
     cols = _columns(rows)
     by = {(r["estimator"], r["cost"], r["output"]): r for r in rows}
-    heads = [combo_name(e, c).replace("&", r"\&") for e, c in cols]
+    heads = [combo_label(e, c).replace("&", r"\&") for e, c in cols]
     lines = [
         "% ubfmpc report: Table I (paper: Kuklisova Pavelkova & Belda, CoDIT 2020); needs booktabs",
         r"\begin{table}[t]",
@@ -713,7 +704,7 @@ def _fig2(stored: StoredRun) -> Figure:
     res = stored.result
     fig.suptitle(
         "Fig. 2 — robot wireframe (home pose) and the testing trajectory (reference, magenta); "
-        f"true TCP path of {combo_name(res.estimator, res.cost)}, Exp. I, seed {res.seed}",
+        f"true TCP path of {combo_label(res.estimator, res.cost)}, Exp. I, seed {res.seed}",
         fontsize="medium",
     )
     return fig
@@ -796,7 +787,7 @@ def _band_figure(by_label: Mapping[str, RunResult], cost: str, seed: int) -> Fig
             ax.set_xlabel("time t [s]")
     fig.legend(handles=axes[0].get_lines(), loc="outside lower center", ncols=6, fontsize="small")
     fig.suptitle(
-        f"Estimation bands — Exp. I, {_COST_NAMES.get(cost, cost)}, seed {seed}: box width "
+        f"Estimation bands — Exp. I, {COST_NAMES.get(cost, cost)}, seed {seed}: box width "
         "x_hi − x_lo per state (UBF box, WIN window-end box, KF ±3σ), log scale",
         fontsize="medium",
     )
@@ -921,7 +912,7 @@ def _group_warnings(entries: Sequence[RunEntry]) -> list[str]:
         differ = sorted(
             k for k in keys if k not in ("seed", "name") and len({f.get(k) for f in flats}) > 1
         )
-        label = f"{combo_name(key.estimator, key.cost)}, Exp. {key.experiment}"
+        label = f"{combo_label(key.estimator, key.cost)}, Exp. {key.experiment}"
         if differ:
             notes.append(
                 f"group {label} pools runs whose configs differ in {', '.join(differ[:6])}"
@@ -954,7 +945,7 @@ def _pick(
 
 
 def _missing(combos: Sequence[tuple[str, str]], have: Mapping[tuple[str, str], Any]) -> str:
-    return ", ".join(combo_name(*c) for c in combos if c not in have)
+    return ", ".join(combo_label(*c) for c in combos if c not in have)
 
 
 def _make_figures(
@@ -981,7 +972,7 @@ def _make_figures(
             raise _MissingRunsError("no complete Exp. I run of the paper's four combinations")
         if len(have) < len(paper):
             notes.append(f"Fig. 3 lacks {_missing(paper, have)} (no complete Exp. I run)")
-        return _fig3({combo_name(*c): load(e) for c, e in have.items()}, seed)
+        return _fig3({combo_label(*c): load(e) for c, e in have.items()}, seed)
 
     def fig4() -> Figure:
         seed, have = _pick(entries, "II", paper)
@@ -989,7 +980,7 @@ def _make_figures(
             raise _MissingRunsError("no complete Exp. II run of the paper's four combinations")
         if len(have) < len(paper):
             notes.append(f"Fig. 4 lacks {_missing(paper, have)} (no complete Exp. II run)")
-        return _fig4({combo_name(*c): load(e) for c, e in have.items()}, seed)
+        return _fig4({combo_label(*c): load(e) for c, e in have.items()}, seed)
 
     def bands() -> Figure:
         exp1 = [e for e in entries if e.experiment == "I"]
@@ -1001,7 +992,7 @@ def _make_figures(
             {e.estimator for e in exp1 if e.cost == cost}, key=lambda v: _sort_key((v, cost))
         )
         seed, have = _pick(entries, "I", [(v, cost) for v in variants])
-        return _band_figure({combo_name(*c): load(e) for c, e in have.items()}, cost, seed)
+        return _band_figure({combo_label(*c): load(e) for c, e in have.items()}, cost, seed)
 
     makers: dict[str, Callable[[], Figure]] = {
         "fig2-wireframe": fig2,
