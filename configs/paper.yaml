@@ -6,4 +6,4 @@ costs: [stcf, incf]
 seeds: "0:10"
 grid: {}                           # more axes, e.g. {controller.horizon: [5, 10, 20]}
 set: []                            # overrides for every run, e.g. ["plant.integrator.substeps=20"]
-out: results/paper/sweep.h5
+out: results/paper/sweep.h5        # relative to the working directory (unlike configs)

@@ -117,10 +117,13 @@ def test_show_refuses_bad_files_with_status_two(tmp_path: Path, kind: str) -> No
 def test_help_teaches_every_command() -> None:
     result = runner.invoke(app, ["--help"])
     assert result.exit_code == 0
-    for command in ("run", "sweep", "validate", "show"):
-        assert command in result.stdout
+    listed = {line.split()[1] for line in result.stdout.splitlines() if line.startswith("│ ")}
+    registered = {c.name or c.callback.__name__ for c in app.registered_commands}  # type: ignore[union-attr]
+    assert registered == {"run", "sweep", "report", "validate", "show"}
+    assert registered <= listed, listed
     run_help = runner.invoke(app, ["run", "--help"]).stdout
-    assert "--set" in run_help and "--seed" in run_help and "--out" in run_help
+    for flag in ("--set", "--seed", "--out", "--plot", "--force"):
+        assert flag in run_help, flag
 
 
 def test_report_renders_table_and_claims_from_a_sweep(tmp_path: Path) -> None:
@@ -137,3 +140,17 @@ def test_report_renders_table_and_claims_from_a_sweep(tmp_path: Path) -> None:
     assert not (tmp_path / "rep" / "table1.csv").exists()
     bad = runner.invoke(app, ["report", str(archive), "-f", "docx"])
     assert bad.exit_code == 2 and "docx" in bad.output
+
+
+def test_run_refuses_to_replace_a_different_run_without_force(tmp_path: Path) -> None:
+    base = ["run", "configs/exp2.yaml", "--out", str(tmp_path), "--no-plot", *SHORT]
+    assert runner.invoke(app, base).exit_code == 0
+    assert runner.invoke(app, base).exit_code == 0  # the same run is recomputed
+    (first,) = list_runs(tmp_path / "exp2-ubf-incf-s0.h5")
+    other = [*base, "--set", "controller.q_dy=7"]
+    refused = runner.invoke(app, other)
+    assert refused.exit_code == 2 and "--force" in refused.output
+    assert [r.run_id for r in list_runs(tmp_path / "exp2-ubf-incf-s0.h5")] == [first.run_id]
+    assert runner.invoke(app, [*other, "--force"]).exit_code == 0
+    (replaced,) = list_runs(tmp_path / "exp2-ubf-incf-s0.h5")
+    assert replaced.run_id != first.run_id

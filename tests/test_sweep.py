@@ -184,3 +184,9 @@ def test_cli_sweep_reports_bad_input_with_status_two(tmp_path: Path) -> None:
     result = CliRunner().invoke(app, ["sweep", str(sweep_file)])
     assert result.exit_code == 2 and "unknown sweep key" in result.output
     assert not (tmp_path / "s.h5").exists()
+
+
+@pytest.mark.parametrize("key", ["estimator.kind=kf", "controller.cost=stcf", "seed=3"])
+def test_grid_axes_cannot_be_overridden_by_set(tmp_path: Path, key: str) -> None:
+    with pytest.raises(SweepError, match="is a sweep axis"):
+        expand(_spec(tmp_path, overrides=[*SHORT, key]))

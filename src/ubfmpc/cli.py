@@ -118,6 +118,22 @@ def _check_out_dir(out_dir: Path) -> None:
         _fail([f"output directory {out_dir} is not writable; pass --out DIR"])
 
 
+def _refuse_to_replace_another_run(path: Path, config: dict) -> None:
+    """The file name holds name, estimator, cost and seed only: a run with other settings
+    (`--set`) would silently replace an earlier one. The same run is simply recomputed."""
+    from .archive import ArchiveError, canonical_json, list_runs, run_id
+
+    if not path.exists():
+        return
+    try:
+        held = {r.run_id for r in list_runs(path)}
+    except ArchiveError:
+        held = set()
+    if held != {run_id(canonical_json(config))}:
+        _fail([f"{path} already holds another run (a different config); pass --force to "
+               "replace it, or --out DIR / another `name` to keep both"])  # fmt: skip
+
+
 def _simulate(cfg: Config) -> RunResult:
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -198,6 +214,10 @@ def run(
         int | None, typer.Option(help="Seed of the run (overrides the config's `seed`).")
     ] = None,
     plot: Annotated[bool, typer.Option(help="Write PNG figures beside the archive.")] = True,
+    force: Annotated[
+        bool,
+        typer.Option(help="Replace an archive of the same name that holds a different run."),
+    ] = False,
 ) -> None:
     """Run one closed-loop experiment: simulate, archive (HDF5) and plot.
 
@@ -216,6 +236,8 @@ def run(
     cfg = _load(config, overrides)
     _check_out_dir(out_dir)
     path = _archive_path(out_dir, cfg)
+    if not force:
+        _refuse_to_replace_another_run(path, resolved_dict(cfg))
     try:  # the archive is written to a temporary file renamed into place: all or nothing
         result = _simulate(cfg)
         metrics = compute_metrics(result, cfg.sampling_period, reference_of(cfg).hold_start)
@@ -324,7 +346,11 @@ def sweep(
     ] = None,
     out_path: Annotated[
         Path | None,
-        typer.Option("--out", "-o", help="The archive. [default: results/sweep.h5]"),
+        typer.Option(
+            "--out",
+            "-o",
+            help="The archive. [default: a sweep file's `out`, else results/sweep.h5]",
+        ),
     ] = None,
     fail_fast: Annotated[bool, typer.Option(help="Stop at the first failed run.")] = False,
     retry_failed: Annotated[

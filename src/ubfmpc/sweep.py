@@ -217,8 +217,14 @@ def is_sweep_file(path: Path) -> bool:
 def expand(spec: SweepSpec) -> list[Task]:
     """The Cartesian product of the spec, validated up front; duplicates collapse by run id.
 
-    Every problem of every grid point is collected into one :class:`ConfigError`.
+    Every problem of every grid point is collected into one :class:`ConfigError`. The keys the
+    grid itself sets (estimator, cost, seed) cannot also be set by ``--set``/``--grid``, where
+    they would be silently overridden.
     """
+    owned = {"estimator.kind": "--estimators", "controller.cost": "--costs", "seed": "--seeds"}
+    for key in [item.partition("=")[0].strip() for item in spec.overrides] + list(spec.grid):
+        if key in owned:
+            raise SweepError(f"{key} is a sweep axis: set it with {owned[key]}, not --set/--grid")
     tasks: dict[str, Task] = {}
     problems: list[str] = []
     axes = list(spec.grid.items())
