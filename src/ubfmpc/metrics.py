@@ -24,7 +24,7 @@ def rmse(e: np.ndarray) -> np.ndarray:
 
 def compute_metrics(
     result: RunResult, Ts: float, hold_start: float | None = None
-) -> dict[str, np.ndarray | float]:
+) -> dict[str, np.ndarray | float | int]:
     """The figures of merit of DESIGN §6.
 
     rmse_y (3)        eq. 31: measured outputs y_k against w_k, k = 1 … T−1 (paper Table I)
@@ -41,7 +41,7 @@ def compute_metrics(
     n = max(int(result.steps), 1)
     sl = slice(1, n)  # k = 1 … steps−1 (the last completed index is steps−1)
     y, w, x = result.y[:n], result.w[:n], result.x[:n]
-    out: dict[str, np.ndarray | float] = {
+    out: dict[str, np.ndarray | float | int] = {
         "rmse_y": rmse(y[sl] - w[sl]),
         "rmse_y_true": rmse(x[sl] @ C_OUT.T - w[sl]),
         "rmse_x_hat": rmse(result.x_hat[sl] - x[sl]),
@@ -49,7 +49,7 @@ def compute_metrics(
     }
     inside = (result.x_lo[:n] <= x) & (x <= result.x_hi[:n])
     out["enclosure_rate"] = inside.mean(axis=0)
-    out["empty_events"] = float(result.events_empty[:n].sum())
+    out["empty_events"] = int(result.events_empty[:n].sum())
     hold = np.full(3, np.nan), np.full(3, np.nan)
     if hold_start is not None:
         mask = result.t[:n] >= hold_start + HOLD_SETTLING - 1e-9

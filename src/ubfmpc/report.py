@@ -696,10 +696,15 @@ def fig3_window(
 
 
 def _fig2(stored: StoredRun) -> Figure:
-    from .config import pkm_params, validate_config
+    from .config import ConfigError, pkm_params, validate_config
     from .plots import plot_path
 
-    params = pkm_params(validate_config(dict(stored.config), f"run {stored.run_id}"))
+    try:
+        params = pkm_params(validate_config(dict(stored.config), f"run {stored.run_id}"))
+    except ConfigError as exc:  # e.g. written by another version of ubfmpc
+        raise _MissingRunsError(
+            f"the config of run {stored.run_id} does not validate: {exc}"
+        ) from None
     fig = plot_path(stored.result, params)
     res = stored.result
     fig.suptitle(
