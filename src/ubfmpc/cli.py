@@ -48,7 +48,7 @@ SetOpt = Annotated[
         "--set",
         "-s",
         help="Override a config key, `key.path=value` (YAML value), repeatable; e.g. "
-        "`--set controller.horizon=20 --set estimator.kind=win`.",
+        "`--set controller.horizon=20 --set model.discretization=euler`.",
         show_default=False,
     ),
 ]
