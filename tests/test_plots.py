@@ -88,7 +88,7 @@ def test_inputs_four_stacked_shared_axes(run):
     axes = _data_axes(fig)
     assert len(axes) == 4
     for j, ax in enumerate(axes):
-        assert f"u_{j + 1}" in ax.get_ylabel() and "[N·m]" in ax.get_ylabel()
+        assert ax.get_ylabel() == f"u{'₁₂₃₄'[j]} [N·m]"  # unicode subscript, no mathtext
         np.testing.assert_array_equal(_line(ax, f"u{j + 1}").get_ydata(), result.u[:, j])
         assert ax.get_shared_x_axes().joined(ax, axes[0])
     zoom = plots.plot_inputs(result, window=(0.2, 0.5))
@@ -195,6 +195,37 @@ def test_plot_robot_on_given_axes():
     )
     assert len(art["drives"].get_xdata()) == 4 and art["drives"].get_marker() == "o"
     assert len(art["elbows"].get_xdata()) == 4
+
+
+def _one_run_figures(result: RunResult, params: PKMParams) -> dict[str, Figure]:
+    return {
+        "outputs": plots.plot_outputs(result),
+        "error": plots.plot_tracking_error(result),
+        "inputs": plots.plot_inputs(result),
+        "estimate": plots.plot_estimate(result),
+        "path": plots.plot_path(result, params),
+    }
+
+
+def test_one_run_figures_fixed_margins_clip_and_overlap_nothing(run):
+    """The one-run figures have fixed margins instead of constrained layout: after drawing,
+    every axes with its tick labels and axis labels, the suptitle and the figure legends lie
+    inside the figure, and none of them overlaps another (pixel tolerance 1)."""
+    result, params = run
+    for kind, fig in _one_run_figures(result, params).items():
+        fig.canvas.draw()
+        renderer = fig.canvas.get_renderer()
+        page = fig.bbox.padded(1.0)
+        boxes = [(f"axes {j}", ax.get_tightbbox(renderer)) for j, ax in enumerate(fig.axes)]
+        boxes.append(("suptitle", fig._suptitle.get_window_extent(renderer)))  # no public getter
+        boxes += [(f"legend {j}", lg.get_window_extent()) for j, lg in enumerate(fig.legends)]
+        for name, box in boxes:
+            assert page.x0 <= box.x0 and box.x1 <= page.x1, f"{kind}: {name} clipped in x"
+            assert page.y0 <= box.y0 and box.y1 <= page.y1, f"{kind}: {name} clipped in y"
+        for j, (name_a, a) in enumerate(boxes):
+            for name_b, b in boxes[j + 1 :]:
+                overlap = min(a.x1, b.x1) - max(a.x0, b.x0), min(a.y1, b.y1) - max(a.y0, b.y0)
+                assert min(overlap) <= 1.0, f"{kind}: {name_a} overlaps {name_b}"
 
 
 def test_save_run_figures_writes_exactly_five_pngs(run, tmp_path):

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 import yaml
 from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from .experiment import RunResult
@@ -51,16 +52,24 @@ OUTPUT_LABELS = (r"$x_\mathrm{TCP}$ [mm]", r"$y_\mathrm{TCP}$ [mm]", r"$\psi$ [m
 OUTPUT_NAMES = (r"$x_\mathrm{TCP}$", r"$y_\mathrm{TCP}$", r"$\psi$")
 OUTPUT_UNITS = ("mm", "mm", "mrad")
 OUTPUT_SCALE = np.array([1e3, 1e3, 1e3])
+#: State labels in plain unicode (ẋ, ψ̇: combining dot), which costs no mathtext parsing.
 STATE_LABELS = (
-    r"$x$ [mm]",
-    r"$y$ [mm]",
-    r"$\psi$ [mrad]",
-    r"$\dot x$ [mm/s]",
-    r"$\dot y$ [mm/s]",
-    r"$\dot\psi$ [mrad/s]",
+    "x [mm]",
+    "y [mm]",
+    "ψ [mrad]",
+    "ẋ [mm/s]",
+    "ẏ [mm/s]",
+    "ψ\u0307 [mrad/s]",
 )
 STATE_SCALE = np.full(6, 1e3)
 TIME_LABEL = "time t [s]"
+_SUBSCRIPT = str.maketrans("0123456789", "₀₁₂₃₄₅₆₇₈₉")
+
+
+def _sub(name: str, index: int) -> str:
+    """``name`` with the subscript ``index`` in unicode (``u₁``), not mathtext."""
+    return name + str(index).translate(_SUBSCRIPT)
+
 
 _LABEL_KEY = {
     "".join(k.lower().split()).replace("&", ""): k for k in PAPER_COLOURS if k != "reference"
@@ -75,7 +84,70 @@ def paper_colour(label: str) -> str | None:
 
 
 def _figure(width: float, height: float) -> Figure:
+    """A figure laid out by constrained layout (the comparison plots, whose titles callers
+    replace); the one-run figures use :func:`_fixed_figure` instead."""
     return Figure(figsize=(width, height), dpi=DPI, layout="constrained")
+
+
+# Fixed margins of the one-run figures [in]. Constrained layout measures every tick label
+# of every axes on each save, which was most of the time of ``save_run_figures``; these
+# figures have a known structure (stacked axes on a shared time axis, a suptitle, legends
+# below), so their margins are fixed except for the room the y tick labels need, which is
+# measured once per figure (:func:`_fit_margins`).
+_EDGE = 0.08  # figure border to the outermost text
+_YLABEL = 0.30  # y label (one line, rotated) with its pad, and the tick marks with their pad
+_XLABEL = 0.48  # x tick marks, tick labels and the x label below the lowest axes
+_TITLE = 0.36  # one-line suptitle above the axes
+_TITLE_LINE = 0.2  # each further suptitle line
+_AXES_TITLE = 0.2  # an axes title between the suptitle and the axes
+_LEGEND_ROW = 0.3  # one row of a figure legend below the axes, fontsize "small"
+_HGAP = 0.13  # between stacked axes that share x (inner tick labels hidden)
+
+
+def _fixed_figure(width: float, height: float) -> Figure:
+    """A figure without a layout engine, drawn onto an Agg canvas (which can measure text)."""
+    fig = Figure(figsize=(width, height), dpi=DPI, layout=None)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _tick_room(fig: Figure, axes: Sequence[Axes]) -> float:
+    """Width [in] of the widest visible y tick label (or offset text) of ``axes``."""
+    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+    widest = 0.0
+    for ax in axes:
+        texts = [*ax.get_yticklabels(), ax.yaxis.get_offset_text()]
+        for text in texts:
+            if text.get_visible() and text.get_text():
+                widest = max(widest, text.get_window_extent(renderer).width)
+    return widest / fig.dpi
+
+
+def _fit_margins(
+    fig: Figure,
+    columns: Sequence[Sequence[Axes]],
+    *,
+    top: float,
+    bottom: float,
+    hgap: float = _HGAP,
+    right: float = 0.15,
+) -> None:
+    """Place the subplot grid with margins in inches: ``top``, ``bottom``, ``right`` as given,
+    the left margin and the gap between columns from the y tick labels of each column
+    (``columns[c]`` are the axes of column c), rows ``hgap`` apart."""
+    width, height = fig.get_size_inches()
+    n_rows = max(len(col) for col in columns)
+    ax_h = (height - top - bottom - (n_rows - 1) * hgap) / n_rows
+    # the heights first: the y tick locator picks its ticks from the axes height
+    fig.subplots_adjust(bottom=bottom / height, top=1 - top / height, hspace=hgap / ax_h)
+    rooms = [_tick_room(fig, col) + _YLABEL for col in columns]
+    left = _EDGE + rooms[0]
+    n_cols = len(columns)
+    wgap = max(rooms[1:], default=0.0) + 0.25  # the left column's x tick labels overhang
+    ax_w = (width - left - right - (n_cols - 1) * wgap) / n_cols
+    fig.subplots_adjust(
+        left=left / width, right=1 - right / width, wspace=wgap / ax_w if n_cols > 1 else 0.2
+    )
 
 
 def _noise_bound(result: RunResult) -> np.ndarray:
@@ -111,7 +183,7 @@ def plot_outputs(result: RunResult) -> Figure:
 
     Lines carry gids ``measured``, ``true`` and ``reference``.
     """
-    fig = _figure(9.0, 7.0)
+    fig = _fixed_figure(9.0, 7.0)
     axes = fig.subplots(3, 1, sharex=True)
     t = result.t
     y_true = result.x @ C_OUT.T
@@ -133,6 +205,7 @@ def plot_outputs(result: RunResult) -> Figure:
     axes[0].legend(loc="best", fontsize="small", ncols=3)
     axes[-1].set_xlabel(TIME_LABEL)
     fig.suptitle(_title(result, "Outputs"))
+    _fit_margins(fig, [list(axes)], top=_TITLE, bottom=_XLABEL)
     return fig
 
 
@@ -143,7 +216,7 @@ def plot_tracking_error(result: RunResult) -> Figure:
 
     Lines carry gids ``error_true`` and ``error_measured``.
     """
-    fig = _figure(9.0, 7.0)
+    fig = _fixed_figure(9.0, 7.0)
     axes = fig.subplots(3, 1, sharex=True)
     n = _done(result)
     t = result.t
@@ -185,24 +258,26 @@ def plot_tracking_error(result: RunResult) -> Figure:
         ax.legend(loc="upper right", fontsize="x-small")
     axes[-1].set_xlabel(TIME_LABEL)
     fig.suptitle(_title(result, "Tracking error"))
+    _fit_margins(fig, [list(axes)], top=_TITLE, bottom=_XLABEL)
     return fig
 
 
 def plot_inputs(result: RunResult, window: tuple[float, float] | None = None) -> Figure:
     """The four drive torques u_1 … u_4 [N·m] vs time, stacked on a shared time axis (as the
     paper's Fig. 3, which zooms on u_2 and u_4); ``window = (t0, t1)`` zooms on a time span."""
-    fig = _figure(9.0, 7.5)
+    fig = _fixed_figure(9.0, 7.5)
     axes = fig.subplots(4, 1, sharex=True)
     mask = _window_mask(result.t, window)
     t = result.t[mask]
     for j, ax in enumerate(axes):
         ax.plot(t, result.u[mask, j], color="tab:blue", lw=0.9, gid=f"u{j + 1}")
-        ax.set_ylabel(f"$u_{j + 1}$ [N·m]")
+        ax.set_ylabel(f"{_sub('u', j + 1)} [N·m]")
         ax.grid(True, alpha=0.3)
     axes[-1].set_xlabel(TIME_LABEL)
     if window is not None:
         axes[-1].set_xlim(*window)
     fig.suptitle(_title(result, "Drive torques"))
+    _fit_margins(fig, [list(axes)], top=_TITLE, bottom=_XLABEL)
     return fig
 
 
@@ -214,7 +289,7 @@ def plot_estimate(result: RunResult) -> Figure:
 
     Lines carry gids ``error`` and ``outside``; the band is the PolyCollection with gid ``box``.
     """
-    fig = _figure(11.0, 7.5)
+    fig = _fixed_figure(11.0, 7.5)
     # column 1: pose, column 2: velocities; created in state order, so fig.axes[i] is state i
     grid = fig.add_gridspec(3, 2)
     axes: list[Axes] = []
@@ -270,7 +345,8 @@ def plot_estimate(result: RunResult) -> Figure:
         ax.set_xlabel(TIME_LABEL)
     fig.legend(
         handles=[axes[0].collections[0], axes[0].get_lines()[0], axes[0].get_lines()[-1]],
-        loc="outside lower center",
+        loc="lower center",
+        bbox_to_anchor=(0.5, _EDGE / fig.get_figheight()),
         ncols=3,
         fontsize="small",
     )
@@ -279,6 +355,7 @@ def plot_estimate(result: RunResult) -> Figure:
         + "\nerror form, x̂ − x and the box [x_lo − x, x_hi − x]: the true state is in the box"
         " where the band covers 0"
     )
+    _fit_margins(fig, [axes[:3], axes[3:]], top=_TITLE + _TITLE_LINE, bottom=_XLABEL + _LEGEND_ROW)
     return fig
 
 
@@ -365,7 +442,7 @@ def plot_robot(
         for i in range(A.shape[0]):
             d = A[i] / np.linalg.norm(A[i])
             ax.annotate(
-                f"$A_{i + 1}$",
+                _sub("A", i + 1),
                 s * A[i],
                 xytext=(12 * d[0], 12 * d[1]),
                 textcoords="offset points",
@@ -386,7 +463,7 @@ def plot_path(result: RunResult, robot_params: PKMParams, pose_index: int | None
     step ``pose_index``; faint magenta outlines show the platform at the turning points.
     Lines carry gids ``reference``, ``true`` and those of :func:`plot_robot`.
     """
-    fig = _figure(12.0, 6.4)
+    fig = _fixed_figure(12.0, 6.4)
     ax_ws, ax_path = fig.subplots(1, 2)
     pkm = PKM(robot_params)
     n = _done(result)
@@ -418,8 +495,8 @@ def plot_path(result: RunResult, robot_params: PKMParams, pose_index: int | None
             label="true TCP path",
             gid="true",
         )
-        ax.set_xlabel(r"$x$ [mm]")
-        ax.set_ylabel(r"$y$ [mm]")
+        ax.set_xlabel("x [mm]")
+        ax.set_ylabel("y [mm]")
         ax.set_aspect("equal")
         ax.grid(True, alpha=0.3)
     # workspace limits: everything the wireframe draws, with a margin for the labels
@@ -441,9 +518,19 @@ def plot_path(result: RunResult, robot_params: PKMParams, pose_index: int | None
         fontsize="medium",
     )
     fig.legend(
-        handles=ax_path.get_lines()[:2], loc="outside lower center", ncols=2, fontsize="small"
+        handles=ax_path.get_lines()[:2],
+        loc="lower center",
+        bbox_to_anchor=(0.5, _EDGE / fig.get_figheight()),
+        ncols=2,
+        fontsize="small",
     )
     fig.suptitle(_title(result, "Workspace"))
+    _fit_margins(
+        fig,
+        [[ax_ws], [ax_path]],
+        top=_TITLE + _AXES_TITLE,
+        bottom=_XLABEL + _LEGEND_ROW,
+    )
     return fig
 
 
@@ -593,7 +680,8 @@ def _save_atomic(fig: Figure, path: Path) -> None:
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
     try:
         with open(tmp, "xb") as fh:  # the umask's file mode, unlike mkstemp's 0600
-            fig.savefig(fh, format="png", dpi=DPI)
+            # zlib level 3 instead of 6: a third of the encoding time for ≈5 % larger files
+            fig.savefig(fh, format="png", dpi=DPI, pil_kwargs={"compress_level": 3})
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
@@ -624,6 +712,6 @@ def save_run_figures(
     for kind, make in makers.items():
         path = out / f"{stem}-{kind}.png"
         _save_atomic(make(), path)
-        gc.collect()  # a Figure is a web of cycles: free each before drawing the next
         paths.append(path)
+    gc.collect()  # a Figure is a web of cycles: free the five before the caller's next run
     return paths
