@@ -242,13 +242,17 @@ def test_save_run_figures_writes_exactly_five_pngs(run, tmp_path):
     assert len(list(out.iterdir())) == 5
 
 
-def test_save_leaves_no_temp_file_on_failure(run, tmp_path, monkeypatch):
+@pytest.mark.parametrize("where", ["drawing", "png encoder thread"])
+def test_save_leaves_no_temp_file_on_failure(run, tmp_path, monkeypatch, where):
     result, params = run
 
     def boom(*args, **kwargs):
         raise RuntimeError("disk full")
 
-    monkeypatch.setattr(Figure, "savefig", boom)
+    if where == "drawing":
+        monkeypatch.setattr(Figure, "savefig", boom)
+    else:  # the encoder fails after it opened the temporary file
+        monkeypatch.setattr(plots.mimage, "imsave", boom)
     with pytest.raises(RuntimeError, match="disk full"):
         plots.save_run_figures(result, params, tmp_path, "r1")
     assert list(tmp_path.iterdir()) == []

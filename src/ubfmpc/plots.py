@@ -19,14 +19,17 @@ save_run_figures : the five one-run figures as PNGs, each written atomically
 from __future__ import annotations
 
 import gc
+import io
 import os
 import uuid
 from collections.abc import Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import yaml
+from matplotlib import image as mimage
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -100,7 +103,7 @@ _XLABEL = 0.48  # x tick marks, tick labels and the x label below the lowest axe
 _TITLE = 0.36  # one-line suptitle above the axes
 _TITLE_LINE = 0.2  # each further suptitle line
 _AXES_TITLE = 0.2  # an axes title between the suptitle and the axes
-_LEGEND_ROW = 0.3  # one row of a figure legend below the axes, fontsize "small"
+_LEGEND_ROW = 0.34  # one row of a figure legend below the axes, fontsize "small"
 _HGAP = 0.13  # between stacked axes that share x (inner tick labels hidden)
 
 
@@ -675,13 +678,27 @@ def plot_comparison_outputs(
 
 
 # --------------------------------------------------------------------------- files
-def _save_atomic(fig: Figure, path: Path) -> None:
-    """Write ``fig`` as PNG to ``path`` via a temporary file and ``os.replace``."""
+def _render(fig: Figure) -> memoryview:
+    """Draw ``fig`` with Agg at :data:`DPI`; its pixels, shape (H, W, 4), uint8 RGBA.
+
+    A memoryview of bytes, as the Agg backend hands to ``imsave``, so encoding it needs no
+    colour mapping (no matplotlib state) in the encoder thread.
+    """
+    buf = io.BytesIO()
+    fig.savefig(buf, format="raw", dpi=DPI)
+    width, height = fig.canvas.get_width_height(physical=True)
+    return buf.getbuffer().cast("B", (height, width, 4))
+
+
+def _write_png(rgba: memoryview, path: Path) -> None:
+    """Encode ``rgba`` (H, W, 4) as PNG to ``path`` via a temporary file and ``os.replace``.
+
+    zlib level 3 instead of Pillow's 6: half the encoding time for ≈5 % larger files.
+    """
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
     try:
         with open(tmp, "xb") as fh:  # the umask's file mode, unlike mkstemp's 0600
-            # zlib level 3 instead of 6: a third of the encoding time for ≈5 % larger files
-            fig.savefig(fh, format="png", dpi=DPI, pil_kwargs={"compress_level": 3})
+            mimage.imsave(fh, rgba, format="png", dpi=DPI, pil_kwargs={"compress_level": 3})
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
@@ -708,10 +725,15 @@ def save_run_figures(
         "estimate": lambda: plot_estimate(result),
         "path": lambda: plot_path(result, params),
     }
-    paths = []
-    for kind, make in makers.items():
-        path = out / f"{stem}-{kind}.png"
-        _save_atomic(make(), path)
-        paths.append(path)
+    paths = [out / f"{stem}-{kind}.png" for kind in makers]
+    # Drawing stays in this thread (matplotlib is not thread-safe); only the PNG encoding,
+    # pure Pillow/zlib that releases the GIL, runs in a worker, overlapping the next figure.
+    with ThreadPoolExecutor(max_workers=1) as encoder:
+        pending = [
+            encoder.submit(_write_png, _render(make()), path)
+            for make, path in zip(makers.values(), paths, strict=True)
+        ]
+        for done in pending:
+            done.result()  # re-raises an encoding or file error here
     gc.collect()  # a Figure is a web of cycles: free the five before the caller's next run
     return paths
