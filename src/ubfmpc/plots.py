@@ -733,7 +733,9 @@ def save_run_figures(
             encoder.submit(_write_png, _render(make()), path)
             for make, path in zip(makers.values(), paths, strict=True)
         ]
+        # a Figure is a web of cycles: free the five before the caller's next run, while
+        # the last PNG is still being encoded
+        gc.collect()
         for done in pending:
             done.result()  # re-raises an encoding or file error here
-    gc.collect()  # a Figure is a web of cycles: free the five before the caller's next run
     return paths
