@@ -729,13 +729,10 @@ def save_run_figures(
     # Drawing stays in this thread (matplotlib is not thread-safe); only the PNG encoding,
     # pure Pillow/zlib that releases the GIL, runs in a worker, overlapping the next figure.
     with ThreadPoolExecutor(max_workers=1) as encoder:
-        pending = [
-            encoder.submit(_write_png, _render(make()), path)
-            for make, path in zip(makers.values(), paths, strict=True)
-        ]
-        # a Figure is a web of cycles: free the five before the caller's next run, while
-        # the last PNG is still being encoded
-        gc.collect()
+        pending = []
+        for make, path in zip(makers.values(), paths, strict=True):
+            pending.append(encoder.submit(_write_png, _render(make()), path))
+            gc.collect()  # a Figure is a web of cycles: free each before drawing the next
         for done in pending:
             done.result()  # re-raises an encoding or file error here
     return paths
