@@ -302,9 +302,24 @@ def compare(
     if missing:
         nan = math.nan
         return Comparison(
-            what, metric, relation, a_label, b_label, sa, sb, nan, Stat(nan, nan, 0), 0, nan,
-            False, None, unit, scale, decides, missing,
-        )  # fmt: skip
+            what,
+            metric,
+            relation,
+            a_label,
+            b_label,
+            sa,
+            sb,
+            nan,
+            Stat(nan, nan, 0),
+            0,
+            nan,
+            False,
+            None,
+            unit,
+            scale,
+            decides,
+            missing,
+        )
     common = sorted(set(av) & set(bv))
     paired = bool(common)
     pairs = (
@@ -374,6 +389,36 @@ def _side(
     return label, _per_seed(groups.get(key, ()), f)
 
 
+def _per_output(
+    groups: GroupedMetrics,
+    label: tuple[str, str],
+    metric: str,
+    i: int,
+    relation: Relation,
+    a: GroupKey,
+    b: GroupKey,
+    *,
+    micro: bool = False,
+    decides: bool = True,
+) -> Comparison:
+    """``metric[i]`` of group ``a`` against group ``b``; ``label`` = (what is fixed, "A vs B"),
+    shown in 10⁻³ units of output i (10⁻⁶ with ``micro``)."""
+
+    def f(m: Mapping[str, Any]) -> float:
+        return _metric(m, metric, i)
+
+    return compare(
+        f"{label[0]}, y{i + 1} ({_OUTPUT_NAMES[i]}): {label[1]}",
+        f"{metric}[{i + 1}]",
+        relation,
+        _side(groups, a, f),
+        _side(groups, b, f),
+        unit=f"{'10⁻⁶' if micro else '10⁻³'} {_OUTPUT_UNITS[i]}",
+        scale=1e6 if micro else 1e3,
+        decides=decides,
+    )
+
+
 def claim_smoother_control(groups: GroupedMetrics) -> Claim:
     """(a) UBF gives smoother control than WIN: mean du_rms over the 4 inputs, UBF < WIN, for
     each cost, Experiment I."""
@@ -405,24 +450,19 @@ def claim_smoother_control(groups: GroupedMetrics) -> Claim:
 def claim_comparable_rmse(groups: GroupedMetrics) -> Claim:
     """(b) UBF and WIN give comparable RMSE: rmse_y[i] UBF/WIN within :data:`TOLERANCE`, for
     each cost and output, Experiment I."""
-    comparisons = []
-    for c in ("incf", "stcf"):
-        for i in range(3):
-
-            def f(m: Mapping[str, Any], i: int = i) -> float:
-                return _metric(m, "rmse_y", i)
-
-            comparisons.append(
-                compare(
-                    f"{COST_NAMES[c]}, y{i + 1} ({_OUTPUT_NAMES[i]}): UBF vs WIN",
-                    f"rmse_y[{i + 1}]",
-                    "≈",
-                    _side(groups, GroupKey("I", "ubf", c), f),
-                    _side(groups, GroupKey("I", "win", c), f),
-                    unit=f"10⁻³ {_OUTPUT_UNITS[i]}",
-                    scale=1e3,
-                )
-            )
+    comparisons = [
+        _per_output(
+            groups,
+            (COST_NAMES[c], "UBF vs WIN"),
+            "rmse_y",
+            i,
+            "≈",
+            GroupKey("I", "ubf", c),
+            GroupKey("I", "win", c),
+        )
+        for c in ("incf", "stcf")
+        for i in range(3)
+    ]
     lo, hi = TOLERANCE
     return decide(
         "b",
@@ -436,24 +476,19 @@ def claim_comparable_rmse(groups: GroupedMetrics) -> Claim:
 def claim_incf_larger_rmse(groups: GroupedMetrics) -> Claim:
     """(c) InCF gives larger RMSE than StCF on outputs 1–2: for each estimator (UBF, WIN),
     rmse_y[i] InCF > StCF, i = 1, 2, Experiment I."""
-    comparisons = []
-    for est in ("ubf", "win"):
-        for i in range(2):
-
-            def f(m: Mapping[str, Any], i: int = i) -> float:
-                return _metric(m, "rmse_y", i)
-
-            comparisons.append(
-                compare(
-                    f"{est.upper()}, y{i + 1} ({_OUTPUT_NAMES[i]}): InCF vs StCF",
-                    f"rmse_y[{i + 1}]",
-                    ">",
-                    _side(groups, GroupKey("I", est, "incf"), f),
-                    _side(groups, GroupKey("I", est, "stcf"), f),
-                    unit=f"10⁻³ {_OUTPUT_UNITS[i]}",
-                    scale=1e3,
-                )
-            )
+    comparisons = [
+        _per_output(
+            groups,
+            (est.upper(), "InCF vs StCF"),
+            "rmse_y",
+            i,
+            ">",
+            GroupKey("I", est, "incf"),
+            GroupKey("I", est, "stcf"),
+        )
+        for est in ("ubf", "win")
+        for i in range(2)
+    ]
     return decide(
         "c",
         "InCF gives larger RMSE than StCF on outputs 1–2 (paper Table I)",
@@ -466,26 +501,22 @@ def claim_incf_larger_rmse(groups: GroupedMetrics) -> Claim:
 def claim_better_stabilisation(groups: GroupedMetrics) -> Claim:
     """(d) In Experiment II UBF stabilises the output better than WIN: hold_std[i] UBF < WIN for
     each cost and outputs 1–2 (deciding); hold_p2p[i] alike (supporting)."""
-    comparisons = []
-    for metric, deciding in (("hold_std", True), ("hold_p2p", False)):
-        for c in ("incf", "stcf"):
-            for i in range(2):
-
-                def f(m: Mapping[str, Any], i: int = i, metric: str = metric) -> float:
-                    return _metric(m, metric, i)
-
-                comparisons.append(
-                    compare(
-                        f"{COST_NAMES[c]}, y{i + 1} ({_OUTPUT_NAMES[i]}): UBF vs WIN",
-                        f"{metric}[{i + 1}]",
-                        "<",
-                        _side(groups, GroupKey("II", "ubf", c), f),
-                        _side(groups, GroupKey("II", "win", c), f),
-                        unit=f"10⁻⁶ {_OUTPUT_UNITS[i]}",
-                        scale=1e6,
-                        decides=deciding,
-                    )
-                )
+    comparisons = [
+        _per_output(
+            groups,
+            (COST_NAMES[c], "UBF vs WIN"),
+            metric,
+            i,
+            "<",
+            GroupKey("II", "ubf", c),
+            GroupKey("II", "win", c),
+            micro=True,
+            decides=deciding,
+        )
+        for metric, deciding in (("hold_std", True), ("hold_p2p", False))
+        for c in ("incf", "stcf")
+        for i in range(2)
+    ]
     return decide(
         "d",
         "In Exp. II, UBF stabilises the output better than WIN (paper Fig. 4)",
