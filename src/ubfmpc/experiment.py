@@ -231,7 +231,8 @@ def run_experiment(
 
             stage = "the plant"
             if linear_plant:  # step 4: the model itself at the true state (no mismatch)
-                A_true, B_true = disc(*robot.linear_like(x_k), Ts)
+                # under state feedback step 2 already evaluated the model at x_k
+                A_true, B_true = (A_k, B_k) if state_feedback else disc(*robot.linear_like(x_k), Ts)
                 x_next = A_true @ x_k + B_true @ sol.u
             else:
                 x_next = rk4(robot, x_k, sol.u, Ts, substeps)

@@ -1002,21 +1002,21 @@ def _make_figures(
         first = sorted(exp1, key=lambda e: (*_sort_key((e.estimator, e.cost)), e.seed))[0]
         return _fig2(archive.load_run(first.run_id))
 
-    def fig3() -> Figure:
-        seed, have = _pick(entries, "I", paper)
+    def paper_comparison(experiment: str, fig: str, draw: Callable[..., Figure]) -> Figure:
+        """Fig. 3 (Exp. I) or Fig. 4 (Exp. II): the paper's four combinations, one seed."""
+        seed, have = _pick(entries, experiment, paper)
+        where = f"no complete Exp. {experiment} run"
         if not have:
-            raise _MissingRunsError("no complete Exp. I run of the paper's four combinations")
+            raise _MissingRunsError(f"{where} of the paper's four combinations")
         if len(have) < len(paper):
-            notes.append(f"Fig. 3 lacks {_missing(paper, have)} (no complete Exp. I run)")
-        return _fig3({combo_label(*c): load(e) for c, e in have.items()}, seed)
+            notes.append(f"{fig} lacks {_missing(paper, have)} ({where})")
+        return draw({combo_label(*c): load(e) for c, e in have.items()}, seed)
+
+    def fig3() -> Figure:
+        return paper_comparison("I", "Fig. 3", _fig3)
 
     def fig4() -> Figure:
-        seed, have = _pick(entries, "II", paper)
-        if not have:
-            raise _MissingRunsError("no complete Exp. II run of the paper's four combinations")
-        if len(have) < len(paper):
-            notes.append(f"Fig. 4 lacks {_missing(paper, have)} (no complete Exp. II run)")
-        return _fig4({combo_label(*c): load(e) for c, e in have.items()}, seed)
+        return paper_comparison("II", "Fig. 4", _fig4)
 
     def bands() -> Figure:
         exp1 = [e for e in entries if e.experiment == "I"]
