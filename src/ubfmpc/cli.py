@@ -7,6 +7,7 @@ Bad input (a config, an override, an archive) exits with status 2 and one line p
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 from pathlib import Path
@@ -69,8 +70,14 @@ def _on_sigterm(signum: int, frame: object) -> None:
     raise Terminated()
 
 
-def _interrupted(exc: BaseException, message: str) -> NoReturn:
-    """Ctrl-C (exit 130) or SIGTERM (exit 143, 128 + the signal) stopped a command."""
+def _interrupted(exc: BaseException, message: str, *, at_once: bool = False) -> NoReturn:
+    """Ctrl-C (exit 130) or SIGTERM (exit 143, 128 + the signal) stopped a command.
+
+    ``at_once``: leave without the interpreter's exit handlers. After a sweep's worker processes
+    were killed, one of them may have died half-way through sending its result, and
+    ``concurrent.futures`` would then wait forever at exit for a message that never completes.
+    Callers pass it only once the archive is closed and the lock released.
+    """
     cause = getattr(exc, "cause", exc)
     term = isinstance(cause, Terminated)
     err.print(
@@ -78,7 +85,12 @@ def _interrupted(exc: BaseException, message: str) -> NoReturn:
         highlight=False,
         soft_wrap=True,
     )
-    raise typer.Exit(128 + (signal.SIGTERM if term else signal.SIGINT))
+    code = 128 + (signal.SIGTERM if term else signal.SIGINT)
+    if at_once:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    raise typer.Exit(code)
 
 
 def _load(config: Path, overrides: list[str]) -> Config:
@@ -407,10 +419,13 @@ def sweep(
             f" after {exc.done} of {exc.todo} runs; rerun the same command to resume "
             f"(the archive {spec.out} keeps every run finished, {exc.summary.skipped + exc.done} "
             f"of the {exc.summary.total} in the grid)",
+            at_once=jobs > 1 and dask is None,
         )
     except KeyboardInterrupt as exc:  # while the archive was opened or closed
         _interrupted(
-            exc, f"; rerun the same command to resume ({spec.out} keeps every run finished)"
+            exc,
+            f"; rerun the same command to resume ({spec.out} keeps every run finished)",
+            at_once=jobs > 1 and dask is None,
         )
     err.print(
         f"[green]{spec.out}:[/] {summary.total} runs — {summary.skipped} already done, "

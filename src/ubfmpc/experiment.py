@@ -251,6 +251,10 @@ def run_experiment(
             events[k + 1] = est.events
             if progress is not None:
                 progress(k)
+    except SystemError as exc:  # a signal handler raised inside a numba kernel: an interrupt
+        if isinstance(exc.__cause__ or exc.__context__, KeyboardInterrupt):
+            raise KeyboardInterrupt from exc
+        raise
     except _RUN_FAULTS as exc:
         status = "failed"
         error = f"step {k}: {stage}: {type(exc).__name__}: {exc}"
