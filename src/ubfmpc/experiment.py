@@ -252,8 +252,9 @@ def run_experiment(
             if progress is not None:
                 progress(k)
     except SystemError as exc:  # a signal handler raised inside a numba kernel: an interrupt
-        if isinstance(exc.__cause__ or exc.__context__, KeyboardInterrupt):
-            raise KeyboardInterrupt from exc
+        interrupt = exc.__cause__ or exc.__context__
+        if isinstance(interrupt, KeyboardInterrupt):  # Ctrl-C, or the CLI's SIGTERM subclass
+            raise interrupt from None
         raise
     except _RUN_FAULTS as exc:
         status = "failed"
