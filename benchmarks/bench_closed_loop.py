@@ -19,7 +19,8 @@ from __future__ import annotations
 import numpy as np
 
 from bench_harness import EXP1, load
-from ubfmpc.experiment import TIMING_PARTS, run_experiment
+from ubfmpc.experiment import run_experiment
+from ubfmpc.loop import TIMING_PARTS
 
 CASES = {"ubf_incf": ("ubf", "incf"), "win_incf": ("win", "incf")}
 

@@ -7,7 +7,7 @@ recorded MPC move at the nearest step of the recording. Timed pieces:
 - ``model_update``: ``zoh(*robot.linear_like(x), Ts)`` — what ``run_experiment`` times as
   ``timing/model``;
 - ``linear_like`` and ``zoh`` alone;
-- ``rk4_plant_step``: ``rk4(robot, x, u, Ts, substeps)`` with the config's 10 sub-steps
+- ``rk4_plant_step``: ``robot.step(x, u, Ts, substeps)`` with the config's 10 sub-steps
   (40 evaluations of the nonlinear model, eq. 29).
 """
 
@@ -16,9 +16,8 @@ from __future__ import annotations
 import numpy as np
 
 from bench_harness import Recording, Timing, median_time, record_closed_loop
-from ubfmpc.config import pkm_params, reference_of
-from ubfmpc.discretize import rk4, zoh
-from ubfmpc.pkm import PKM
+from ubfmpc.config import build_plant, reference_of
+from ubfmpc.discretize import zoh
 
 
 def reference_state(rec: Recording) -> tuple[int, np.ndarray]:
@@ -35,7 +34,7 @@ def run(rec: Recording | None = None, reps: int = 5000, warmup: int = 200) -> di
     """Timings of the model update, its two parts and one RK4 plant step."""
     rec = rec if rec is not None else record_closed_loop()
     cfg = rec.cfg
-    robot = PKM(pkm_params(cfg))  # type: ignore[arg-type]
+    robot = build_plant(cfg)[0]  # type: ignore[arg-type]
     Ts = rec.Ts
     k, x = reference_state(rec)
     u = rec.u[min(k, rec.steps - 1)]
@@ -45,7 +44,7 @@ def run(rec: Recording | None = None, reps: int = 5000, warmup: int = 200) -> di
         "model_update": median_time(lambda i: zoh(*robot.linear_like(x), Ts), reps, warmup),
         "linear_like": median_time(lambda i: robot.linear_like(x), reps, warmup),
         "zoh": median_time(lambda i: zoh(Ac, Bc, Ts), reps, warmup),
-        "rk4_plant_step": median_time(lambda i: rk4(robot, x, u, Ts, substeps), reps, warmup),
+        "rk4_plant_step": median_time(lambda i: robot.step(x, u, Ts, substeps), reps, warmup),
     }
 
 

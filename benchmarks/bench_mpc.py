@@ -40,7 +40,7 @@ import scipy.sparse as sp
 from bench_harness import Recording, Timing, median_time, record_closed_loop
 from ubfmpc.config import mpc_settings
 from ubfmpc.mpc import MPC, prediction_matrices, stacked_system
-from ubfmpc.pkm import C_OUT, N_ARMS
+from ubfmpc.plants.pkm4rrr import C_OUT, N_ARMS
 
 
 def upper_csc(P: np.ndarray) -> sp.csc_matrix:

@@ -41,7 +41,11 @@ from ubfmpc.archive import (
     save_run,
     write_single_run,
 )
-from ubfmpc.experiment import TIMING_PARTS, RunResult
+from ubfmpc.loop import TIMING_PARTS, RunResult
+from ubfmpc.plants import PKM, PlantInfo
+
+#: The paper's robot as a run records it.
+ROBOT = PlantInfo.of(PKM(), "pkm4rrr")
 
 SHAPES = {
     "t": (),
@@ -89,6 +93,7 @@ def make_result(T: int = 8, seed: int = 0, *, status: str = "complete", **kw: An
         cost="incf",
         seed=seed,
         config_yaml=f"name: exp1\nseed: {seed}\n",
+        plant=ROBOT,
         t=np.arange(T) * 0.01,
         w=r(3),
         x=r(6),
@@ -186,6 +191,7 @@ def run_results(draw: st.DrawFn) -> RunResult:
         cost=draw(st.sampled_from(["stcf", "incf"])),
         seed=draw(st.integers(-(2**63), 2**63 - 1)),
         config_yaml=draw(text),
+        plant=ROBOT,
         t=arr(),
         w=arr(3),
         x=arr(6),
@@ -464,8 +470,10 @@ WRITER = textwrap.dedent(
     import sys
     import numpy as np
     from ubfmpc.archive import Archive
-    from ubfmpc.experiment import TIMING_PARTS, RunResult
+    from ubfmpc.loop import TIMING_PARTS, RunResult
+    from ubfmpc.plants import PKM, PlantInfo
 
+    ROBOT = PlantInfo.of(PKM(), "pkm4rrr")
     T = 400
     rng = np.random.default_rng(0)
     with Archive(sys.argv[1], "a") as a:
@@ -477,6 +485,7 @@ WRITER = textwrap.dedent(
             r = lambda *s: rng.standard_normal((T, *s))
             result = RunResult(
                 name="kill", estimator="ubf", cost="stcf", seed=seed, config_yaml="x: 1\\n",
+                plant=ROBOT,
                 t=np.arange(T) * 0.01, w=r(3), x=r(6), y=r(3), x_hat=r(6), x_lo=r(6),
                 x_hi=r(6), u=r(4), A=r(6, 6), B=r(6, 4), cost_J=r(),
                 timing={p: r() for p in TIMING_PARTS}, events_empty=np.zeros(T, int),

@@ -1,11 +1,13 @@
 """ZOH / Euler discretisation and RK4 plant integration against closed forms and fine RK4."""
 
+import math
+
 import numpy as np
 import pytest
 
 from ubfmpc.config import load_config, reference_of
 from ubfmpc.discretize import discretizer, euler, matrix_exponential, rk4, zoh
-from ubfmpc.pkm import PKM
+from ubfmpc.plants.pkm4rrr import PKM
 
 TS = 0.01
 
@@ -48,7 +50,7 @@ def _one_step_errors(robot: PKM, method: str) -> np.ndarray:
         x = np.r_[ref.w[k], ref.w_dot[k]]
         u = robot.inverse_dynamics(ref.w[k], ref.w_dot[k], ref.w_ddot[k])
         Ad, Bd = disc(*robot.linear_like(x), TS)
-        truth = rk4(robot, x, u, TS, 20)
+        truth = robot.step(x, u, TS, 20)
         err = np.maximum(err, np.abs(Ad @ x + Bd @ u - truth))
     return err
 
@@ -73,10 +75,31 @@ def test_rk4_error_falls_sixteen_fold_when_substep_halves(robot: PKM) -> None:
     x = np.r_[0.03, -0.02, 0.1, 0.2, -0.15, 0.5]
     u = np.array([0.1, -0.2, 0.05, 0.3])
     Ts = 0.2
-    truth = rk4(robot, x, u, Ts, 512)
-    errs = [np.linalg.norm(rk4(robot, x, u, Ts, n) - truth) for n in (4, 8, 16)]
+    truth = robot.step(x, u, Ts, 512)
+    errs = [np.linalg.norm(robot.step(x, u, Ts, n) - truth) for n in (4, 8, 16)]
     ratios = np.array(errs[:-1]) / np.array(errs[1:])
     assert np.all((ratios > 13) & (ratios < 19)), ratios
+
+
+def test_generic_rk4_over_the_derivative_matches_the_robots_compiled_step(robot: PKM) -> None:
+    """Plants without their own ``step`` get ``rk4(plant.derivative, …)``: the same classical
+    RK4 as the robot's numba kernel, so the two agree to rounding."""
+    x = np.r_[0.03, -0.02, 0.1, 0.2, -0.15, 0.5]
+    u = np.array([0.1, -0.2, 0.05, 0.3])
+    for n in (1, 3, 10):
+        np.testing.assert_allclose(
+            rk4(robot.derivative, x, u, 0.05, n), robot.step(x, u, 0.05, n), rtol=0, atol=1e-13
+        )
+
+
+def test_rk4_of_a_linear_system_matches_the_exponential_to_fifth_order() -> None:
+    """ẋ = A x: one RK4 step is the degree-4 Taylor polynomial of expm(A h)."""
+    A = np.array([[0.0, 1.0], [-4.0, -0.4]])
+    x0 = np.array([1.0, 0.0])
+    h = 0.01
+    taylor = sum(np.linalg.matrix_power(A * h, j) / math.factorial(j) for j in range(5))
+    got = rk4(lambda x, u: A @ x, x0, np.zeros(0), h, 1)
+    np.testing.assert_allclose(got, taylor @ x0, rtol=0, atol=1e-15)
 
 
 @pytest.mark.parametrize("scale", [1e-3, 0.05, 0.3, 1.0, 2.0, 4.0, 30.0])
@@ -93,8 +116,8 @@ def test_matrix_exponential_matches_scipy_on_every_pade_branch(scale: float) -> 
 def test_rk4_failure_names_the_stage_pose_that_left_the_workspace(robot: PKM) -> None:
     """From home at 50 m/s, the second RK4 stage (half a step on) is at x = 0.25 m: out of
     reach. The message must name that pose, not the start of the sub-step."""
-    from ubfmpc.pkm import KinematicsError
+    from ubfmpc.plants.pkm4rrr import KinematicsError
 
     x = np.r_[0.0, 0.0, 0.0, 50.0, 0.0, 0.0]
     with pytest.raises(KinematicsError, match=r"pose \[0\.25, 0\.0, 0\.0\] is out of reach"):
-        rk4(robot, x, np.zeros(4), 0.01, 1)
+        robot.step(x, np.zeros(4), 0.01, 1)

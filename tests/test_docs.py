@@ -6,7 +6,7 @@ from pathlib import Path
 from pydantic import BaseModel
 
 from ubfmpc.cli import app
-from ubfmpc.config import Config
+from ubfmpc.config import PLANT_PARAMS, Config
 
 
 def _leaf_keys(model: type[BaseModel], prefix: str = "") -> list[str]:
@@ -23,7 +23,8 @@ def _leaf_keys(model: type[BaseModel], prefix: str = "") -> list[str]:
 def test_every_config_key_is_documented() -> None:
     text = Path("docs/configuration.md").read_text()
     documented = set(re.findall(r"^\| `([\w.]+)` \|", text, flags=re.M))
-    assert documented == set(_leaf_keys(Config))
+    plant_params = {f"plant.params.{k}" for m in PLANT_PARAMS.values() for k in m.model_fields}
+    assert documented == set(_leaf_keys(Config)) | plant_params
 
 
 def test_every_command_is_in_the_readme() -> None:

@@ -4,10 +4,11 @@ import numpy as np
 import pytest
 
 from ubfmpc.config import load_config, reference_of
-from ubfmpc.experiment import RunResult, run_experiment
+from ubfmpc.experiment import run_experiment
+from ubfmpc.loop import RunResult
 from ubfmpc.metrics import compute_metrics
 from ubfmpc.paper import TABLE1
-from ubfmpc.pkm import C_OUT
+from ubfmpc.plants.pkm4rrr import C_OUT
 
 SHORT = ["reference.hold=0.5"]  # Exp. II shortened: 0.5 s rest, 2 s move, 0.5 s hold
 
@@ -134,18 +135,18 @@ def test_numerical_fault_ends_the_run_as_failed() -> None:
 
 
 def test_each_step_wires_the_loop_of_design_section_one() -> None:
-    """Replay DESIGN §1 from the record: A_k is the model at x̂_k (step 2), u_k the MPC's move
-    from x̂_k with A_k, B_k and the preview (step 3), x̂_{k+1} the estimator fed u_k, A_k, B_k
-    and y_{k+1} (step 6) — recomputed independently, bit for bit."""
-    from ubfmpc.config import estimator_settings, mpc_settings, pkm_params
+    """Replay the closed loop (docs/architecture.md) from the record: A_k is the model at x̂_k
+    (step 2), u_k the MPC's move from x̂_k with A_k, B_k and the preview (step 3), x̂_{k+1} the
+    estimator fed u_k, A_k, B_k and y_{k+1} (step 6) — recomputed independently, bit for bit."""
+    from ubfmpc.config import estimator_settings, mpc_settings
     from ubfmpc.discretize import zoh
     from ubfmpc.estimators import make_estimator
     from ubfmpc.mpc import MPC
-    from ubfmpc.pkm import PKM
+    from ubfmpc.plants.pkm4rrr import PKM, PKMParams
 
     cfg = load_config("configs/exp2.yaml", SHORT)
     r = run_experiment(cfg)
-    robot, ref = PKM(pkm_params(cfg)), reference_of(cfg)
+    robot, ref = PKM(PKMParams(**cfg.plant.params)), reference_of(cfg)
     mpc = MPC(mpc_settings(cfg), C_OUT, 4)
     est = make_estimator("ubf", estimator_settings(cfg))
     np.testing.assert_array_equal(est.initial().x_hat, r.x_hat[0])

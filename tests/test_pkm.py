@@ -3,8 +3,7 @@
 import numpy as np
 import pytest
 
-from ubfmpc.discretize import rk4
-from ubfmpc.pkm import PKM, KinematicsError, PKMParams
+from ubfmpc.plants.pkm4rrr import PKM, KinematicsError, PKMParams
 
 Y1 = np.array([0.03, -0.02, 0.1])
 YD1 = np.array([0.2, -0.15, 0.5])
@@ -69,7 +68,7 @@ def test_vector_with_friction_and_input() -> None:
     """§12: b_v = 0.02, u = (0.1, −0.2, 0.05, 0.3) → ÿ = (−0.635838, −0.073578, −3.518411)."""
     robot = PKM(PKMParams(b_v=0.02))
     u = np.array([0.1, -0.2, 0.05, 0.3])
-    xd = robot.state_derivative(np.r_[Y1, YD1], u)
+    xd = robot.derivative(np.r_[Y1, YD1], u)
     np.testing.assert_allclose(xd[3:], [-0.635838, -0.073578, -3.518411], atol=1e-6)
     np.testing.assert_array_equal(xd[:3], YD1)
 
@@ -117,7 +116,7 @@ def test_kinetic_energy_conserved_without_input(robot: PKM) -> None:
     e0 = energy(x)
     u = np.zeros(4)
     for _ in range(20):
-        x = rk4(robot, x, u, 0.01, 10)
+        x = robot.step(x, u, 0.01, 10)
     assert np.linalg.norm(x[:3] - Y1) > 0.03  # it really moved
     assert abs(energy(x) - e0) / e0 < 1e-10
 
@@ -167,7 +166,7 @@ def test_multiplier_form_gives_same_accelerations(b_v: float) -> None:
     p = PKMParams(b_v=b_v)
     robot = PKM(p)
     u = np.array([0.1, -0.2, 0.05, 0.3])
-    ydd = robot.state_derivative(np.r_[Y1, YD1], u)[3:]
+    ydd = robot.derivative(np.r_[Y1, YD1], u)[3:]
     np.testing.assert_allclose(ydd, _dae_acceleration(p, robot, Y1, YD1, u), atol=1e-12)
 
 
@@ -192,7 +191,7 @@ def test_g_rank_three_and_null_space_is_internal_preload(robot: PKM) -> None:
         assert np.linalg.matrix_rank(g) == 3
         n = np.linalg.svd(g)[2][-1]
         x = np.r_[y, np.zeros(3)]
-        x_end = rk4(robot, x, 10.0 * n, 0.1, 20)
+        x_end = robot.step(x, 10.0 * n, 0.1, 20)
         np.testing.assert_allclose(x_end, x, atol=1e-12)
     _, g0 = robot.f_g(np.zeros(3), np.zeros(3))
     n0 = np.linalg.svd(g0)[2][-1]
@@ -203,7 +202,7 @@ def test_g_rank_three_and_null_space_is_internal_preload(robot: PKM) -> None:
 def test_inverse_dynamics_reproduces_acceleration(robot: PKM) -> None:
     ydd = np.array([0.1, -0.2, 0.3])
     u = robot.inverse_dynamics(Y1, YD1, ydd)
-    np.testing.assert_allclose(robot.state_derivative(np.r_[Y1, YD1], u)[3:], ydd, atol=1e-12)
+    np.testing.assert_allclose(robot.derivative(np.r_[Y1, YD1], u)[3:], ydd, atol=1e-12)
     # minimum norm: orthogonal to the null space of g
     _, g = robot.f_g(Y1, YD1)
     assert abs(np.linalg.svd(g)[2][-1] @ u) < 1e-12

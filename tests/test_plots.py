@@ -15,9 +15,10 @@ from matplotlib.colors import to_rgba
 from matplotlib.figure import Figure
 
 from ubfmpc import plots
-from ubfmpc.config import load_config, pkm_params
-from ubfmpc.experiment import RunResult, run_experiment
-from ubfmpc.pkm import C_OUT, PKMParams
+from ubfmpc.config import load_config
+from ubfmpc.experiment import run_experiment
+from ubfmpc.loop import RunResult
+from ubfmpc.plants.pkm4rrr import C_OUT, PKM, PKMParams
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "exp2.yaml"
 SHORT = ["reference.hold=0.5", "reference.segment_time=0.6", "reference.lead_in=0.1"]
@@ -28,7 +29,7 @@ def run() -> tuple[RunResult, PKMParams]:
     cfg = load_config(CONFIG, SHORT)
     result = run_experiment(cfg)
     assert result.status == "complete", result.error
-    return result, pkm_params(cfg)
+    return result, PKMParams(**cfg.plant.params)
 
 
 def _line(ax, gid: str):
@@ -145,7 +146,7 @@ def _has_line_through(ax, pts: np.ndarray, atol: float = 1e-9) -> bool:
 
 def test_path_home_pose_wireframe_from_geometry(run):
     result, params = run
-    fig = plots.plot_path(result, params)
+    fig = plots.plot_path(result, PKM(params))
     ax_ws, ax_path = fig.axes
     assert all("[mm]" in lab for ax in fig.axes for lab in (ax.get_xlabel(), ax.get_ylabel()))
     assert ax_ws.get_aspect() == 1.0
@@ -175,7 +176,7 @@ def test_path_home_pose_wireframe_from_geometry(run):
 def test_path_chosen_pose(run):
     result, params = run
     k = result.n_steps // 2
-    fig = plots.plot_path(result, params, pose_index=k)
+    fig = plots.plot_path(result, PKM(params), pose_index=k)
     B = 1e3 * _platform_joints_home(params, result.x[k, :3])
     assert _has_line_through(fig.axes[0], B, atol=1e-6)
     np.testing.assert_allclose(_line(fig.axes[0], "tcp").get_xydata()[0], 1e3 * result.x[k, :2])
@@ -183,7 +184,6 @@ def test_path_chosen_pose(run):
 
 def test_plot_robot_on_given_axes():
     params = PKMParams()
-    from ubfmpc.pkm import PKM
 
     fig = Figure()
     ax = fig.add_subplot()
@@ -203,7 +203,7 @@ def _one_run_figures(result: RunResult, params: PKMParams) -> dict[str, Figure]:
         "error": plots.plot_tracking_error(result),
         "inputs": plots.plot_inputs(result),
         "estimate": plots.plot_estimate(result),
-        "path": plots.plot_path(result, params),
+        "path": plots.plot_path(result, PKM(params)),
     }
 
 
@@ -231,14 +231,14 @@ def test_one_run_figures_fixed_margins_clip_and_overlap_nothing(run):
 def test_save_run_figures_writes_exactly_five_pngs(run, tmp_path):
     result, params = run
     out = tmp_path / "figs"
-    paths = plots.save_run_figures(result, params, out, "r1")
+    paths = plots.save_run_figures(result, PKM(params), out, "r1")
     kinds = ("outputs", "error", "inputs", "estimate", "path")
     assert paths == [out / f"r1-{k}.png" for k in kinds]
     assert sorted(p.name for p in out.iterdir()) == sorted(f"r1-{k}.png" for k in kinds)
     for p in paths:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    # the robot of the run's own config when none is given; overwrites in place
-    assert plots.save_run_figures(result, None, out, "r1") == paths
+    # without a plant to draw, no path figure; the others are overwritten in place
+    assert plots.save_run_figures(result, None, out, "r1") == paths[:4]
     assert len(list(out.iterdir())) == 5
 
 
@@ -254,7 +254,7 @@ def test_save_leaves_no_temp_file_on_failure(run, tmp_path, monkeypatch, where):
     else:  # the encoder fails after it opened the temporary file
         monkeypatch.setattr(plots.mimage, "imsave", boom)
     with pytest.raises(RuntimeError, match="disk full"):
-        plots.save_run_figures(result, params, tmp_path, "r1")
+        plots.save_run_figures(result, PKM(params), tmp_path, "r1")
     assert list(tmp_path.iterdir()) == []
 
 
@@ -336,7 +336,7 @@ def test_failed_run_plots_what_was_computed(run, tmp_path):
     failed = dataclasses.replace(
         result, status="failed", error="step 50: NumericalFault: test", steps=n, **nan_tail
     )
-    paths = plots.save_run_figures(failed, params, tmp_path, "bad")
+    paths = plots.save_run_figures(failed, PKM(params), tmp_path, "bad")
     assert len(paths) == 5
     fig = plots.plot_tracking_error(failed)
     assert "failed" in fig.get_suptitle()

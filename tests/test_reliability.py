@@ -40,7 +40,8 @@ from helpers import (
 from ubfmpc.archive import Archive, list_runs, load_run, write_single_run
 from ubfmpc.cli import app
 from ubfmpc.config import load_config, reference_of, resolved_dict
-from ubfmpc.experiment import RunResult, run_experiment
+from ubfmpc.experiment import run_experiment
+from ubfmpc.loop import RunResult
 from ubfmpc.metrics import compute_metrics
 
 runner = CliRunner()
@@ -438,18 +439,18 @@ def test_an_estimate_outside_the_workspace_fails_the_run() -> None:
 def test_a_diverging_but_finite_plant_is_stopped_by_the_guard(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    import ubfmpc.experiment as experiment
+    from ubfmpc.plants.pkm4rrr import PKM
 
-    real_rk4 = experiment.rk4
+    real_step = PKM.step
 
     def exploding(robot: Any, x: np.ndarray, u: np.ndarray, Ts: float, n: int) -> np.ndarray:
-        x_next = real_rk4(robot, x, u, Ts, n)
+        x_next = real_step(robot, x, u, Ts, n)
         return x_next * [1, 1, 1, 1e4, 1, 1] if x[0] > 1e-3 else x_next  # pose stays in place
 
-    monkeypatch.setattr(experiment, "rk4", exploding)
+    monkeypatch.setattr(PKM, "step", exploding)
     result = _run()
     _assert_failed(result, "the plant", "diverged")
-    assert "VELOCITY_BOUND" in result.error and np.all(np.isfinite(result.x[: result.steps]))
+    assert "state_bound" in result.error and np.all(np.isfinite(result.x[: result.steps]))
 
 
 def test_a_failing_ubf_lp_fails_the_run(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -1,4 +1,4 @@
-"""The HDF5 results archive of DESIGN §5 — the only module that imports h5py.
+"""The HDF5 results archive (docs/archive.md) — the only module that imports h5py.
 
 One file holds one run (``ubfmpc run``, written by :func:`write_single_run`) or many
 (``ubfmpc sweep``, appended through :class:`Archive`). Every other tool reads these files, so the
@@ -18,9 +18,12 @@ Layout (``format_version = 1``)
           versions (JSON object: package → version), host, started_utc, finished_utc,
           wall_s (float64)
           additions: steps (int64, RunResult.steps), config_json (the canonical JSON that
-          config_sha256 hashes), platform (platform.platform() of the writer)
-       t (T,)  w (T,3)  x (T,6)  y (T,3)  x_hat (T,6)  x_lo (T,6)  x_hi (T,6)  u (T,4)
-       A (T,6,6)  B (T,6,4)  cost (T,)                      float64 (cost = RunResult.cost_J)
+          config_sha256 hashes), platform (platform.platform() of the writer);
+          the plant (0.2): plant (its name), state_names, input_names, output_names,
+          state_units, input_units, output_units (JSON lists of str), C (float64 (ny, n));
+          runs without them are the paper's robot's (n = 6, nu = 4, ny = 3)
+       t (T,)  w (T,ny)  x (T,n)  y (T,ny)  x_hat (T,n)  x_lo (T,n)  x_hi (T,n)  u (T,nu)
+       A (T,n,n)  B (T,n,nu)  cost (T,)                    float64 (cost = RunResult.cost_J)
        timing/{model,controller,plant,estimator} (T,)      float64 seconds
        events/empty (T,)                                   int64
        metrics/<name>                                      one dataset per figure of merit:
@@ -86,26 +89,73 @@ import h5py
 import numpy as np
 
 from ubfmpc import __version__
-from ubfmpc.experiment import TIMING_PARTS, RunResult
+from ubfmpc.loop import TIMING_PARTS, RunResult
+from ubfmpc.plants.base import PlantInfo
 
 FORMAT = "ubfmpc-results"
 FORMAT_VERSION = 1
 STATUSES = ("complete", "failed")
 
-#: dataset name → (RunResult attribute, trailing shape); the leading dimension is T.
-TRAJECTORIES: dict[str, tuple[str, tuple[int, ...]]] = {
+#: dataset name → (RunResult attribute, trailing shape in the plant's sizes n, nu, ny); the
+#: leading dimension is T.
+TRAJECTORIES: dict[str, tuple[str, tuple[str, ...]]] = {
     "t": ("t", ()),
-    "w": ("w", (3,)),
-    "x": ("x", (6,)),
-    "y": ("y", (3,)),
-    "x_hat": ("x_hat", (6,)),
-    "x_lo": ("x_lo", (6,)),
-    "x_hi": ("x_hi", (6,)),
-    "u": ("u", (4,)),
-    "A": ("A", (6, 6)),
-    "B": ("B", (6, 4)),
+    "w": ("w", ("ny",)),
+    "x": ("x", ("n",)),
+    "y": ("y", ("ny",)),
+    "x_hat": ("x_hat", ("n",)),
+    "x_lo": ("x_lo", ("n",)),
+    "x_hi": ("x_hi", ("n",)),
+    "u": ("u", ("nu",)),
+    "A": ("A", ("n", "n")),
+    "B": ("B", ("n", "nu")),
     "cost": ("cost_J", ()),
 }
+
+#: Run attributes that describe the plant (added in 0.2; JSON lists of str, ``C`` a float64
+#: (ny, n) array). Archives written before hold runs of the paper's robot and lack them.
+PLANT_ATTRS = (
+    "state_names",
+    "input_names",
+    "output_names",
+    "state_units",
+    "input_units",
+    "output_units",
+)
+
+
+def _trailing(shape: tuple[str, ...], info: PlantInfo) -> tuple[int, ...]:
+    return tuple(int(getattr(info, size)) for size in shape)
+
+
+@functools.cache
+def _legacy_plant() -> PlantInfo:
+    """The plant of a run archived before runs recorded theirs: the paper's robot."""
+    from ubfmpc.plants import PKM
+
+    return PlantInfo.of(PKM(), "pkm4rrr")
+
+
+def _plant_attrs(info: PlantInfo) -> dict[str, Any]:
+    attrs: dict[str, Any] = {"plant": _check_text("result.plant.name", info.name)}
+    for name in PLANT_ATTRS:
+        values = getattr(info, name)
+        for v in values:
+            _check_text(f"result.plant.{name}", v)
+        attrs[name] = json.dumps(list(values), ensure_ascii=False)
+    C = np.asarray(info.C, dtype=np.float64)
+    if C.shape != (info.ny, info.n):
+        raise ValueError(f"result.plant.C: expected shape ({info.ny}, {info.n}), got {C.shape}")
+    attrs["C"] = C
+    return attrs
+
+
+def _read_plant(a: Any) -> PlantInfo:
+    if "plant" not in a:
+        return _legacy_plant()
+    lists = {name: tuple(json.loads(_str(a[name]))) for name in PLANT_ATTRS}
+    return PlantInfo(name=_str(a["plant"]), C=np.asarray(a["C"], dtype=float), **lists)
+
 
 #: ``/tables/table1``: one row per estimator × cost × output. ``estimator``/``cost`` are
 #: UTF-8 bytes (``b"ubf"``, ``b"incf"``), ``output`` is 1-based (y₁ … y₃ as in the paper's
@@ -364,7 +414,11 @@ def _prepare(result: RunResult, config: Mapping[str, Any], metrics: Mapping[str,
     t = _float_array("result.t", result.t, (), None)
     T = t.shape[0]
     arrays: dict[str, np.ndarray] = {}
-    for dset, (attr, trailing) in TRAJECTORIES.items():
+    info = result.plant
+    if not isinstance(info, PlantInfo):
+        raise TypeError(f"result.plant: expected PlantInfo, got {type(info).__name__}")
+    for dset, (attr, shape) in TRAJECTORIES.items():
+        trailing = _trailing(shape, info)
         arrays[dset] = _float_array(f"result.{attr}", getattr(result, attr), trailing, T)
     if not isinstance(result.timing, Mapping):
         raise TypeError("result.timing: expected a dict part → (T,) array")
@@ -410,6 +464,7 @@ def _prepare(result: RunResult, config: Mapping[str, Any], metrics: Mapping[str,
         "finished_utc": _check_text("result.finished_utc", result.finished_utc),
         "wall_s": np.float64(result.wall_s),
         "steps": _int64("result.steps", result.steps),
+        **_plant_attrs(info),
     }
     return _Payload(digest[:16], result.status, attrs, arrays, stored_metrics)
 
@@ -727,6 +782,7 @@ class Archive:
             cost=_str(a["cost"]),
             seed=int(a["seed"]),
             config_yaml=_str(a["config_yaml"]),
+            plant=_read_plant(a),
             **{attr: arrays[dset] for dset, (attr, _) in TRAJECTORIES.items()},
             timing=_read_group_arrays(g, "timing"),
             events_empty=np.asarray(g["events/empty"][()]),

@@ -20,7 +20,7 @@ if TYPE_CHECKING:
     from collections.abc import Sequence
 
     from .config import Config
-    from .experiment import RunResult
+    from .loop import RunResult
     from .sweep import RunOutcome, SweepSummary, Task
 
 app = typer.Typer(
@@ -171,35 +171,48 @@ def _summary_table(cfg: Config, result: RunResult, metrics: dict) -> None:
     import numpy as np
     from rich.table import Table
 
-    from .paper import TABLE1, combo_label
+    from .paper import TABLE1, combo_label, is_paper_plant
 
-    exp1 = cfg.reference.stop_at is None  # Table I is Experiment I
+    info = result.plant
+    exp1 = cfg.reference.stop_at is None and is_paper_plant(info.name)  # Table I: Exp. I
     paper = TABLE1.get((cfg.estimator.kind, cfg.controller.cost)) if exp1 else None
-    t = Table(title=f"{cfg.name}: {combo_label(cfg.estimator.kind, cfg.controller.cost)}, "
-              f"seed {cfg.seed}, {result.steps} samples")  # fmt: skip
-    t.add_column("figure of merit")
-    for head in ("x_TCP", "y_TCP", "ψ"):
-        t.add_column(head, justify="right")
+    title = (f"{cfg.name}: {combo_label(cfg.estimator.kind, cfg.controller.cost)}, "
+             f"seed {cfg.seed}, {result.steps} samples")  # fmt: skip
 
-    def row(name: str, values: np.ndarray, scale: float = 1e3, fmt: str = "{:.3f}") -> None:
-        t.add_row(name, *(fmt.format(v * scale) for v in values[:3]))
+    def table(names: Sequence[str], rows: list[tuple[str, np.ndarray, float, str]]) -> Table:
+        t = Table(title=title)
+        t.add_column("figure of merit")
+        for head in names:
+            t.add_column(head, justify="right")
+        for name, values, scale, fmt in rows:
+            t.add_row(name, *(fmt.format(v * scale) for v in values))
+        return t
 
-    row("rmse_y [10⁻³]  (eq. 31)", metrics["rmse_y"])
+    milli = 1e3, "{:.3f}"
+    outputs = [("rmse_y [10⁻³]  (eq. 31)", metrics["rmse_y"], *milli)]
     if paper is not None:
-        row("paper Table I, Exp. I [10⁻³]", np.array(paper))
-    row("rmse_y_true [10⁻³]", metrics["rmse_y_true"])
-    row("rmse x̂ pose [10⁻³]", metrics["rmse_x_hat"][:3])
-    row("rmse x̂ velocity [10⁻³]", metrics["rmse_x_hat"][3:])
-    row("enclosure pose [%]", metrics["enclosure_rate"][:3], 100, "{:.1f}")
-    row("enclosure velocity [%]", metrics["enclosure_rate"][3:], 100, "{:.1f}")
+        outputs.append(("paper Table I, Exp. I [10⁻³]", np.array(paper), *milli))
+    outputs.append(("rmse_y_true [10⁻³]", metrics["rmse_y_true"], *milli))
     if np.all(np.isfinite(metrics["hold_p2p"])):
-        row("hold peak-to-peak [10⁻³]", metrics["hold_p2p"])
-        row("hold std [10⁻³]", metrics["hold_std"])
-    out.print(t)
+        outputs.append(("hold peak-to-peak [10⁻³]", metrics["hold_p2p"], *milli))
+        outputs.append(("hold std [10⁻³]", metrics["hold_std"], *milli))
+    out.print(table(info.output_names, outputs))
+    states = [
+        ("rmse x̂ − x [10⁻³]", metrics["rmse_x_hat"], *milli),
+        ("enclosure in the box [%]", metrics["enclosure_rate"], 100.0, "{:.1f}"),
+    ]
+    out.print(table(info.state_names, states))
+    if paper is not None:
+        err.print(
+            "note: the paper publishes neither the robot's dimensions nor Ts, the turning points "
+            "or the timing; ours were chosen so that the RMSE lands in Table I's magnitude — "
+            "compare magnitudes, not digits (docs/model.md)",
+            highlight=False,
+        )
     if cfg.reference.stop_at is not None and not np.all(np.isfinite(metrics["hold_p2p"])):
         err.print(
             f"[yellow]note:[/] no hold statistics: reference.hold = {cfg.reference.hold:g} s "
-            "leaves fewer than 2 samples after the 1 s of settling (DESIGN §6)",
+            "leaves fewer than 2 samples after the 1 s of settling",
             highlight=False,
         )
     step = metrics["step_median"]
@@ -240,7 +253,7 @@ def run(
     cannot be written, 130 on Ctrl-C and 143 on SIGTERM (nothing written).
     """
     from .archive import ArchiveError, write_single_run
-    from .config import pkm_params, reference_of, resolved_dict
+    from .config import build_plant, reference_of, resolved_dict
     from .metrics import compute_metrics
     from .sweep import require_free_space
 
@@ -264,7 +277,7 @@ def run(
         from .plots import save_run_figures
 
         try:  # each figure is written to a temporary file renamed into place
-            figures = save_run_figures(result, pkm_params(cfg), out_dir, path.stem)
+            figures = save_run_figures(result, build_plant(cfg)[0], out_dir, path.stem)
         except KeyboardInterrupt as exc:
             _interrupted(exc, f" while writing the figures; the archive {path} is complete")
         except OSError as exc:

@@ -1,8 +1,13 @@
-"""Experiment configuration: the YAML schema of DESIGN §4 as frozen pydantic models.
+"""Experiment configuration: the YAML schema (docs/configuration.md) as frozen pydantic models.
 
 This is the only module that imports pydantic and yaml. ``load_config`` turns a YAML file and
-``--set key.path=value`` overrides into a validated :class:`Config`; the ``*_settings``
-functions convert it once into the numeric dataclasses the numerical modules take.
+``--set key.path=value`` overrides into a validated :class:`Config`; ``build_plant`` and the
+``*_settings`` functions convert it once into the numeric objects the closed loop takes.
+
+The plant comes first: ``plant.model`` names it, its own schema validates ``plant.params``
+(:data:`PLANT_PARAMS`; a user plant's factory validates its own), its ``defaults`` fill the
+plant-sized keys (:data:`SIZED_KEYS`) left out, and every length is checked against its n, nu
+and ny.
 
 Every problem is reported as one line naming the file, the key path, what was expected and what
 was found, collected in a :class:`ConfigError`.
@@ -10,6 +15,7 @@ was found, collected in a :class:`ConfigError`.
 
 from __future__ import annotations
 
+import copy
 import math
 import re
 from collections.abc import Callable, Sequence
@@ -28,9 +34,12 @@ from pydantic import (
     model_validator,
 )
 
+from .discretize import discretizer
+from .estimators import make_estimator
 from .estimators.base import EstimatorSettings
-from .mpc import MPCSettings
-from .pkm import C_OUT, PKM, KinematicsError, PKMParams
+from .loop import LoopSetup
+from .mpc import MPC, MPCSettings
+from .plants import PlantInfo, add_search_path, fingerprint, make_plant
 from .reference import Reference, build_reference
 
 
@@ -57,17 +66,18 @@ def _number(v: Any, positive: bool) -> float:
     return x
 
 
-def _vector(n: int, positive: bool = False, scalar: bool = False) -> Callable[[Any], Any]:
-    """A before-validator: a list of ``n`` finite numbers (or, with ``scalar``, one number)."""
+def _vector(positive: bool = False, scalar: bool = False) -> Callable[[Any], Any]:
+    """A before-validator: a non-empty list of finite numbers (or, with ``scalar``, one number).
+
+    The length a key needs depends on the plant (n, nu or ny): :meth:`Config._fits_the_plant`
+    checks it once the plant is known.
+    """
 
     def check(v: Any) -> Any:
         if scalar and not isinstance(v, list | tuple):
             return _number(v, positive)
-        if not isinstance(v, list | tuple):
-            raise ValueError(f"expected a list of {n} numbers, got {v!r}")
-        if len(v) != n:
-            what = f"one number or {n} values" if scalar else f"{n} values"
-            raise ValueError(f"expected {what}, got {len(v)}")
+        if not isinstance(v, list | tuple) or not v:
+            raise ValueError(f"expected a list of numbers, got {v!r:.80}")
         return [_number(x, positive) for x in v]
 
     return check
@@ -87,23 +97,25 @@ def _non_negative(v: Any) -> Any:
 
 PosFloat = Annotated[float, BeforeValidator(_scalar(True))]
 NonNegFloat = Annotated[float, BeforeValidator(_scalar(False)), Field(ge=0)]
-Vec3 = Annotated[list[float], BeforeValidator(_vector(3))]
-Vec6 = Annotated[list[float], BeforeValidator(_vector(6))]
-PosVec3 = Annotated[list[float], BeforeValidator(_vector(3, positive=True))]
-PosVec6 = Annotated[list[float], BeforeValidator(_vector(6, positive=True))]
-Weight3 = Annotated[
-    float | list[float], BeforeValidator(_vector(3, scalar=True)), AfterValidator(_non_negative)
+Vec = Annotated[list[float], BeforeValidator(_vector())]
+PosVec = Annotated[list[float], BeforeValidator(_vector(positive=True))]
+NonNegVec = Annotated[list[float], BeforeValidator(_vector()), AfterValidator(_non_negative)]
+Weight = Annotated[
+    float | list[float], BeforeValidator(_vector(scalar=True)), AfterValidator(_non_negative)
 ]
-# Q_u > 0: with N·4 inputs and only N·3 outputs, R₁ of eq. 27 is singular without it.
-PosWeight4 = Annotated[float | list[float], BeforeValidator(_vector(4, positive=True, scalar=True))]
+# Q_u > 0: with N·nu inputs and only N·ny outputs, R₁ of eq. 27 is singular without it.
+PosWeight = Annotated[float | list[float], BeforeValidator(_vector(positive=True, scalar=True))]
+Matrix = Annotated[list[Vec], Field(min_length=1)]
 
 
 class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
 
 
-# --------------------------------------------------------------------------- schema
+# --------------------------------------------------------------------------- plants' params
 class RobotParams(_Model):
+    """``plant.params`` of ``model: pkm4rrr``, the paper's 4-RRR robot (docs/robot.md §8)."""
+
     b: PosFloat = Field(0.30, description="half side of the square frame [m]")
     r_p: PosFloat = Field(0.10, description="radius of the platform joint circle [m]")
     l1: PosFloat = Field(0.25, description="driven link length [m]")
@@ -116,6 +128,37 @@ class RobotParams(_Model):
     b_v: NonNegFloat = Field(0.0, description="viscous drive friction [N m s/rad]")
 
 
+class LTIParams(_Model):
+    """``plant.params`` of ``model: lti``: ẋ = A x + B u, y = C x (continuous time)."""
+
+    A: Matrix = Field(description="state matrix A (n × n) [1/s], a list of rows")
+    B: Matrix = Field(description="input matrix B (n × nu), a list of rows")
+    C: Matrix = Field(description="output matrix C (ny × n), a list of rows")
+    state_names: list[str] | None = Field(None, description="n state names (default x1 …)")
+    input_names: list[str] | None = Field(None, description="nu input names (default u1 …)")
+    output_names: list[str] | None = Field(None, description="ny output names (default y1 …)")
+    state_units: list[str] | None = Field(None, description="n state units (default none)")
+    input_units: list[str] | None = Field(None, description="nu input units (default none)")
+    output_units: list[str] | None = Field(None, description="ny output units (default none)")
+
+
+#: The schema of ``plant.params`` for each built-in plant; a user plant's params go to its
+#: factory as keywords, which validates them itself.
+PLANT_PARAMS: dict[str, type[_Model]] = {"pkm4rrr": RobotParams, "lti": LTIParams}
+
+#: Config keys whose length depends on the plant and that a plant may give defaults for
+#: (its ``defaults``); without one they must be in the config. Key → the size it needs.
+SIZED_KEYS: dict[str, str] = {
+    "plant.x0": "n",
+    "sensor.noise_bound": "ny",
+    "reference.points": "ny",
+    "estimator.rho": "n",
+    "estimator.r": "ny",
+    "estimator.prior_halfwidth": "n",
+}
+
+
+# --------------------------------------------------------------------------- schema
 class Integrator(_Model):
     method: Literal["rk4", "discrete"] = Field(
         "rk4",
@@ -126,37 +169,39 @@ class Integrator(_Model):
 
 
 class Plant(_Model):
-    params: RobotParams = Field(default_factory=RobotParams, description="robot parameters")
-    x0: Vec6 = Field(
-        [0.0] * 6, description="initial state [x m, y m, psi rad, vx m/s, vy m/s, wpsi rad/s]"
+    model: str = Field(
+        "pkm4rrr",
+        min_length=1,
+        description="the plant: pkm4rrr (the paper's robot), lti (a linear system), or "
+        "module:attr (a class or factory of your own, called with params as keywords)",
+    )
+    params: dict[str, Any] = Field(
+        default_factory=dict, description="the plant's own parameters, validated by its schema"
+    )
+    x0: Vec | None = Field(
+        None, description="initial state (n values; default: the plant's, else zeros)"
     )
     integrator: Integrator = Field(default_factory=Integrator)
-    process_noise: PosVec6 | None = Field(
-        None, description="bound of uniform noise added to the true state each step (6), or null"
+    process_noise: PosVec | None = Field(
+        None, description="bound of uniform noise added to the true state each step (n), or null"
     )
-
-
-NonNegVec3 = Annotated[list[float], BeforeValidator(_vector(3)), AfterValidator(_non_negative)]
+    fingerprint: str | None = Field(
+        None,
+        description="set by ubfmpc, not by you: what identifies a module:attr plant's code "
+        "(module and a hash of its source file), so the run identity changes with the code",
+    )
 
 
 class Sensor(_Model):
-    noise_bound: NonNegVec3 = Field(
-        [1.0e-3] * 3,
-        description="bound of the simulated uniform measurement noise [m, m, rad] (0: none)",
+    noise_bound: NonNegVec | None = Field(
+        None,
+        description="bound of the simulated uniform measurement noise (ny values; 0: none)",
     )
 
 
 class ReferenceSpec(_Model):
-    points: Annotated[list[Vec3], Field(min_length=2)] = Field(
-        [
-            [0.0, 0.0, 0.0],
-            [0.08, 0.05, 0.10],
-            [0.08, -0.06, -0.10],
-            [-0.06, -0.06, 0.05],
-            [-0.07, 0.06, -0.05],
-            [0.0, 0.0, 0.0],
-        ],
-        description="turning points [x m, y m, psi rad], the first is the start",
+    points: Annotated[list[Vec], Field(min_length=2)] | None = Field(
+        None, description="turning points in output space (ny values each), the first is the start"
     )
     segment_time: PosFloat = Field(2.0, description="rest-to-rest quintic per segment [s]")
     dwell: NonNegFloat = Field(0.2, description="rest at each turning point [s]")
@@ -169,10 +214,10 @@ class ReferenceSpec(_Model):
 
     @model_validator(mode="after")
     def _stop_in_range(self) -> ReferenceSpec:
-        if self.stop_at is not None and self.stop_at >= len(self.points):
+        points = self.points
+        if self.stop_at is not None and points is not None and self.stop_at >= len(points):
             raise ValueError(
-                f"stop_at: expected a turning-point index 1…{len(self.points) - 1}, "
-                f"got {self.stop_at}"
+                f"stop_at: expected a turning-point index 1…{len(points) - 1}, got {self.stop_at}"
             )
         return self
 
@@ -198,11 +243,13 @@ class WINSpec(_Model):
 
 class Estimator(_Model):
     kind: Literal["ubf", "win", "kf"] = Field("ubf", description="state estimator")
-    rho: PosVec6 = Field([1.0e-6] * 6, description="state disturbance bound rho (eq. 1)")
-    r: PosVec3 = Field([1.0e-3] * 3, description="measurement noise bound r (eq. 1) [m, m, rad]")
-    prior_halfwidth: PosVec6 = Field(
-        [1.0e-3, 1.0e-3, 1.0e-3, 1.0e-6, 1.0e-6, 1.0e-6],
-        description="half-widths of the prior box around plant.x0",
+    rho: PosVec | None = Field(None, description="state disturbance bound rho (eq. 1), n values")
+    r: PosVec | None = Field(None, description="measurement noise bound r (eq. 1), ny values")
+    prior_halfwidth: PosVec | None = Field(
+        None, description="half-widths of the prior box around its centre (n values)"
+    )
+    prior_center: Vec | None = Field(
+        None, description="centre of the prior box (n values); null: the true x0, plant.x0"
     )
     ubf: UBFSpec = Field(default_factory=UBFSpec)
     win: WINSpec = Field(default_factory=WINSpec)
@@ -213,12 +260,87 @@ class Controller(_Model):
     cost: Literal["stcf", "incf"] = Field(
         "incf", description="stcf: standard cost; incf: also penalises output increments"
     )
-    q_yw: Weight3 = Field(1.0, description="Q_yw, scalar (x I) or diagonal (3), inside the norm")
-    q_dy: Weight3 = Field(3.0, description="Q_dy, InCF only (StCF means 0), inside the norm")
-    q_u: PosWeight4 = Field(
-        1.0e-2, description="Q_u > 0, scalar (x I) or diagonal (4), inside the norm"
+    q_yw: Weight = Field(1.0, description="Q_yw, scalar (x I) or diagonal (ny), inside the norm")
+    q_dy: Weight = Field(3.0, description="Q_dy, InCF only (StCF means 0), inside the norm")
+    q_u: PosWeight = Field(
+        1.0e-2, description="Q_u > 0, scalar (x I) or diagonal (nu), inside the norm"
     )
-    u_max: PosWeight4 | None = Field(None, description="optional torque bound |u| <= u_max [N m]")
+    u_max: PosWeight | None = Field(
+        None, description="optional input bound |u| <= u_max, scalar or nu values"
+    )
+
+
+def _get(data: dict[str, Any], key: str) -> Any:
+    node: Any = data
+    for part in key.split("."):
+        if not isinstance(node, dict):
+            return None
+        node = node.get(part)
+    return node
+
+
+def _put(data: dict[str, Any], key: str, value: Any) -> None:
+    *parents, last = key.split(".")
+    node = data
+    for part in parents:
+        child = node.get(part)
+        if child is None:
+            child = node[part] = {}
+        elif not isinstance(child, dict):
+            return  # a malformed section: field validation reports it
+        node = child
+    node[last] = value
+
+
+def _resolve_plant(data: dict[str, Any]) -> dict[str, Any]:
+    """Before validation: the plant's params validated by its schema, its defaults filled in
+    for the plant-sized keys, and the fingerprint of a user plant's code.
+
+    Problems become a ValueError with one ``key: message`` line each.
+    """
+    data = copy.deepcopy(data)
+    plant_data = data.get("plant")
+    if plant_data is None:
+        plant_data = data["plant"] = {}
+    if not isinstance(plant_data, dict):
+        return data  # field validation says what `plant` should be
+    model = plant_data.get("model", "pkm4rrr")
+    if not isinstance(model, str) or not model:
+        return data
+    params = plant_data.get("params") or {}
+    if not isinstance(params, dict):
+        raise ValueError(
+            f"plant.params: expected a mapping of the plant's parameters, got {params!r:.80}"
+        )
+    schema = PLANT_PARAMS.get(model)
+    if schema is not None:
+        try:
+            params = schema.model_validate(params).model_dump(mode="json")
+        except ValidationError as exc:
+            raise ValueError("\n".join(_error_lines(exc, "plant.params"))) from None
+        plant_data["params"] = params
+    try:
+        plant, info = make_plant(model, params)
+        plant_data["fingerprint"] = fingerprint(model)
+    except ValueError as exc:
+        raise ValueError(f"plant.model: {exc}") from None
+    defaults: dict[str, Any] = dict(getattr(plant, "defaults", None) or {})
+    defaults.setdefault("plant.x0", [0.0] * info.n)
+    missing = []
+    for key, size in SIZED_KEYS.items():
+        if _get(data, key) is not None:
+            continue
+        if key in defaults:
+            _put(data, key, copy.deepcopy(defaults[key]))
+        else:
+            each = " each" if key == "reference.points" else ""
+            missing.append(
+                f"{key}: required for plant {model!r} (it has no default): "
+                f"{getattr(info, size)} values{each} ({size})"
+            )
+    if missing:
+        raise ValueError("\n".join(missing))
+    return data
 
 
 class Config(_Model):
@@ -232,35 +354,77 @@ class Config(_Model):
     estimator: Estimator = Field(default_factory=Estimator)
     controller: Controller = Field(default_factory=Controller)
 
+    @model_validator(mode="before")
+    @classmethod
+    def _plant_first(cls, data: Any) -> Any:
+        return _resolve_plant(data) if isinstance(data, dict) else data
+
     @model_validator(mode="after")
-    def _reachable(self) -> Config:
-        """Every turning point, the path between them and x0 must be reachable, non-singular."""
-        robot = PKM(pkm_params(self))
-        problems = []
-        for i, point in enumerate(self.reference.points):
-            try:
-                robot.check_pose(np.asarray(point))
-            except KinematicsError as exc:
-                problems.append(f"reference.points[{i}]: expected a reachable pose, {exc}")
+    def _fits_the_plant(self) -> Config:
+        """Every plant-sized key has the plant's size; the turning points, the segments between
+        them and x0 lie in the plant's domain (its ``check_output`` and ``check``)."""
+        plant, info = build_plant(self)
+        sizes = {"n": info.n, "nu": info.nu, "ny": info.ny}
+        problems: list[str] = []
+
+        def need(key: str, value: Any, size: str, scalar: bool = False) -> None:
+            if value is None or (scalar and not isinstance(value, list)):
+                return
+            if len(value) != sizes[size]:
+                what = f"one number or {sizes[size]} values" if scalar else f"{sizes[size]} values"
+                problems.append(f"{key}: expected {what}, got {len(value)}")
+
+        need("plant.x0", self.plant.x0, "n")
+        need("plant.process_noise", self.plant.process_noise, "n")
+        need("sensor.noise_bound", self.sensor.noise_bound, "ny")
+        need("estimator.rho", self.estimator.rho, "n")
+        need("estimator.r", self.estimator.r, "ny")
+        need("estimator.prior_halfwidth", self.estimator.prior_halfwidth, "n")
+        need("estimator.prior_center", self.estimator.prior_center, "n")
+        for i, point in enumerate(self.reference.points or []):
+            need(f"reference.points[{i}]", point, "ny")
+        c = self.controller
+        need("controller.q_yw", c.q_yw, "ny", scalar=True)
+        need("controller.q_dy", c.q_dy, "ny", scalar=True)
+        need("controller.q_u", c.q_u, "nu", scalar=True)
+        need("controller.u_max", c.u_max, "nu", scalar=True)
         if not problems:
-            pts = np.asarray(self.reference.points)
-            for i in range(len(pts) - 1):
-                for s in np.linspace(0.0, 1.0, 21)[1:-1]:
-                    try:
-                        robot.check_pose(pts[i] + s * (pts[i + 1] - pts[i]))
-                    except KinematicsError as exc:
-                        problems.append(
-                            f"reference.points: the segment from point {i} to {i + 1} "
-                            f"crosses a singular or unreachable pose: {exc}"
-                        )
-                        break
-        try:
-            robot.check_pose(np.asarray(self.plant.x0[:3]))
-        except KinematicsError as exc:
-            problems.append(f"plant.x0: expected a reachable pose, {exc}")
+            problems = _domain_problems(plant, self)
         if problems:
             raise ValueError("\n".join(problems))
         return self
+
+
+def _domain_problems(plant: Any, cfg: Config) -> list[str]:
+    """Turning points, the straight segments between them (19 inner points each) and x0
+    checked by the plant's ``check_output`` and ``check`` hooks (the robot's workspace)."""
+    problems: list[str] = []
+    check_output = getattr(plant, "check_output", None)
+    pts = np.asarray(cfg.reference.points, dtype=float)
+    if check_output is not None:
+        for i, point in enumerate(pts):
+            try:
+                check_output(point)
+            except ValueError as exc:
+                problems.append(f"reference.points[{i}]: expected a reachable point, {exc}")
+        if not problems:
+            for i in range(len(pts) - 1):
+                for s in np.linspace(0.0, 1.0, 21)[1:-1]:
+                    try:
+                        check_output(pts[i] + s * (pts[i + 1] - pts[i]))
+                    except ValueError as exc:
+                        problems.append(
+                            f"reference.points: the segment from point {i} to {i + 1} "
+                            f"leaves the plant's domain: {exc}"
+                        )
+                        break
+    check = getattr(plant, "check", None)
+    if check is not None:
+        try:
+            check(np.asarray(cfg.plant.x0, dtype=float))
+        except ValueError as exc:
+            problems.append(f"plant.x0: expected a state in the plant's domain, {exc}")
+    return problems
 
 
 # --------------------------------------------------------------------------- loading
@@ -279,11 +443,14 @@ def _format_loc(loc: Sequence[int | str]) -> str:
     return out
 
 
-def _problems(exc: ValidationError, source: str) -> list[str]:
+def _error_lines(exc: ValidationError, prefix: str = "") -> list[str]:
+    """One ``key: message (found …)`` line per problem of ``exc``; keys below ``prefix``."""
     lines = []
     for err in exc.errors():
         msg = str(err["msg"]).removeprefix("Value error, ")
         loc = _format_loc(err["loc"])
+        if prefix:
+            loc = f"{prefix}.{loc}" if loc else prefix
         if err["type"] == "extra_forbidden":
             msg = "unknown key (check the spelling: `ubfmpc validate` prints every key)"
         elif err["type"] == "missing":
@@ -293,7 +460,7 @@ def _problems(exc: ValidationError, source: str) -> list[str]:
         if err["type"] not in ("extra_forbidden", "missing", "value_error") and not isinstance(
             found, dict
         ):
-            detail = f" (found {found!r})"
+            detail = f" (found {found!r:.80})"
         # Cross-field checks name their own keys ("stop_at: …", "reference.points[2]: …"),
         # relative to the model they validate; one problem per line.
         for part in msg.split("\n"):
@@ -302,8 +469,12 @@ def _problems(exc: ValidationError, source: str) -> list[str]:
             if key:
                 where = f"{loc}.{key.group(1)}" if loc else key.group(1)
                 part = part[key.end() :]
-            lines.append(f"{source}: {where + ': ' if where else ''}{part}{detail}")
+            lines.append(f"{where + ': ' if where else ''}{part}{detail}")
     return lines
+
+
+def _problems(exc: ValidationError, source: str) -> list[str]:
+    return [f"{source}: {line}" for line in _error_lines(exc)]
 
 
 def parse_override(item: str) -> tuple[list[str], Any]:
@@ -368,8 +539,14 @@ def read_yaml(path: Path) -> dict[str, Any]:
     return data
 
 
-def validate_config(data: dict[str, Any], source: str = "<config>") -> Config:
-    """Validate a config mapping; every problem becomes one line of a :class:`ConfigError`."""
+def validate_config(
+    data: dict[str, Any], source: str = "<config>", search_path: Sequence[str | Path] = ()
+) -> Config:
+    """Validate a config mapping; every problem becomes one line of a :class:`ConfigError`.
+
+    ``search_path``: directories where a ``module:attr`` plant is looked for, besides the
+    working directory (a config file's own directory)."""
+    add_search_path(search_path)
     try:
         return Config.model_validate(data)
     except ValidationError as exc:
@@ -381,7 +558,7 @@ def load_config(path: str | Path, overrides: Sequence[str] = ()) -> Config:
     path = Path(path)
     data = apply_overrides(read_yaml(path), overrides)
     source = f"{path}" + (" (with --set)" if overrides else "")
-    return validate_config(data, source)
+    return validate_config(data, source, [path.parent])
 
 
 def resolved_dict(cfg: Config) -> dict[str, Any]:
@@ -399,38 +576,46 @@ def _diag(v: float | list[float], n: int) -> np.ndarray:
     return np.full(n, float(v)) if isinstance(v, int | float) else np.asarray(v, dtype=float)
 
 
-def pkm_params(cfg: Config) -> PKMParams:
-    """The robot parameters as the numeric dataclass of :mod:`ubfmpc.pkm`."""
-    return PKMParams(**cfg.plant.params.model_dump())
+def build_plant(cfg: Config) -> tuple[Any, PlantInfo]:
+    """The config's plant object and its :class:`~ubfmpc.plants.PlantInfo` (names, units, C)."""
+    return make_plant(cfg.plant.model, cfg.plant.params)
 
 
-def estimator_settings(cfg: Config) -> EstimatorSettings:
-    """Estimator settings; the prior box is centred on ``plant.x0`` (DESIGN §1)."""
+def estimator_settings(cfg: Config, C: np.ndarray | None = None) -> EstimatorSettings:
+    """Estimator settings; the prior box is centred on ``estimator.prior_center``, by default
+    the true initial state ``plant.x0``. ``C`` (ny, n) is the plant's (built when not given)."""
     est = cfg.estimator
-    x0 = np.asarray(cfg.plant.x0, dtype=float)
+    if C is None:
+        C = build_plant(cfg)[1].C
+    centre = np.asarray(cfg.plant.x0 if est.prior_center is None else est.prior_center, dtype=float)
     half = np.asarray(est.prior_halfwidth, dtype=float)
     return EstimatorSettings(
         rho=np.asarray(est.rho, dtype=float),
         r=np.asarray(est.r, dtype=float),
-        prior_lo=x0 - half,
-        prior_hi=x0 + half,
-        C=C_OUT.copy(),
+        prior_lo=centre - half,
+        prior_hi=centre + half,
+        C=np.array(C, dtype=float),
         ubf_update=est.ubf.update,
         on_empty=est.ubf.on_empty,
         win_window=est.win.window,
     )
 
 
-def mpc_settings(cfg: Config) -> MPCSettings:
-    """MPC weights (diagonals, inside the norms); StCF sets Q_Δy = 0 (paper Sec. IV-B)."""
+def mpc_settings(cfg: Config, ny: int | None = None, nu: int | None = None) -> MPCSettings:
+    """MPC weights (diagonals, inside the norms); StCF sets Q_Δy = 0 (paper Sec. IV-B).
+
+    ``ny``, ``nu``: the plant's sizes (taken from the plant when not given)."""
+    if ny is None or nu is None:
+        info = build_plant(cfg)[1]
+        ny, nu = info.ny, info.nu
     c = cfg.controller
-    q_dy = _diag(c.q_dy, 3) if c.cost == "incf" else np.zeros(3)
+    q_dy = _diag(c.q_dy, ny) if c.cost == "incf" else np.zeros(ny)
     return MPCSettings(
         horizon=c.horizon,
-        q_yw=_diag(c.q_yw, 3),
+        q_yw=_diag(c.q_yw, ny),
         q_dy=q_dy,
-        q_u=_diag(c.q_u, 4),
-        u_max=None if c.u_max is None else _diag(c.u_max, 4),
+        q_u=_diag(c.q_u, nu),
+        u_max=None if c.u_max is None else _diag(c.u_max, nu),
     )
 
 
@@ -446,4 +631,29 @@ def reference_of(cfg: Config) -> Reference:
         r.tail,
         r.stop_at,
         r.hold,
+    )
+
+
+def loop_setup(cfg: Config) -> LoopSetup:
+    """The config as the numeric objects of the closed loop (the one place this happens)."""
+    plant, info = build_plant(cfg)
+    p = cfg.plant
+    return LoopSetup(
+        plant=plant,
+        info=info,
+        reference=reference_of(cfg),
+        discretize=discretizer(cfg.model.discretization),
+        mpc=MPC(mpc_settings(cfg, info.ny, info.nu), info.C, info.nu),
+        estimator=make_estimator(cfg.estimator.kind, estimator_settings(cfg, info.C)),
+        Ts=cfg.sampling_period,
+        x0=np.asarray(p.x0, dtype=float),
+        noise_bound=np.asarray(cfg.sensor.noise_bound, dtype=float),
+        process_noise=None if p.process_noise is None else np.asarray(p.process_noise),
+        integrator=p.integrator.method,
+        substeps=p.integrator.substeps,
+        name=cfg.name,
+        estimator_kind=cfg.estimator.kind,
+        cost=cfg.controller.cost,
+        seed=cfg.seed,
+        config_yaml=resolved_yaml(cfg),
     )

@@ -1,13 +1,14 @@
 """Discretisation of the linear-like model and integration of the nonlinear plant.
 
-* ZOH (default, notes §7): ``expm([[A_c, B_c], [0, 0]] Ts) = [[A_d, B_d], [0, I]]`` — exact for
-  the frozen ``A_c, B_c`` (paper eq. 30, DESIGN §1 step 2). The matrix exponential is Higham's
-  scaling-and-squaring Padé method (SIAM J. Matrix Anal. Appl. 26(4), 2005, Alg. 2.3), compiled
-  with numba because it runs every control step.
+* ZOH (default, docs/robot.md §7): ``expm([[A_c, B_c], [0, 0]] Ts) = [[A_d, B_d], [0, I]]`` —
+  exact for the frozen ``A_c, B_c`` (paper eq. 30; step 2 of the closed loop). The matrix
+  exponential is Higham's scaling-and-squaring Padé method (SIAM J. Matrix Anal. Appl. 26(4),
+  2005, Alg. 2.3), compiled with numba because it runs every control step.
 * Forward Euler: ``A_d = I + Ts A_c``, ``B_d = Ts B_c``.
-* RK4 integration of the nonlinear model ẋ = F(x, u) (paper eq. 29) over one sampling period
-  with the input held (zero-order hold) and ``substeps`` classical Runge–Kutta steps; the global
-  error is O(h⁴), h = Ts/substeps.
+* RK4 integration of any plant's nonlinear model ẋ = F(x, u) (paper eq. 29) over one sampling
+  period with the input held (zero-order hold) and ``substeps`` classical Runge–Kutta steps; the
+  global error is O(h⁴), h = Ts/substeps. (The robot brings its own compiled RK4 with the same
+  arithmetic, :meth:`ubfmpc.plants.pkm4rrr.PKM.step`.)
 """
 
 from __future__ import annotations
@@ -16,8 +17,6 @@ from collections.abc import Callable
 
 import numpy as np
 from numba import njit
-
-from .pkm import OK, PKM, derivative_kernel
 
 DISCRETIZATIONS = ("zoh", "euler")
 
@@ -120,39 +119,25 @@ def discretizer(method: str) -> Callable[[np.ndarray, np.ndarray, float], tuple]
     raise ValueError(f"unknown discretization {method!r}; expected one of {DISCRETIZATIONS}")
 
 
-@njit(cache=True)
-def _rk4(P, A_pts, b_body, x, u, Ts, substeps):
-    """``substeps`` RK4 steps of the PKM model over Ts → (code, arm, value, x(Ts)); on a
-    kinematic failure, the stage state that failed instead of x(Ts)."""
-    h = Ts / substeps
-    for _ in range(substeps):
-        c, a, v, k1 = derivative_kernel(P, A_pts, b_body, x, u)
-        if c != OK:
-            return c, a, v, x
-        x2 = x + 0.5 * h * k1
-        c, a, v, k2 = derivative_kernel(P, A_pts, b_body, x2, u)
-        if c != OK:
-            return c, a, v, x2
-        x3 = x + 0.5 * h * k2
-        c, a, v, k3 = derivative_kernel(P, A_pts, b_body, x3, u)
-        if c != OK:
-            return c, a, v, x3
-        x4 = x + h * k3
-        c, a, v, k4 = derivative_kernel(P, A_pts, b_body, x4, u)
-        if c != OK:
-            return c, a, v, x4
-        x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    return OK, -1, 0.0, x
+def rk4(
+    derivative: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    x: np.ndarray,
+    u: np.ndarray,
+    Ts: float,
+    substeps: int,
+) -> np.ndarray:
+    """Integrate ``ẋ = derivative(x, u)`` over [0, Ts] with u held, by ``substeps`` classical
+    RK4 steps of h = Ts/substeps (global error O(h⁴)); x (n,), u (nu,) → x(Ts) (n,).
 
-
-def rk4(robot: PKM, x: np.ndarray, u: np.ndarray, Ts: float, substeps: int) -> np.ndarray:
-    """Integrate the PKM's ẋ = [ẏ; f + g u] over [0, Ts] with u held, by ``substeps`` RK4 steps.
-
-    Raises :class:`~ubfmpc.pkm.KinematicsError` if a stage leaves the workspace.
+    Any plant's ``derivative`` (plain numpy is fine); exceptions it raises propagate.
     """
-    x = np.asarray(x, dtype=float)
-    code, arm, val, x_end = _rk4(
-        robot.P, robot.A_pts, robot.b_body, x, np.asarray(u, dtype=float), float(Ts), int(substeps)
-    )
-    robot.raise_for(code, arm, val, x_end)
-    return x_end
+    x = np.array(x, dtype=float)
+    u = np.asarray(u, dtype=float)
+    h = Ts / substeps
+    for _ in range(int(substeps)):
+        k1 = np.asarray(derivative(x, u), dtype=float)
+        k2 = np.asarray(derivative(x + 0.5 * h * k1, u), dtype=float)
+        k3 = np.asarray(derivative(x + 0.5 * h * k2, u), dtype=float)
+        k4 = np.asarray(derivative(x + h * k3, u), dtype=float)
+        x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return x

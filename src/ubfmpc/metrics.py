@@ -1,17 +1,17 @@
-"""Figures of merit of a run (DESIGN §6), computed from a :class:`RunResult` alone.
+"""Figures of merit of a run (docs/archive.md), computed from a :class:`RunResult` alone.
 
-All statistics use the steps the run completed. Units follow the signals: outputs in
-[m, m, rad], states in [m, m, rad, m/s, m/s, rad/s], inputs in [N·m], times in [s].
+All statistics use the steps the run completed; sizes and ``C`` come from the run's plant.
+Units follow the signals (the robot: outputs in [m, m, rad], states in [m, m, rad, m/s, m/s,
+rad/s], inputs in [N·m]); times in [s].
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .experiment import TIMING_PARTS, RunResult
-from .pkm import C_OUT
+from .loop import TIMING_PARTS, RunResult
 
-#: Seconds of settling after the hold starts before Experiment II's hold statistics (DESIGN §6).
+#: Seconds of settling after the hold starts before Experiment II's hold statistics.
 HOLD_SETTLING = 1.0
 
 
@@ -25,36 +25,38 @@ def rmse(e: np.ndarray) -> np.ndarray:
 def compute_metrics(
     result: RunResult, Ts: float, hold_start: float | None = None
 ) -> dict[str, np.ndarray | float | int]:
-    """The figures of merit of DESIGN §6.
+    """The figures of merit (docs/archive.md, "Figures of merit").
 
-    rmse_y (3)        eq. 31: measured outputs y_k against w_k, k = 1 … T−1 (paper Table I)
-    rmse_y_true (3)   the same with the noise-free outputs C x_k
-    rmse_x_hat (6)    estimation error x̂_k − x_k, k = 1 … T−1
-    du_rms (4)        RMS of u_k − u_{k−1}: control smoothness (paper Fig. 3)
-    hold_p2p (3), hold_std (3)   true output over the hold after 1 s of settling (Exp. II,
+    rmse_y (ny)       eq. 31: measured outputs y_k against w_k, k = 1 … T−1 (paper Table I)
+    rmse_y_true (ny)  the same with the noise-free outputs C x_k
+    rmse_x_hat (n)    estimation error x̂_k − x_k, k = 1 … T−1
+    du_rms (nu)       RMS of u_k − u_{k−1}: control smoothness (paper Fig. 3)
+    hold_p2p (ny), hold_std (ny)   true output over the hold after 1 s of settling (Exp. II,
                       paper Fig. 4); NaN without a hold, or with fewer than 2 samples after
                       the settling (a hold of at most 1 s)
-    enclosure_rate (6)  fraction of steps with x_lo ≤ x ≤ x_hi;  empty_events (total)
+    enclosure_rate (n)  fraction of steps with x_lo ≤ x ≤ x_hi;  empty_events (total)
     timing_<part>_median / _p99 for each part, step_median, step_p99 [s], and
     real_time_factor = Ts / median step time.
     """
+    C = result.plant.C
+    ny = C.shape[0]
     n = max(int(result.steps), 1)
     sl = slice(1, n)  # k = 1 … steps−1 (the last completed index is steps−1)
     y, w, x = result.y[:n], result.w[:n], result.x[:n]
     out: dict[str, np.ndarray | float | int] = {
         "rmse_y": rmse(y[sl] - w[sl]),
-        "rmse_y_true": rmse(x[sl] @ C_OUT.T - w[sl]),
+        "rmse_y_true": rmse(x[sl] @ C.T - w[sl]),
         "rmse_x_hat": rmse(result.x_hat[sl] - x[sl]),
         "du_rms": rmse(np.diff(result.u[:n], axis=0)),
     }
     inside = (result.x_lo[:n] <= x) & (x <= result.x_hi[:n])
     out["enclosure_rate"] = inside.mean(axis=0)
     out["empty_events"] = int(result.events_empty[:n].sum())
-    hold = np.full(3, np.nan), np.full(3, np.nan)
+    hold = np.full(ny, np.nan), np.full(ny, np.nan)
     if hold_start is not None:
         mask = result.t[:n] >= hold_start + HOLD_SETTLING - 1e-9
         if mask.sum() >= 2:  # a spread needs two samples; a hold ≤ 1 s has none to judge
-            y_true = x[mask] @ C_OUT.T
+            y_true = x[mask] @ C.T
             hold = np.ptp(y_true, axis=0), np.std(y_true, axis=0)
     out["hold_p2p"], out["hold_std"] = hold
     steps = np.zeros(max(n - 1, 1))

@@ -1,10 +1,21 @@
 """The published results of Kuklišová Pavelková & Belda (CoDIT 2020) that ubfmpc checks against.
 
-Our robot's parameters are our own (``reference/pkm_model.md`` §8), so numbers agree in magnitude,
-not digit by digit (DESIGN §7).
+The paper publishes neither the robot's dimensions nor the sampling period, the turning points or
+the trajectory timing; ours (docs/robot.md §1, §8, §9) were chosen so that the RMSE lands in the
+magnitude of Table I, so numbers agree in magnitude, not digit by digit. Only runs of the paper's
+robot (:data:`PAPER_PLANT`) are compared with the paper.
 """
 
 from __future__ import annotations
+
+#: The ``plant.model`` of the paper's robot, the 4-RRR PKM.
+PAPER_PLANT = "pkm4rrr"
+
+
+def is_paper_plant(plant: str) -> bool:
+    """True for runs of the paper's robot, the only ones the paper's results apply to."""
+    return plant == PAPER_PLANT
+
 
 #: Table I, Experiment I: RMSE_i (eq. 31) of (x_TCP [m], y_TCP [m], ψ [rad]) per (estimator, cost).
 TABLE1: dict[tuple[str, str], tuple[float, float, float]] = {

@@ -1,6 +1,6 @@
 """Figures of one run and of the paper's comparisons (paper Fig. 2–4), from results only.
 
-Every function takes :class:`~ubfmpc.experiment.RunResult` values (habit 10: a plot never
+Every function takes :class:`~ubfmpc.loop.RunResult` values (habit 10: a plot never
 re-simulates) and returns a :class:`matplotlib.figure.Figure` built without pyplot, so no global
 figure registry or interactive backend is involved; ``Figure.savefig`` renders PNGs with Agg.
 
@@ -20,9 +20,11 @@ from __future__ import annotations
 
 import gc
 import io
+import math
 import os
+import re
 import uuid
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -34,10 +36,10 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .experiment import RunResult
+from .loop import RunResult
 from .metrics import HOLD_SETTLING, rmse
 from .paper import combo_label
-from .pkm import C_OUT, PKM, PKMParams
+from .plants.pkm4rrr import PKM
 
 #: Line colours of the paper's Fig. 3 and Fig. 4 captions, by run label, and the reference's.
 PAPER_COLOURS: dict[str, str] = {
@@ -50,21 +52,13 @@ PAPER_COLOURS: dict[str, str] = {
 
 DPI = 120
 
-#: Output names and the factor from SI to the displayed unit (m → mm, rad → mrad).
-OUTPUT_LABELS = (r"$x_\mathrm{TCP}$ [mm]", r"$y_\mathrm{TCP}$ [mm]", r"$\psi$ [mrad]")
-OUTPUT_NAMES = (r"$x_\mathrm{TCP}$", r"$y_\mathrm{TCP}$", r"$\psi$")
-OUTPUT_UNITS = ("mm", "mm", "mrad")
-OUTPUT_SCALE = np.array([1e3, 1e3, 1e3])
-#: State labels in plain unicode (ẋ, ψ̇: combining dot), which costs no mathtext parsing.
-STATE_LABELS = (
-    "x [mm]",
-    "y [mm]",
-    "ψ [mrad]",
-    "ẋ [mm/s]",
-    "ẏ [mm/s]",
-    "ψ\u0307 [mrad/s]",
-)
-STATE_SCALE = np.full(6, 1e3)
+#: SI units shown in readable ones (m → mm, rad → mrad, …) and the factor; other units as they are.
+DISPLAY_UNITS: dict[str, tuple[str, float]] = {
+    "m": ("mm", 1e3),
+    "rad": ("mrad", 1e3),
+    "m/s": ("mm/s", 1e3),
+    "rad/s": ("mrad/s", 1e3),
+}
 TIME_LABEL = "time t [s]"
 _SUBSCRIPT = str.maketrans("0123456789", "₀₁₂₃₄₅₆₇₈₉")
 
@@ -72,6 +66,32 @@ _SUBSCRIPT = str.maketrans("0123456789", "₀₁₂₃₄₅₆₇₈₉")
 def _sub(name: str, index: int) -> str:
     """``name`` with the subscript ``index`` in unicode (``u₁``), not mathtext."""
     return name + str(index).translate(_SUBSCRIPT)
+
+
+def pretty(name: str) -> str:
+    """A signal name for a label: ``u1`` → ``u₁`` (unicode), ``x_TCP`` → mathtext
+    ``$x_\\mathrm{TCP}$``; other names as they are."""
+    m = re.fullmatch(r"([^\W\d_]+)(\d+)", name)
+    if m:
+        return m.group(1) + m.group(2).translate(_SUBSCRIPT)
+    m = re.fullmatch(r"([A-Za-z])_(\w+)", name)
+    if m:
+        return f"${m.group(1)}_\\mathrm{{{m.group(2)}}}$"
+    return name
+
+
+def display(unit: str) -> tuple[str, float]:
+    """The unit a figure shows for a signal in ``unit`` and the factor to it."""
+    return DISPLAY_UNITS.get(unit, (unit, 1.0))
+
+
+def _axis_label(name: str, unit: str) -> str:
+    shown = display(unit)[0]
+    return f"{pretty(name)} [{shown}]" if shown else pretty(name)
+
+
+def _scales(units: Sequence[str]) -> np.ndarray:
+    return np.array([display(u)[1] for u in units])
 
 
 _LABEL_KEY = {
@@ -154,7 +174,7 @@ def _fit_margins(
 
 
 def _noise_bound(result: RunResult) -> np.ndarray:
-    """r of the simulated measurement noise (the run's ``sensor.noise_bound``), (3,) [m, m, rad]."""
+    """r of the simulated measurement noise (the run's ``sensor.noise_bound``), (ny,)."""
     cfg = yaml.safe_load(result.config_yaml)
     return np.asarray(cfg["sensor"]["noise_bound"], dtype=float)
 
@@ -180,18 +200,24 @@ def _window_mask(t: np.ndarray, window: tuple[float, float] | None) -> np.ndarra
 
 
 # --------------------------------------------------------------------------- one run
+def _stacked(fig: Figure, rows: int) -> list[Axes]:
+    return list(np.atleast_1d(fig.subplots(rows, 1, sharex=True)))
+
+
 def plot_outputs(result: RunResult) -> Figure:
-    """The three outputs vs time: measured ``y`` (thin, light), true ``C x`` (solid) and the
-    reference ``w`` (magenta, dashed as in paper Fig. 4); x_TCP, y_TCP in mm, ψ in mrad.
+    """The outputs vs time: measured ``y`` (thin, light), true ``C x`` (solid) and the
+    reference ``w`` (magenta, dashed as in paper Fig. 4); lengths in mm, angles in mrad.
 
     Lines carry gids ``measured``, ``true`` and ``reference``.
     """
-    fig = _fixed_figure(9.0, 7.0)
-    axes = fig.subplots(3, 1, sharex=True)
+    info = result.plant
+    fig = _fixed_figure(9.0, 1.0 + 2.0 * info.ny)
+    axes = _stacked(fig, info.ny)
     t = result.t
-    y_true = result.x @ C_OUT.T
+    y_true = result.x @ info.C.T
+    scale = _scales(info.output_units)
     for i, ax in enumerate(axes):
-        s = OUTPUT_SCALE[i]
+        s = scale[i]
         ax.plot(t, s * result.y[:, i], color="0.6", lw=0.6, label="measured y", gid="measured")
         ax.plot(t, s * y_true[:, i], color="k", lw=1.2, label="true C x", gid="true")
         ax.plot(
@@ -203,7 +229,7 @@ def plot_outputs(result: RunResult) -> Figure:
             label="reference w",
             gid="reference",
         )
-        ax.set_ylabel(OUTPUT_LABELS[i])
+        ax.set_ylabel(_axis_label(info.output_names[i], info.output_units[i]))
         ax.grid(True, alpha=0.3)
     axes[0].legend(loc="best", fontsize="small", ncols=3)
     axes[-1].set_xlabel(TIME_LABEL)
@@ -219,18 +245,19 @@ def plot_tracking_error(result: RunResult) -> Figure:
 
     Lines carry gids ``error_true`` and ``error_measured``.
     """
-    fig = _fixed_figure(9.0, 7.0)
-    axes = fig.subplots(3, 1, sharex=True)
+    info = result.plant
+    fig = _fixed_figure(9.0, 1.0 + 2.0 * info.ny)
+    axes = _stacked(fig, info.ny)
     n = _done(result)
     t = result.t
-    e_true = result.x @ C_OUT.T - result.w
+    e_true = result.x @ info.C.T - result.w
     e_meas = result.y - result.w
     sl = slice(1, n)
-    rmse_true = rmse(e_true[sl]) if n > 1 else np.full(3, np.nan)
-    rmse_meas = rmse(e_meas[sl]) if n > 1 else np.full(3, np.nan)
+    rmse_true = rmse(e_true[sl]) if n > 1 else np.full(info.ny, np.nan)
+    rmse_meas = rmse(e_meas[sl]) if n > 1 else np.full(info.ny, np.nan)
     r = _noise_bound(result)
     for i, ax in enumerate(axes):
-        s, unit = OUTPUT_SCALE[i], OUTPUT_UNITS[i]
+        unit, s = display(info.output_units[i])
         ax.axhspan(
             -s * r[i],
             s * r[i],
@@ -256,7 +283,7 @@ def plot_tracking_error(result: RunResult) -> Figure:
             gid="error_true",
         )
         ax.axhline(0.0, color="k", lw=0.5, alpha=0.5)
-        ax.set_ylabel(f"{OUTPUT_NAMES[i]} error [{unit}]")
+        ax.set_ylabel(f"{pretty(info.output_names[i])} error" + (f" [{unit}]" if unit else ""))
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize="x-small")
     axes[-1].set_xlabel(TIME_LABEL)
@@ -266,20 +293,23 @@ def plot_tracking_error(result: RunResult) -> Figure:
 
 
 def plot_inputs(result: RunResult, window: tuple[float, float] | None = None) -> Figure:
-    """The four drive torques u_1 … u_4 [N·m] vs time, stacked on a shared time axis (as the
-    paper's Fig. 3, which zooms on u_2 and u_4); ``window = (t0, t1)`` zooms on a time span."""
-    fig = _fixed_figure(9.0, 7.5)
-    axes = fig.subplots(4, 1, sharex=True)
+    """The inputs vs time (the robot: drive torques u_1 … u_4 [N·m]), stacked on a shared time
+    axis (as the paper's Fig. 3, which zooms on u_2 and u_4); ``window = (t0, t1)`` zooms on a
+    time span."""
+    info = result.plant
+    fig = _fixed_figure(9.0, 1.5 + 1.5 * info.nu)
+    axes = _stacked(fig, info.nu)
     mask = _window_mask(result.t, window)
     t = result.t[mask]
+    scale = _scales(info.input_units)
     for j, ax in enumerate(axes):
-        ax.plot(t, result.u[mask, j], color="tab:blue", lw=0.9, gid=f"u{j + 1}")
-        ax.set_ylabel(f"{_sub('u', j + 1)} [N·m]")
+        ax.plot(t, scale[j] * result.u[mask, j], color="tab:blue", lw=0.9, gid=f"u{j + 1}")
+        ax.set_ylabel(_axis_label(info.input_names[j], info.input_units[j]))
         ax.grid(True, alpha=0.3)
     axes[-1].set_xlabel(TIME_LABEL)
     if window is not None:
         axes[-1].set_xlim(*window)
-    fig.suptitle(_title(result, "Drive torques"))
+    fig.suptitle(_title(result, "Inputs"))
     _fit_margins(fig, [list(axes)], top=_TITLE, bottom=_XLABEL)
     return fig
 
@@ -292,14 +322,19 @@ def plot_estimate(result: RunResult) -> Figure:
 
     Lines carry gids ``error`` and ``outside``; the band is the PolyCollection with gid ``box``.
     """
-    fig = _fixed_figure(11.0, 7.5)
-    # column 1: pose, column 2: velocities; created in state order, so fig.axes[i] is state i
-    grid = fig.add_gridspec(3, 2)
+    info = result.plant
+    cols = 2 if info.n >= 4 else 1
+    rows = math.ceil(info.n / cols)
+    fig = _fixed_figure(11.0 if cols == 2 else 9.0, 1.5 + 2.0 * rows)
+    # filled column by column (the robot: pose left, velocities right); created in state
+    # order, so fig.axes[i] is state i
+    grid = fig.add_gridspec(rows, cols)
     axes: list[Axes] = []
-    for i in range(6):
-        axes.append(fig.add_subplot(grid[i % 3, i // 3], sharex=axes[0] if axes else None))
-        if i % 3 != 2:
+    for i in range(info.n):
+        axes.append(fig.add_subplot(grid[i % rows, i // rows], sharex=axes[0] if axes else None))
+        if i % rows != rows - 1 and i != info.n - 1:
             axes[-1].tick_params(labelbottom=False)
+    scale = _scales(info.state_units)
     n = _done(result)
     t = result.t[:n]
     x = result.x[:n]
@@ -308,7 +343,7 @@ def plot_estimate(result: RunResult) -> Figure:
     hi = result.x_hi[:n] - x
     outside = (lo > 0) | (hi < 0)
     for i, ax in enumerate(axes):
-        s = STATE_SCALE[i]
+        s = scale[i]
         ax.fill_between(
             t,
             s * lo[:, i],
@@ -342,10 +377,11 @@ def plot_estimate(result: RunResult) -> Figure:
             fontsize="x-small",
             color="tab:red" if k_out.size else "0.3",
         )
-        ax.set_ylabel(STATE_LABELS[i])
+        ax.set_ylabel(_axis_label(info.state_names[i], info.state_units[i]))
         ax.grid(True, alpha=0.3)
-    for ax in (axes[2], axes[5]):
-        ax.set_xlabel(TIME_LABEL)
+    columns = [axes[c * rows : (c + 1) * rows] for c in range(cols)]
+    for column in columns:
+        column[-1].set_xlabel(TIME_LABEL)
     fig.legend(
         handles=[axes[0].collections[0], axes[0].get_lines()[0], axes[0].get_lines()[-1]],
         loc="lower center",
@@ -358,7 +394,7 @@ def plot_estimate(result: RunResult) -> Figure:
         + "\nerror form, x̂ − x and the box [x_lo − x, x_hi − x]: the true state is in the box"
         " where the band covers 0"
     )
-    _fit_margins(fig, [axes[:3], axes[3:]], top=_TITLE + _TITLE_LINE, bottom=_XLABEL + _LEGEND_ROW)
+    _fit_margins(fig, columns, top=_TITLE + _TITLE_LINE, bottom=_XLABEL + _LEGEND_ROW)
     return fig
 
 
@@ -457,7 +493,7 @@ def plot_robot(
     return art
 
 
-def plot_path(result: RunResult, robot_params: PKMParams, pose_index: int | None = None) -> Figure:
+def plot_path(result: RunResult, pkm: PKM, pose_index: int | None = None) -> Figure:
     """Paper Fig. 2 style: the workspace in the XY plane with the robot wireframe, the
     reference path ``w`` (magenta, dashed) and the true TCP path (left), and the path in detail
     with the numbered turning points (right). Axes in mm.
@@ -468,7 +504,6 @@ def plot_path(result: RunResult, robot_params: PKMParams, pose_index: int | None
     """
     fig = _fixed_figure(12.0, 6.4)
     ax_ws, ax_path = fig.subplots(1, 2)
-    pkm = PKM(robot_params)
     n = _done(result)
     k = 0 if pose_index is None else int(pose_index)
     pose = result.x[k, :3]
@@ -613,18 +648,20 @@ def plot_comparison_inputs(
     """
     fig, axes = _comparison_axes(len(inputs), window)
     for ax, j in zip(axes, inputs, strict=True):
+        first = next(iter(results_by_label.values()))
+        name, unit = first.plant.input_names[j], first.plant.input_units[j]
         for n, (label, res) in enumerate(results_by_label.items()):
             mask = _window_mask(res.t, window)
             ax.plot(res.t[mask], res.u[mask, j], color=_run_colour(label, n), lw=1.0, label=label)
         ax.set_xlabel(TIME_LABEL)
-        ax.set_ylabel(f"$u_{j + 1}$ [N·m]")
-        ax.set_title(f"input $u_{j + 1}$")
+        ax.set_ylabel(f"$u_{j + 1}$" + (f" [{display(unit)[0]}]" if unit else ""))
+        ax.set_title(f"input $u_{j + 1}$ = {pretty(name)}")
         ax.grid(True, alpha=0.3)
         if window is not None:
             ax.set_xlim(*window)
     fig.legend(handles=axes[0].get_lines(), loc="outside lower center", ncols=5, fontsize="small")
     span = "" if window is None else f", zoom {window[0]:g}–{window[1]:g} s"
-    fig.suptitle(f"Drive torques compared{span}")
+    fig.suptitle(f"Inputs compared{span}")
     return fig
 
 
@@ -645,10 +682,11 @@ def plot_comparison_outputs(
     fig, axes = _comparison_axes(len(outputs), window)
     runs = list(results_by_label.items())
     for ax, i in zip(axes, outputs, strict=True):
-        s = OUTPUT_SCALE[i]
+        info = runs[0][1].plant
+        s = display(info.output_units[i])[1]
         for n, (label, res) in enumerate(runs):
             mask = _window_mask(res.t, window)
-            sig = res.y[:, i] if measured else (res.x @ C_OUT.T)[:, i]
+            sig = res.y[:, i] if measured else (res.x @ res.plant.C.T)[:, i]
             ax.plot(res.t[mask], s * sig[mask], color=_run_colour(label, n), lw=1.1, label=label)
         if reference and runs:
             res = runs[0][1]
@@ -663,9 +701,10 @@ def plot_comparison_outputs(
                 gid="reference",
             )
         ax.set_xlabel(TIME_LABEL)
-        ax.set_ylabel(OUTPUT_LABELS[i])
+        ax.set_ylabel(_axis_label(info.output_names[i], info.output_units[i]))
         ax.set_title(
-            f"output $y_{i + 1}$ = {OUTPUT_NAMES[i]}" + (" (measured)" if measured else "")
+            f"output $y_{i + 1}$ = {pretty(info.output_names[i])}"
+            + (" (measured)" if measured else "")
         )
         ax.grid(True, alpha=0.3)
         if window is not None:
@@ -705,26 +744,39 @@ def _write_png(rgba: memoryview, path: Path) -> None:
         raise
 
 
-def save_run_figures(
-    result: RunResult, robot_params: PKMParams | None, out_dir: str | Path, stem: str
-) -> list[Path]:
-    """Write the five one-run figures as ``<stem>-outputs.png``, ``-error``, ``-inputs``,
-    ``-estimate`` and ``-path`` into ``out_dir`` (created if missing); returns their paths.
+def plot_plant(result: RunResult, plant: Any) -> Figure:
+    """The plant drawn by its own ``draw(ax, x)`` at the first and at the last recorded state."""
+    fig = _fixed_figure(10.0, 5.2)
+    axes = fig.subplots(1, 2)
+    n = _done(result)
+    for ax, k in zip(axes, (0, n - 1), strict=True):
+        plant.draw(ax, result.x[k])
+        ax.set_title(f"t = {result.t[k]:.2f} s", fontsize="medium")
+    fig.suptitle(_title(result, "Plant"))
+    _fit_margins(fig, [[axes[0]], [axes[1]]], top=_TITLE + _AXES_TITLE, bottom=_XLABEL)
+    return fig
 
-    ``robot_params=None`` takes the robot of the run's own config (``plant.params``).
+
+def save_run_figures(result: RunResult, plant: Any, out_dir: str | Path, stem: str) -> list[Path]:
+    """Write the one-run figures as ``<stem>-outputs.png``, ``-error``, ``-inputs``,
+    ``-estimate`` and, for a plant that draws itself, ``-path`` (the robot: workspace and path,
+    paper Fig. 2) or ``-plant`` (its ``draw`` at the start and the end) into ``out_dir``
+    (created if missing); returns their paths.
+
+    ``plant`` is the run's plant object (``None``: no drawing).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    if robot_params is None:
-        robot_params = PKMParams(**yaml.safe_load(result.config_yaml)["plant"]["params"])
-    params = robot_params
-    makers = {
+    makers: dict[str, Callable[[], Figure]] = {
         "outputs": lambda: plot_outputs(result),
         "error": lambda: plot_tracking_error(result),
         "inputs": lambda: plot_inputs(result),
         "estimate": lambda: plot_estimate(result),
-        "path": lambda: plot_path(result, params),
     }
+    if isinstance(plant, PKM):
+        makers["path"] = lambda: plot_path(result, plant)
+    elif callable(getattr(plant, "draw", None)):
+        makers["plant"] = lambda: plot_plant(result, plant)
     paths = [out / f"{stem}-{kind}.png" for kind in makers]
     # Drawing stays in this thread (matplotlib is not thread-safe); only the PNG encoding,
     # pure Pillow/zlib that releases the GIL, runs in a worker, overlapping the next figure.

@@ -67,7 +67,7 @@ from matplotlib.figure import Figure
 
 from . import __version__
 from .archive import Archive, ArchiveError, StoredRun
-from .experiment import RunResult
+from .loop import RunResult
 from .paper import COST_NAMES, TABLE1, TABLE1_ORDER, combo_label
 
 FORMATS = ("md", "csv", "tex")
@@ -727,16 +727,16 @@ def fig3_window(
 
 
 def _fig2(stored: StoredRun) -> Figure:
-    from .config import ConfigError, pkm_params, validate_config
+    from .config import ConfigError, build_plant, validate_config
     from .plots import plot_path
 
     try:
-        params = pkm_params(validate_config(dict(stored.config), f"run {stored.run_id}"))
+        robot, _ = build_plant(validate_config(dict(stored.config), f"run {stored.run_id}"))
     except ConfigError as exc:  # e.g. written by another version of ubfmpc
         raise _MissingRunsError(
             f"the config of run {stored.run_id} does not validate: {exc}"
         ) from None
-    fig = plot_path(stored.result, params)
+    fig = plot_path(stored.result, robot)
     res = stored.result
     fig.suptitle(
         "Fig. 2 — robot wireframe (home pose) and the testing trajectory (reference, magenta); "

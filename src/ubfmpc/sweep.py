@@ -38,7 +38,8 @@ from .config import (
     resolved_dict,
     validate_config,
 )
-from .experiment import TIMING_PARTS, RunResult, run_experiment
+from .experiment import run_experiment
+from .loop import TIMING_PARTS, RunResult
 from .metrics import compute_metrics
 
 #: The paper's grid (Sec. IV-B): both estimators × both cost functions.
@@ -80,11 +81,15 @@ FREE_SPACE_MARGIN = 512 * 1024
 
 @dataclass(frozen=True)
 class Task:
-    """One run of a sweep: its resolved config (plain data), id and a short label."""
+    """One run of a sweep: its resolved config (plain data), id and a short label.
+
+    ``search_path``: the directory of the config file, where a ``module:attr`` plant is looked
+    for (every worker puts it on ``sys.path`` before it builds the plant)."""
 
     run_id: str
     config: dict[str, Any]
     label: str
+    search_path: tuple[str, ...] = ()
 
 
 @dataclass
@@ -242,7 +247,9 @@ def expand(spec: SweepSpec) -> list[Task]:
                 overrides = [*spec.overrides, f"estimator.kind={est}", f"controller.cost={cost}",
                              *grid_items, f"seed={seed}"]  # fmt: skip
                 try:
-                    cfg = validate_config(apply_overrides(base, overrides), f"{path} (sweep)")
+                    cfg = validate_config(
+                        apply_overrides(base, overrides), f"{path} (sweep)", [path.parent]
+                    )
                 except ConfigError as exc:
                     problems.extend(p for p in exc.problems if p not in problems)
                     continue
@@ -250,7 +257,7 @@ def expand(spec: SweepSpec) -> list[Task]:
                 rid = run_id(canonical_json(resolved))
                 extra = " ".join(grid_items)
                 label = f"{cfg.name} {est}&{cost}{' ' + extra if extra else ''} seed {seed}"
-                tasks.setdefault(rid, Task(rid, resolved, label))
+                tasks.setdefault(rid, Task(rid, resolved, label, (str(path.parent.resolve()),)))
     if problems:
         raise ConfigError(problems)
     return list(tasks.values())
@@ -258,17 +265,25 @@ def expand(spec: SweepSpec) -> list[Task]:
 
 # ----------------------------------------------------------------------------- workers
 def failed_result(task: Task, error: str) -> RunResult:
-    """A failed run that produced no trajectory (the worker itself failed): zero-length arrays."""
+    """A failed run that produced no trajectory (the worker itself failed): zero-length arrays
+    with the plant's sizes (none when even the plant could not be built)."""
     import yaml
 
+    from .plants import PlantInfo, make_plant
+
     cfg = task.config
+    try:
+        info = make_plant(cfg["plant"]["model"], cfg["plant"]["params"])[1]
+    except Exception:  # the worker could not even build the plant: record no sizes
+        info = PlantInfo(str(cfg["plant"]["model"]), (), (), (), (), (), (), np.zeros((0, 0)))
+    n, nu, ny = info.n, info.nu, info.ny
     e = np.zeros((0,))
     return RunResult(
         name=cfg["name"], estimator=cfg["estimator"]["kind"], cost=cfg["controller"]["cost"],
-        seed=cfg["seed"], config_yaml=yaml.safe_dump(cfg, sort_keys=False), t=e,
-        w=np.zeros((0, 3)), x=np.zeros((0, 6)), y=np.zeros((0, 3)), x_hat=np.zeros((0, 6)),
-        x_lo=np.zeros((0, 6)), x_hi=np.zeros((0, 6)), u=np.zeros((0, 4)),
-        A=np.zeros((0, 6, 6)), B=np.zeros((0, 6, 4)), cost_J=e,
+        seed=cfg["seed"], config_yaml=yaml.safe_dump(cfg, sort_keys=False), plant=info, t=e,
+        w=np.zeros((0, ny)), x=np.zeros((0, n)), y=np.zeros((0, ny)), x_hat=np.zeros((0, n)),
+        x_lo=np.zeros((0, n)), x_hi=np.zeros((0, n)), u=np.zeros((0, nu)),
+        A=np.zeros((0, n, n)), B=np.zeros((0, n, nu)), cost_J=e,
         timing={p: e for p in TIMING_PARTS}, events_empty=np.zeros(0, dtype=np.int64),
         status="failed", error=error, steps=0,
     )  # fmt: skip
@@ -277,7 +292,7 @@ def failed_result(task: Task, error: str) -> RunResult:
 def run_task(task: Task) -> RunOutcome:
     """Simulate one task (in any process): never raises; a crash becomes a failed outcome."""
     try:
-        cfg = validate_config(task.config, task.label)
+        cfg = validate_config(task.config, task.label, task.search_path)
         result = run_experiment(cfg)
         metrics = compute_metrics(result, cfg.sampling_period, reference_of(cfg).hold_start)
     except Exception as exc:  # a bug or a resource problem: archive it as a failed run

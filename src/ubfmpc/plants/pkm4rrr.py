@@ -1,27 +1,33 @@
-"""The planar 4-RRR parallel kinematic machine (PKM) of ``reference/pkm_model.md``.
+"""The paper's plant: the planar 4-RRR parallel kinematic machine (PKM), docs/robot.md.
 
 Coordinates: the platform pose ``y = [x_TCP, y_TCP, ψ]`` [m, m, rad] and the state
 ``x = [y; ẏ]`` (6). Four arms, each a driven link ``l1`` (drive angle ``α_i``) and a passive
 link ``l2`` (absolute angle ``θ_i``), close the loop
-``A_i + l1 e(α_i) + l2 e(θ_i) = P + R(ψ) b_i`` (notes §3). The dynamics in platform
-coordinates (notes §5.2, paper eq. 29) are
+``A_i + l1 e(α_i) + l2 e(θ_i) = P + R(ψ) b_i`` (docs/robot.md §3). The dynamics in platform
+coordinates (docs/robot.md §5.2, paper eq. 29) are
 
     M(y) ÿ + h(y, ẏ) = Ja(y)ᵀ u,      f = −M⁻¹ h,   g = M⁻¹ Jaᵀ   (3×4),
 
 with ``u`` the four joint-side drive torques [N·m]. The state-dependent linear-like form
-(notes §6, paper eq. 30) is ``A_c(x) x = [ẏ; f]``, ``B_c(x) = [0; g]``.
+(docs/robot.md §6, paper eq. 30) is ``A_c(x) x = [ẏ; f]``, ``B_c(x) = [0; g]``.
 
 The model is evaluated several times per control step (the RK4 plant alone takes 4 evaluations
 per sub-step), so its arithmetic lives in small numba-compiled kernels over the four arms
 (``_kinematics``, ``_mass``, ``_bias``, ``derivative_kernel``, ``linear_like_kernel``); the
 :class:`PKM` class only keeps the parameters and turns kernel status codes into
-:class:`KinematicsError`. The parameters are the proposal of the notes §8 [P]: they are ours,
-not Belda's (whose dimensions are unpublished).
+:class:`KinematicsError`. The parameters are ours (docs/robot.md §8), not Belda's, whose
+dimensions are unpublished.
+
+:class:`PKM` keeps the plant contract of :mod:`ubfmpc.plants.base`: names and units, ``C``,
+``linear_like``, ``derivative``, ``check`` (workspace and singular poses), ``check_output``,
+``draw``, its own compiled RK4 ``step``, the divergence bound ``state_bound`` and the defaults
+of the robot-sized config keys (``defaults``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -42,14 +48,14 @@ class KinematicsError(ValueError):
 
 @dataclass(frozen=True)
 class PKMParams:
-    """Geometry and inertia of the 4-RRR PKM (notes §8; SI units).
+    """Geometry and inertia of the 4-RRR PKM (docs/robot.md §8; SI units).
 
     b : half side of the square frame [m] (drive axes at (±b, ±b));
     r_p : radius of the platform joint circle [m];
     l1, l2 : driven / passive link lengths [m];
     m1, m2, mp : link and platform masses [kg];
     J_m : rotor inertia [kg·m²]; N_g : gear ratio [-]; b_v : viscous drive friction [N·m·s/rad].
-    Derived (notes §8): c_i = l_i/2, I_i = m_i l_i²/12, Ip = mp r_p²/3,
+    Derived (docs/robot.md §8): c_i = l_i/2, I_i = m_i l_i²/12, Ip = mp r_p²/3,
     I_A = I1 + m1 c1² + J_m N_g².
     """
 
@@ -84,7 +90,7 @@ class PKMParams:
 # ----------------------------------------------------------------------------- kernels
 @njit(cache=True)
 def _kinematics(P, A_pts, b_body, y):
-    """Inverse kinematics and Jacobians of the four arms at pose y (notes §4, σ_i = +1).
+    """Inverse kinematics and Jacobians of the four arms at pose y (docs/robot.md §4, σ_i = +1).
 
     Returns (code, arm, value, trig, s, Rb, Ja, Jt, JG2):
     trig (4, 6) columns cos α, sin α, cos θ, sin θ, α, θ [rad];  s (4,) sin(θ_i − α_i);
@@ -152,9 +158,9 @@ def _mass(P, Ja, Jt, JG2):
 
 @njit(cache=True)
 def _bias(P, trig, s, Rb, Ja, Jt, JG2, v):
-    """The velocity-quadratic bias h_c(y, v) (3,) without friction (notes §5.2).
+    """The velocity-quadratic bias h_c(y, v) (3,) without friction (docs/robot.md §5.2).
 
-    With α̇ = Ja v, θ̇ = Jt v, the bias accelerations at ÿ = 0 (notes §4) are
+    With α̇ = Ja v, θ̇ = Jt v, the bias accelerations at ÿ = 0 (docs/robot.md §4) are
     w_i = −ψ̇² R b_i + l1 α̇_i² e(α_i) + l2 θ̇_i² e(θ_i),
     α̈0_i = e(θ_i)ᵀ w_i / (l1 s_i),  θ̈0_i = −e(α_i)ᵀ w_i / (l2 s_i),
     a_G2,0 = l1 (α̈0 ep(α) − α̇² e(α)) + c2 (θ̈0 ep(θ) − θ̇² e(θ)), and
@@ -225,7 +231,7 @@ def derivative_kernel(P, A_pts, b_body, x, u):
 
 @njit(cache=True)
 def linear_like_kernel(P, A_pts, b_body, x):
-    """A_c(x) (6, 6), B_c(x) (6, 4) of the exact linear-like factorisation (notes §6, eq. 30).
+    """A_c(x) (6, 6), B_c(x) (6, 4), the exact linear-like factorisation (robot.md §6, eq. 30).
 
     A_c = [[0, I], [0, −M⁻¹(Cc + D)]], B_c = [[0], [M⁻¹ Jaᵀ]] with Cc = ½ ∂h_c/∂ẏ, whose
     column j is (h_c(ẏ + e_j) − h_c(ẏ − e_j))/4 — exact because h_c is a quadratic form in ẏ —
@@ -256,6 +262,31 @@ def linear_like_kernel(P, A_pts, b_body, x):
     return OK, -1, 0.0, Ac, Bc
 
 
+@njit(cache=True)
+def _rk4(P, A_pts, b_body, x, u, Ts, substeps):
+    """``substeps`` RK4 steps of the PKM model over Ts → (code, arm, value, x(Ts)); on a
+    kinematic failure, the stage state that failed instead of x(Ts)."""
+    h = Ts / substeps
+    for _ in range(substeps):
+        c, a, v, k1 = derivative_kernel(P, A_pts, b_body, x, u)
+        if c != OK:
+            return c, a, v, x
+        x2 = x + 0.5 * h * k1
+        c, a, v, k2 = derivative_kernel(P, A_pts, b_body, x2, u)
+        if c != OK:
+            return c, a, v, x2
+        x3 = x + 0.5 * h * k2
+        c, a, v, k3 = derivative_kernel(P, A_pts, b_body, x3, u)
+        if c != OK:
+            return c, a, v, x3
+        x4 = x + h * k3
+        c, a, v, k4 = derivative_kernel(P, A_pts, b_body, x4, u)
+        if c != OK:
+            return c, a, v, x4
+        x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return OK, -1, 0.0, x
+
+
 # ----------------------------------------------------------------------------- the model
 @dataclass(frozen=True)
 class ArmState:
@@ -264,8 +295,8 @@ class ArmState:
     alpha, theta : (4,) drive and passive link angles [rad];
     s : (4,) sin(θ_i − α_i) (zero at the arm-straight/folded singularity);
     Rb : (4, 2) platform joint offsets R(ψ) b_i [m];
-    Ja, Jt : (4, 3) velocity Jacobians, α̇ = Ja ẏ, θ̇ = Jt ẏ (notes §4);
-    JG2 : (4, 2, 3) Jacobian of the passive link's centre of mass (notes §5.2);
+    Ja, Jt : (4, 3) velocity Jacobians, α̇ = Ja ẏ, θ̇ = Jt ẏ (docs/robot.md §4);
+    JG2 : (4, 2, 3) Jacobian of the passive link's centre of mass (docs/robot.md §5.2);
     trig : (4, 6) cos α, sin α, cos θ, sin θ, α, θ.
     """
 
@@ -279,8 +310,36 @@ class ArmState:
     trig: np.ndarray
 
 
+#: Defaults of the config keys whose size is the robot's (docs/configuration.md): ours, chosen so
+#: that the RMSE lands in the magnitude of the paper's Table I (the paper publishes none of them,
+#: except ρ = 10⁻⁶ and r = 10⁻³). The six turning points [x m, y m, ψ rad] are ours too.
+DEFAULTS: dict[str, object] = {
+    "plant.x0": [0.0] * 6,
+    "sensor.noise_bound": [1.0e-3] * 3,
+    "reference.points": [
+        [0.0, 0.0, 0.0],
+        [0.08, 0.05, 0.10],
+        [0.08, -0.06, -0.10],
+        [-0.06, -0.06, 0.05],
+        [-0.07, 0.06, -0.05],
+        [0.0, 0.0, 0.0],
+    ],
+    "estimator.rho": [1.0e-6] * 6,
+    "estimator.r": [1.0e-3] * 3,
+    "estimator.prior_halfwidth": [1.0e-3, 1.0e-3, 1.0e-3, 1.0e-6, 1.0e-6, 1.0e-6],
+}
+
+#: Divergence guard: the largest plausible speed of the platform, |ẋ|, |ẏ| [m/s] and |ψ̇|
+#: [rad/s]; no bound on the pose (``check`` guards the workspace). The workspace spans ≈ 0.3 m
+#: and the paper's moves take seconds (≈ 0.1 m/s, 0.1 rad/s), so a true state or an estimate
+#: beyond these bounds (100× the typical speeds) is a diverging loop, stopped as a numerical fault
+#: before it turns into overflow or a kinematic singularity.
+STATE_BOUND = np.array([np.inf, np.inf, np.inf, 10.0, 10.0, 100.0])
+
+
 class PKM:
-    """The 4-RRR PKM model: kinematics, dynamics and the linear-like factorisation.
+    """The 4-RRR PKM model: kinematics, dynamics and the linear-like factorisation; a plant of
+    the contract in :mod:`ubfmpc.plants.base`.
 
     Parameters
     ----------
@@ -306,6 +365,45 @@ class PKM:
             [p.l1, p.l2, p.c2, p.m2, p.I2, p.I_A, p.mp, p.Ip, p.b_v, self.min_sin], dtype=float
         )
 
+    # ------------------------------------------------------------------ the plant contract
+    state_names = ("x", "y", "ψ", "ẋ", "ẏ", "ψ̇")
+    state_units = ("m", "m", "rad", "m/s", "m/s", "rad/s")
+    input_names = ("u1", "u2", "u3", "u4")
+    input_units = ("N·m",) * N_ARMS
+    output_names = ("x_TCP", "y_TCP", "ψ")
+    output_units = ("m", "m", "rad")
+    C = C_OUT
+    state_bound = STATE_BOUND
+    defaults = DEFAULTS
+
+    def check(self, x: np.ndarray) -> None:
+        """Raise :class:`KinematicsError` unless the pose ``x[:3]`` is reachable, non-singular."""
+        self.check_pose(np.asarray(x, dtype=float)[:3])
+
+    def check_output(self, y: np.ndarray) -> None:
+        """Raise :class:`KinematicsError` unless the output (the pose) ``y`` (3,) is reachable."""
+        self.check_pose(y)
+
+    def step(self, x: np.ndarray, u: np.ndarray, Ts: float, substeps: int) -> np.ndarray:
+        """x(Ts) from x (6,) with u (4,) held, by ``substeps`` RK4 steps of the compiled model.
+
+        The same arithmetic as :func:`ubfmpc.discretize.rk4` over :meth:`derivative`, in one
+        numba kernel. Raises :class:`KinematicsError` naming the stage pose that left the
+        workspace.
+        """
+        x = np.asarray(x, dtype=float)
+        code, arm, val, x_end = _rk4(
+            self.P, self.A_pts, self.b_body, x, np.asarray(u, dtype=float), float(Ts), int(substeps)
+        )
+        self.raise_for(code, arm, val, x_end)
+        return x_end
+
+    def draw(self, ax: Any, x: np.ndarray) -> None:
+        """The wireframe at the pose ``x[:3]`` on a matplotlib axes, in mm (paper Fig. 2)."""
+        from ..plots import plot_robot
+
+        plot_robot(ax, self, np.asarray(x, dtype=float)[:3], scale=1e3)
+
     def raise_for(self, code: int, arm: int, value: float, y: np.ndarray) -> None:
         """Turn a kernel status into :class:`KinematicsError` (no-op for ``OK``)."""
         if code == OK:
@@ -320,9 +418,9 @@ class PKM:
             f"pose {pose} is singular: arm {arm + 1} is {deg:.2f}° from straight or folded"
         )
 
-    # ------------------------------------------------------------------ kinematics (notes §4)
+    # ------------------------------------------------ kinematics (docs/robot.md §4)
     def arms(self, y: np.ndarray) -> ArmState:
-        """Inverse kinematics and the Jacobians at pose ``y`` (3,) (notes §4, σ_i = +1).
+        """Inverse kinematics and the Jacobians at pose ``y`` (3,) (docs/robot.md §4, σ_i = +1).
 
         Raises :class:`KinematicsError` when an arm cannot reach (|cos γ| > 1) or is within
         ``min_sin`` of a serial singularity.
@@ -338,7 +436,7 @@ class PKM:
         code, arm, val, *_ = _kinematics(self.P, self.A_pts, self.b_body, y)
         self.raise_for(code, arm, val, y)
 
-    # ------------------------------------------------------------------ dynamics (notes §5.2)
+    # ------------------------------------------------ dynamics (docs/robot.md §5.2)
     def mass_matrix(self, arms: ArmState) -> np.ndarray:
         """M(y) (3, 3) from the arm state at y."""
         return _mass(self.P, arms.Ja, arms.Jt, arms.JG2)
@@ -349,7 +447,7 @@ class PKM:
         return np.array([_bias(self.P, a.trig, a.s, a.Rb, a.Ja, a.Jt, a.JG2, v) for v in yd])
 
     def dynamics(self, y: np.ndarray, yd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """M (3,3), h (3,) and Ja (4,3) at the state (y, ẏ): M ÿ + h = Jaᵀ u (notes §5.2)."""
+        """M (3,3), h (3,) and Ja (4,3) at the state (y, ẏ): M ÿ + h = Jaᵀ u (robot.md §5.2)."""
         arms = self.arms(y)
         yd = np.asarray(yd, dtype=float)
         h = self.bias_quadratic(arms, yd[None])[0] + _friction(self.P, arms.Ja) @ yd
@@ -361,7 +459,7 @@ class PKM:
         sol = _solve_spd3(M, np.column_stack([-h, Ja.T]))
         return sol[:, 0], sol[:, 1:]
 
-    def state_derivative(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    def derivative(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """ẋ = [ẏ; f + g u] (6,) of the nonlinear model (paper eq. 29)."""
         code, arm, val, xd = derivative_kernel(self.P, self.A_pts, self.b_body, x, u)
         self.raise_for(code, arm, val, x)
@@ -374,6 +472,6 @@ class PKM:
         return Ac, Bc
 
     def inverse_dynamics(self, y: np.ndarray, yd: np.ndarray, ydd: np.ndarray) -> np.ndarray:
-        """Minimum-norm drive torques u = pinv(Jaᵀ)(M ÿ + h) (4,) [N·m] (notes §5.2)."""
+        """Minimum-norm drive torques u = pinv(Jaᵀ)(M ÿ + h) (4,) [N·m] (docs/robot.md §5.2)."""
         M, h, Ja = self.dynamics(y, yd)
         return np.linalg.pinv(Ja.T) @ (M @ ydd + h)

@@ -1,0 +1,334 @@
+"""The closed loop of the paper's Fig. 1 (Sec. III-C): numeric objects in, a :class:`RunResult` out.
+
+:func:`simulate` takes a :class:`LoopSetup` — the plant, the reference, the discretisation,
+the MPC, the estimator, the noise bounds — and a ``numpy.random.Generator``; it never sees a
+config file, does no IO and draws from no other random source. ``RunResult`` is a value:
+arrays, the plant's names and ``C``, and the resolved configuration as text, consumed by
+``metrics``, ``archive`` and the plots.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from typing import Any
+
+import numpy as np
+
+from .estimators import EmptyIntersectionError, Estimator
+from .mpc import MPC
+from .plants import PlantInfo, state_bound, stepper
+from .reference import Reference
+
+TIMING_PARTS = ("model", "controller", "plant", "estimator")
+
+
+@dataclass
+class RunResult:
+    """Everything one closed-loop run records (DESIGN §5), k = 0 … T−1.
+
+    Attributes
+    ----------
+    name, estimator, cost : str
+        Experiment name (config ``name``), estimator kind (``ubf``, ``win``, ``kf``), cost
+        (``stcf`` or ``incf``).
+    seed : int
+        The seed of the run's ``numpy.random.Generator``.
+    config_yaml : str
+        The fully resolved configuration as YAML (provenance). The run identity is the hash of
+        the canonical JSON of the same resolved config (``archive.run_id``), not of this text.
+    plant : PlantInfo
+        The plant's name, state/input/output names and units and ``C`` (ny, n): the sizes
+        n, nu, ny of the arrays below.
+    t : (T,) s            w : (T, ny) reference       x : (T, n) true state
+    y : (T, ny) measured  x_hat, x_lo, x_hi : (T, n) estimate and its box
+    u : (T, nu)           A : (T, n, n), B : (T, n, nu) the discrete model step k's MPC used
+    cost_J : (T,) J_k = ‖c_z‖² (archived as the dataset ``cost``)
+    timing : dict part → (T,) s, parts ``TIMING_PARTS``
+    events_empty : (T,) int, UBF empty intersections or WIN infeasible LPs at step k
+    extras : dict name → array, optional additional trajectories (e.g. WIN ``rho_hat`` (T, n),
+        ``r_hat`` (T, ny)); archived under the run group beside the required datasets.
+    status : ``"complete"`` or ``"failed"``; ``error`` says why a failed run stopped, starting
+        with ``"step k: "``; ``steps`` is the number of samples recorded, k + 1 for a run that
+        failed at step k (its rows 0 … k hold x, y and x̂; later rows are NaN except x_{k+1},
+        y_{k+1} when the estimator failed on them), T for a complete run.
+    started_utc, finished_utc : ISO 8601 strings; wall_s : float, wall-clock seconds.
+    """
+
+    name: str
+    estimator: str
+    cost: str
+    seed: int
+    config_yaml: str
+    plant: PlantInfo
+    t: np.ndarray
+    w: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    x_hat: np.ndarray
+    x_lo: np.ndarray
+    x_hi: np.ndarray
+    u: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    cost_J: np.ndarray
+    timing: dict[str, np.ndarray]
+    events_empty: np.ndarray
+    extras: dict[str, np.ndarray] = field(default_factory=dict)
+    status: str = "complete"
+    error: str = ""
+    steps: int = 0
+    started_utc: str = ""
+    finished_utc: str = ""
+    wall_s: float = 0.0
+
+    @property
+    def n_steps(self) -> int:
+        """T, the number of time samples."""
+        return int(self.t.shape[0])
+
+
+class NumericalFaultError(RuntimeError):
+    """A run cannot go on: non-finite numbers, a diverging plant or a failed solver."""
+
+
+def _finite(name: str, value: np.ndarray | float, k: int) -> None:
+    if not np.all(np.isfinite(value)):
+        raise NumericalFaultError(f"{name} became non-finite at step {k}")
+
+
+def _bounded(name: str, x: np.ndarray, k: int, bound: np.ndarray | None, info: PlantInfo) -> None:
+    """``x`` (n,) finite and within the plant's divergence bound ``|x_i| ≤ bound_i``."""
+    _finite(name, x, k)
+    if bound is None:
+        return
+    beyond = np.abs(x) > bound
+    if np.any(beyond):
+        i = int(np.flatnonzero(beyond)[0])
+        raise NumericalFaultError(
+            f"{name} diverged at step {k}: |{info.state_names[i]}| = {abs(x[i]):.3g} "
+            f"> {bound[i]:g} (the plant's divergence bound, state_bound of {info.name})"
+        )
+
+
+#: Faults that end a run as "failed" (the loop's numerics, never a bug of the caller's input):
+#: the plant's domain (``check`` raises ValueError: the robot's workspace and singularities),
+#: UBF empty intersections under ``on_empty: raise``, our own checks, LAPACK, and solver
+#: failures — HiGHS LPs raise RuntimeError, numba kernels ArithmeticError (ZeroDivisionError)
+#: — NumericalFaultError is itself a RuntimeError.
+_RUN_FAULTS = (
+    ValueError,
+    EmptyIntersectionError,
+    np.linalg.LinAlgError,
+    RuntimeError,
+    ArithmeticError,
+)
+
+
+@dataclass(frozen=True)
+class LoopSetup:
+    """Everything the closed loop needs, as numeric objects (built from a config by
+    :func:`ubfmpc.config.loop_setup`, or by hand from Python).
+
+    Attributes
+    ----------
+    plant : a plant of the contract (:mod:`ubfmpc.plants.base`); info : its PlantInfo.
+    reference : the sampled reference ``w`` (T, ny) and its preview.
+    discretize : ``(A_c, B_c, Ts) → (A_k, B_k)``, ZOH or Euler (paper eq. 30).
+    mpc : the controller (``solve(A, B, x̂, W) → MPCSolution``, paper eq. 13–28).
+    estimator : the state estimator (``initial()``, ``step(u, A, B, y)``).
+    Ts : sampling period [s].
+    x0 : (n,) the true initial state.
+    noise_bound : (ny,) r of the simulated measurement noise ``n ~ U(−r, r)`` (0: none).
+    process_noise : (n,) bound of uniform noise added to the true state each step, or None.
+    integrator : ``"rk4"`` (the plant's nonlinear model, eq. 29) or ``"discrete"`` (its own
+        discretised linear-like model at the true state: no model mismatch).
+    substeps : RK4 sub-steps per sampling period.
+    name, estimator_kind, cost, seed, config_yaml : what the run record says of itself.
+    """
+
+    plant: Any
+    info: PlantInfo
+    reference: Reference
+    discretize: Callable[[np.ndarray, np.ndarray, float], tuple[np.ndarray, np.ndarray]]
+    mpc: MPC
+    estimator: Estimator
+    Ts: float
+    x0: np.ndarray
+    noise_bound: np.ndarray
+    process_noise: np.ndarray | None = None
+    integrator: str = "rk4"
+    substeps: int = 10
+    name: str = "run"
+    estimator_kind: str = ""
+    cost: str = ""
+    seed: int = 0
+    config_yaml: str = ""
+
+
+def simulate(
+    setup: LoopSetup,
+    rng: np.random.Generator,
+    progress: Callable[[int], None] | None = None,
+    *,
+    state_feedback: bool = False,
+) -> RunResult:
+    """Simulate one closed-loop experiment (paper Sec. III-C, Fig. 1).
+
+    At each step k = 0 … T−1:
+
+    1. ``x̂_k`` is the estimate after measuring ``y_k`` (k = 0: the prior centre);
+    2. model update: ``A_k, B_k`` = discretised ``A_c(x̂_k), B_c(x̂_k)`` (eq. 30);
+    3. control: ``u_k`` by the MPC from ``x̂_k`` with ``A_k, B_k`` frozen, preview ``w_{k+1…k+N}``;
+    4. plant: ``x_{k+1}`` from ``x_k`` with ``u_k`` held (RK4 of eq. 29, or the linear-like
+       discrete model at the true state), plus optional bounded process noise;
+    5. measure: ``y_{k+1} = C x_{k+1} + n_{k+1}``, ``n ~ U(−r_true, r_true)``;
+    6. estimate: ``x̂_{k+1}`` from ``u_k``, ``A_k, B_k`` and ``y_{k+1}``.
+
+    ``rng`` is the only source of randomness: it draws the noise of ``y_0``, then per step the
+    process noise (if any) and the measurement noise. A numerical fault (the estimate or the
+    plant leaving the plant's domain, non-finite numbers, a state beyond the plant's
+    ``state_bound``, a solver failure, an empty intersection under ``on_empty: raise``) ends the
+    run with ``status = "failed"`` and ``error = "step k: <part of the loop>: <exception>:
+    <reason>"``; the arrays keep what was computed (NaN after).
+
+    ``progress(k)`` is called after each completed step. ``state_feedback=True`` hands the
+    controller and the model update the true state instead of the estimate (exact state
+    feedback: a reference for tests and a bound on what output feedback can reach); the
+    estimator still runs and is recorded.
+    """
+    started = datetime.now(UTC)
+    wall0 = time.perf_counter()
+    plant, info, ref = setup.plant, setup.info, setup.reference
+    Ts, disc, mpc, estimator = setup.Ts, setup.discretize, setup.mpc, setup.estimator
+    C = info.C
+    n, nu, ny = info.n, info.nu, info.ny
+    r_true = np.asarray(setup.noise_bound, dtype=float)
+    w_bound = setup.process_noise
+    substeps = setup.substeps
+    linear_plant = setup.integrator == "discrete"
+    integrate = stepper(plant)
+    check = getattr(plant, "check", None)
+    bound = state_bound(plant)
+    N = mpc.N
+
+    T = ref.t.shape[0]
+    nan = np.nan
+    x = np.full((T, n), nan)
+    y = np.full((T, ny), nan)
+    x_hat = np.full((T, n), nan)
+    x_lo = np.full((T, n), nan)
+    x_hi = np.full((T, n), nan)
+    u = np.full((T, nu), nan)
+    A_rec = np.full((T, n, n), nan)
+    B_rec = np.full((T, n, nu), nan)
+    cost = np.full(T, nan)
+    timing = {part: np.zeros(T) for part in TIMING_PARTS}
+    events = np.zeros(T, dtype=np.int64)
+    rho_hat = np.full((T, n), nan)
+    r_hat = np.full((T, ny), nan)
+    has_bounds = False
+
+    x_k = np.array(setup.x0, dtype=float)
+    x[0] = x_k
+    y[0] = C @ x_k + rng.uniform(-r_true, r_true)
+    est = estimator.initial()
+    status, error, k = "complete", "", 0
+    clock = time.perf_counter
+    stage = "the estimator"  # which part of the loop a fault comes from (its message)
+    try:
+        for k in range(T):
+            x_hat[k], x_lo[k], x_hi[k] = est.x_hat, est.x_lo, est.x_hi
+            if est.rho_hat is not None and est.r_hat is not None:
+                rho_hat[k], r_hat[k] = est.rho_hat, est.r_hat
+                has_bounds = True
+            _bounded("the state estimate", est.x_hat, k, bound, info)
+            _finite("the estimate's box x_lo", est.x_lo, k)
+            _finite("the estimate's box x_hi", est.x_hi, k)
+
+            x_ctrl = x_k if state_feedback else est.x_hat
+            what = "true state" if state_feedback else "estimate"
+            stage = f"the model update at the {what}"
+            t0 = clock()
+            A_c, B_c = plant.linear_like(x_ctrl)
+            A_k, B_k = disc(A_c, B_c, Ts)  # step 2, eq. 30
+            _finite("the discrete model A_k", A_k, k)
+            _finite("the discrete model B_k", B_k, k)
+            stage = "the MPC"
+            t1 = clock()
+            sol = mpc.solve(A_k, B_k, x_ctrl, ref.preview(k, N))  # step 3, eq. 24–28
+            t2 = clock()
+            A_rec[k], B_rec[k], u[k], cost[k] = A_k, B_k, sol.u, sol.J
+            timing["model"][k], timing["controller"][k] = t1 - t0, t2 - t1
+            _finite("the control input", sol.u, k)
+            _finite("the MPC cost J", sol.J, k)
+            if k == T - 1:
+                break
+
+            stage = "the plant"
+            if linear_plant:  # step 4: the model itself at the true state (no mismatch)
+                # under state feedback step 2 already evaluated the model at x_k
+                A_true, B_true = (A_k, B_k)
+                if not state_feedback:
+                    A_c, B_c = plant.linear_like(x_k)
+                    A_true, B_true = disc(A_c, B_c, Ts)
+                x_next = A_true @ x_k + B_true @ sol.u
+            else:
+                x_next = np.asarray(integrate(x_k, sol.u, Ts, substeps), dtype=float)
+            if w_bound is not None:
+                x_next = x_next + rng.uniform(-w_bound, w_bound)
+            _bounded("the plant state", x_next, k + 1, bound, info)
+            if check is not None:
+                check(x_next)
+            y_next = C @ x_next + rng.uniform(-r_true, r_true)  # step 5
+            x[k + 1], y[k + 1] = x_next, y_next  # recorded before the estimator may fail
+            stage = "the estimator"
+            t3 = clock()
+            est = estimator.step(sol.u, A_k, B_k, y_next)  # step 6
+            t4 = clock()
+            timing["plant"][k], timing["estimator"][k] = t3 - t2, t4 - t3  # plant: steps 4–5
+            x_k = x_next
+            events[k + 1] = est.events
+            if progress is not None:
+                progress(k)
+    except SystemError as exc:  # a signal handler raised inside a numba kernel: an interrupt
+        interrupt = exc.__cause__ or exc.__context__
+        if isinstance(interrupt, KeyboardInterrupt):  # Ctrl-C, or the CLI's SIGTERM subclass
+            raise interrupt from None
+        raise
+    except _RUN_FAULTS as exc:
+        status = "failed"
+        error = f"step {k}: {stage}: {type(exc).__name__}: {exc}"
+    steps = k + 1  # samples 0 … k hold x_k, y_k and x̂_k (all T for a complete run)
+    finished = datetime.now(UTC)
+    extras = {"rho_hat": rho_hat, "r_hat": r_hat} if has_bounds else {}
+    return RunResult(
+        name=setup.name,
+        estimator=setup.estimator_kind,
+        cost=setup.cost,
+        seed=setup.seed,
+        config_yaml=setup.config_yaml,
+        plant=info,
+        t=ref.t.copy(),
+        w=ref.w.copy(),
+        x=x,
+        y=y,
+        x_hat=x_hat,
+        x_lo=x_lo,
+        x_hi=x_hi,
+        u=u,
+        A=A_rec,
+        B=B_rec,
+        cost_J=cost,
+        timing=timing,
+        events_empty=events,
+        extras=extras,
+        status=status,
+        error=error,
+        steps=steps,
+        started_utc=started.isoformat(),
+        finished_utc=finished.isoformat(),
+        wall_s=time.perf_counter() - wall0,
+    )
