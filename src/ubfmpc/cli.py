@@ -179,8 +179,10 @@ def _summary_table(cfg: Config, result: RunResult, metrics: dict) -> None:
     title = (f"{cfg.name}: {combo_label(cfg.estimator.kind, cfg.controller.cost)}, "
              f"seed {cfg.seed}, {result.steps} samples")  # fmt: skip
 
-    def table(names: Sequence[str], rows: list[tuple[str, np.ndarray, float, str]]) -> Table:
-        t = Table(title=title)
+    def table(
+        names: Sequence[str], rows: list[tuple[str, np.ndarray, float, str]], title: str = ""
+    ) -> Table:
+        t = Table(title=title or None)
         t.add_column("figure of merit")
         for head in names:
             t.add_column(head, justify="right")
@@ -196,7 +198,7 @@ def _summary_table(cfg: Config, result: RunResult, metrics: dict) -> None:
     if np.all(np.isfinite(metrics["hold_p2p"])):
         outputs.append(("hold peak-to-peak [10⁻³]", metrics["hold_p2p"], *milli))
         outputs.append(("hold std [10⁻³]", metrics["hold_std"], *milli))
-    out.print(table(info.output_names, outputs))
+    out.print(table(info.output_names, outputs, title))
     states = [
         ("rmse x̂ − x [10⁻³]", metrics["rmse_x_hat"], *milli),
         ("enclosure in the box [%]", metrics["enclosure_rate"], 100.0, "{:.1f}"),
@@ -544,14 +546,25 @@ def report(
         _fail([f"could not write the report to {target}: {exc}"])
     except KeyboardInterrupt as exc:
         _interrupted(exc, f"; the report in {target} is incomplete, rerun the same command")
-    header, rows = rep.table1_grid()
-    t = Table(title="Table I — Experiment I, RMSE_i (eq. 31) × 10⁻³: ours (mean ± std, n) | paper",
-              box=box.SIMPLE_HEAD)  # fmt: skip
-    for head in header:
-        t.add_column(head, justify="right" if head != header[0] else "left")
-    for row in rows:
-        t.add_row(*row)
-    out.print(t)
+    if rep.table1_rows:
+        header, rows = rep.table1_grid()
+        t = Table(title="Table I — Experiment I, RMSE_i (eq. 31) × 10⁻³: ours (mean ± std, n) | "
+                  "paper", box=box.SIMPLE_HEAD)  # fmt: skip
+        for head in header:
+            t.add_column(head, justify="right" if head != header[0] else "left")
+        for row in rows:
+            t.add_row(*row)
+        out.print(t)
+    if rep.plant_rows:
+        t = Table(title="RMSE of the outputs (eq. 31) per group: mean ± std (n seeds)",
+                  box=box.SIMPLE_HEAD)  # fmt: skip
+        for head in ("plant", "name", "estimator & cost", "output", "rmse_y"):
+            t.add_column(head)
+        for r in (r for r in rep.plant_rows if r["metric"] == "rmse_y"):
+            combo = f"{r['estimator']} & {r['cost']}"
+            stat = f"{r['mean']:.4g} ± {r['std']:.2g} ({r['n']})"
+            t.add_row(r["plant"], r["name"], combo, r["component"], stat)
+        out.print(t)
     colour = {"holds": "green", "does not hold": "red", "cannot be checked": "yellow"}
     for claim in rep.claims:
         c = colour.get(claim.verdict, "white")

@@ -68,7 +68,8 @@ from matplotlib.figure import Figure
 from . import __version__
 from .archive import Archive, ArchiveError, StoredRun
 from .loop import RunResult
-from .paper import COST_NAMES, TABLE1, TABLE1_ORDER, combo_label
+from .paper import COST_NAMES, TABLE1, TABLE1_ORDER, combo_label, is_paper_plant
+from .plants.base import PlantInfo
 
 FORMATS = ("md", "csv", "tex")
 
@@ -131,6 +132,12 @@ class RunEntry:
     git_commit: str
     git_dirty: bool
     ubfmpc_version: str
+    plant: PlantInfo | None = None  # None: unreadable
+
+    @property
+    def is_paper_plant(self) -> bool:
+        """A run of the paper's robot (the only ones Table I, the claims and Figs. 2–4 use)."""
+        return self.plant is not None and is_paper_plant(self.plant.name)
 
     @property
     def key(self) -> GroupKey:
@@ -179,6 +186,7 @@ def _entry(stored: StoredRun) -> RunEntry:
         git_commit=stored.provenance.git_commit,
         git_dirty=stored.provenance.git_dirty,
         ubfmpc_version=str(stored.provenance.versions.get("ubfmpc", "?")),
+        plant=res.plant,
     )
 
 
@@ -194,6 +202,67 @@ def group_metrics(
     for e in entries:
         out.setdefault(e.key, []).append((e.seed, e.metrics))
     return {k: sorted(v, key=lambda sv: sv[0]) for k, v in out.items()}
+
+
+#: The figures of merit tabulated per group for plants other than the paper's robot, with the
+#: plant's names their components are labelled by.
+GROUP_METRICS: dict[str, str] = {
+    "rmse_y": "output_names",
+    "rmse_y_true": "output_names",
+    "rmse_x_hat": "state_names",
+    "du_rms": "input_names",
+    "enclosure_rate": "state_names",
+    "empty_events": "",
+    "step_median": "",
+}
+
+
+def plant_group_rows(entries: Sequence[RunEntry]) -> list[dict[str, Any]]:
+    """Long-form table of :data:`GROUP_METRICS` per group — runs with the same plant, name,
+    estimator and cost, seeds as replicates: one row per group × metric × component with the
+    mean, the sample std (ddof 1; NaN for one run) and n. SI units."""
+    groups: dict[tuple[str, str, str, str], list[RunEntry]] = {}
+    for e in entries:
+        plant = e.plant.name if e.plant is not None else "?"
+        groups.setdefault((plant, e.name, e.estimator, e.cost), []).append(e)
+    rows: list[dict[str, Any]] = []
+    for (plant, name, est, cost), runs in sorted(groups.items()):
+        info = runs[0].plant
+        for metric, names_attr in GROUP_METRICS.items():
+            names = getattr(info, names_attr) if names_attr and info is not None else ("",)
+            for i, component in enumerate(names):
+                values = [
+                    float(np.ravel(e.metrics[metric])[i]) for e in runs if metric in e.metrics
+                ]
+                st = Stat.of(values)
+                rows.append({"plant": plant, "name": name, "estimator": est, "cost": cost,
+                             "metric": metric, "component": component, "mean": st.mean,
+                             "std": st.std, "n": st.n})  # fmt: skip
+    return rows
+
+
+_GROUP_COLUMNS = ("plant", "name", "estimator", "cost", "metric", "component", "mean", "std", "n")
+
+
+def _groups_csv(rows: Sequence[Mapping[str, Any]]) -> str:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(_GROUP_COLUMNS), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows({k: r[k] for k in _GROUP_COLUMNS} for r in rows)
+    return buf.getvalue()
+
+
+def _groups_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
+    lines = [
+        "| plant | name | combination | metric | component | mean | std | n |",
+        "|---|---|---|---|---|---:|---:|---:|",
+    ]
+    lines += [
+        f"| {r['plant']} | {r['name']} | {combo_label(r['estimator'], r['cost'])} | "
+        f"{r['metric']} | {r['component']} | {r['mean']:.4g} | {r['std']:.3g} | {r['n']} |"
+        for r in rows
+    ]
+    return "\n".join(lines) + "\n"
 
 
 # --------------------------------------------------------------------------- statistics
@@ -848,7 +917,10 @@ class Report:
     archive, out_dir : the paths read and written.
     runs : the complete runs used (each a :class:`RunEntry`), by group then seed.
     failed : runs excluded — failed, unreadable, or without a classifiable config.
-    table1_rows : Table I in long form (:func:`table1_rows`; SI units, ``label`` to display).
+    table1_rows : Table I in long form (:func:`table1_rows`; SI units, ``label`` to display),
+        from the runs of the paper's robot only.
+    plant_rows : the figures of merit of the other plants' runs per group
+        (:func:`plant_group_rows`).
     claims : the four :class:`Claim` (a)–(d) with verdicts and numbers.
     figures : figure name → written paths (PNG, PDF); skipped figures are absent.
     notes : figures skipped and why, warnings about the groups.
@@ -866,6 +938,7 @@ class Report:
     notes: list[str]
     files: list[Path]
     provenance: dict[str, Any] = field(default_factory=dict)
+    plant_rows: list[dict[str, Any]] = field(default_factory=list)
 
     def table1_grid(self) -> tuple[list[str], list[list[str]]]:
         """Header and rows of Table I as strings, laid out as the paper's (see
@@ -1097,22 +1170,34 @@ def make_report(
                 "writable or report without the archive table (table_in_archive=False)"
             )
         _check_out_dir(out)
-        groups = group_metrics(entries)
-        rows = table1_rows(groups)
-        claims = check_claims(groups)
-        notes = _group_warnings(entries)
-        figures, fig_notes = _make_figures(arc, entries, out)
+        paper_runs = [e for e in entries if e.is_paper_plant]
+        groups = group_metrics(paper_runs)
+        rows = table1_rows(groups) if paper_runs else []
+        claims = check_claims(groups) if paper_runs else []
+        notes = _group_warnings(paper_runs)
+        figures, fig_notes = _make_figures(arc, paper_runs, out) if paper_runs else ({}, [])
     notes += fig_notes
+    plant_rows = plant_group_rows([e for e in entries if not e.is_paper_plant])
+    if not paper_runs:
+        table_in_archive = False  # Table I is the paper's robot's
+        notes.append(
+            "no run of the paper's robot (plant.model: pkm4rrr): Table I, the claims and "
+            "Figs. 2–4 are left out; the figures of merit per group are in groups.md"
+        )
     files = [p for paths in figures.values() for p in paths]
     writers = {"md": _table1_markdown, "csv": _table1_csv, "tex": _table1_tex}
-    for fmt in formats:
+    for fmt in formats if rows else ():
         files.append(_write_text(out / f"table1.{fmt}", writers[fmt](rows)))
+    if plant_rows:
+        files.append(_write_text(out / "groups.md", _groups_markdown(plant_rows)))
+        files.append(_write_text(out / "groups.csv", _groups_csv(plant_rows)))
     report = Report(
         archive=archive_path,
         out_dir=out,
         runs=entries,
         failed=excluded,
         table1_rows=rows,
+        plant_rows=plant_rows,
         claims=claims,
         figures=figures,
         notes=notes,
@@ -1206,8 +1291,9 @@ def render_markdown(report: Report) -> str:
         "",
         TABLE1_CAPTION,
         "",
-        _table1_markdown(report.table1_rows),
-        _table1_links(report),
+        _table1_markdown(report.table1_rows) if report.table1_rows else "No run of the paper's "
+        "robot (`plant.model: pkm4rrr`): no Table I.",
+        _table1_links(report) if report.table1_rows else "",
         "",
         "## Claims (DESIGN §7)",
         "",
@@ -1239,6 +1325,15 @@ def render_markdown(report: Report) -> str:
         lines += ["", f"Relation tested: {'; '.join(rels)}."]
         lines += [f"- {n}" for n in c.notes]
         lines.append("")
+    if report.plant_rows:
+        lines += [
+            "## Other plants: figures of merit per group",
+            "",
+            "Mean, sample std and number of seeds per plant, experiment name, estimator and "
+            "cost, in SI units ([groups.csv](groups.csv)).",
+            "",
+            _groups_markdown(report.plant_rows),
+        ]
     lines += ["## Figures", ""]
     captions = {
         "fig2-wireframe": "Fig. 2 — robot wireframe and the testing trajectory",
