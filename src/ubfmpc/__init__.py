@@ -1,6 +1,22 @@
 """ubfmpc: output-feedback MPC under uniform disturbances.
 
-Reproduces and extends Kuklišová Pavelková & Belda, CoDIT 2020.
+Reproduces and extends Kuklišová Pavelková & Belda, CoDIT 2020. The Python API
+(:mod:`ubfmpc.api`, docs/api.md): ``ubfmpc.run``, ``ubfmpc.load``, ``ubfmpc.metrics_table``;
+imported on first use, so ``import ubfmpc`` (and the command line's start) stays light.
 """
 
-__version__ = "0.1.0"
+from __future__ import annotations
+
+from typing import Any
+
+__version__ = "0.2.0"
+
+__all__ = ["Run", "config_of", "load", "metrics_table", "run"]
+
+
+def __getattr__(name: str) -> Any:
+    if name in __all__:
+        from . import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'ubfmpc' has no attribute {name!r}")

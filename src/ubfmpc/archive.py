@@ -292,6 +292,8 @@ class RunInfo:
     finished_utc: str
     wall_s: float
     metrics: dict[str, MetricValue] = field(default_factory=dict)
+    config: dict[str, Any] = field(default_factory=dict)
+    plant: PlantInfo | None = None
 
     @property
     def failed(self) -> bool:
@@ -744,6 +746,8 @@ class Archive:
             finished_utc=_str(a["finished_utc"]),
             wall_s=float(a["wall_s"]),
             metrics=_read_metrics(g),
+            config=json.loads(_str(a["config_json"])) if "config_json" in a else {},
+            plant=_read_plant(a),
         )
 
     def _group(self, rid: str) -> Any:

@@ -19,6 +19,7 @@ from rich.console import Console
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
+    from .api import Run
     from .config import Config
     from .loop import RunResult
     from .sweep import RunOutcome, SweepSummary, Task
@@ -146,11 +147,11 @@ def _refuse_to_replace_another_run(path: Path, config: dict) -> None:
                "replace it, or --out DIR / another `name` to keep both"])  # fmt: skip
 
 
-def _simulate(cfg: Config) -> RunResult:
+def _simulate(cfg: Config) -> Run:
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
+    from .api import run
     from .config import reference_of
-    from .experiment import run_experiment
 
     total = reference_of(cfg).t.shape[0] - 1
     columns = (
@@ -164,7 +165,7 @@ def _simulate(cfg: Config) -> RunResult:
         err.print(f"running {label}: {total} steps", highlight=False)
     with Progress(*columns, console=err, transient=True) as bar:
         task = bar.add_task(label, total=total)
-        return run_experiment(cfg, progress=lambda k: bar.update(task, completed=k + 1))
+        return run(cfg, progress=lambda k: bar.update(task, completed=k + 1))
 
 
 def _summary_table(cfg: Config, result: RunResult, metrics: dict) -> None:
@@ -254,9 +255,8 @@ def run(
     failed run is archived with the step and the reason), 2 on bad input or when the output
     cannot be written, 130 on Ctrl-C and 143 on SIGTERM (nothing written).
     """
-    from .archive import ArchiveError, write_single_run
-    from .config import build_plant, reference_of, resolved_dict
-    from .metrics import compute_metrics
+    from .archive import ArchiveError
+    from .config import build_plant, resolved_dict
     from .sweep import require_free_space
 
     overrides = list(set_ or []) + ([f"seed={seed}"] if seed is not None else [])
@@ -266,10 +266,10 @@ def run(
     if not force:
         _refuse_to_replace_another_run(path, resolved_dict(cfg))
     try:  # the archive is written to a temporary file renamed into place: all or nothing
-        result = _simulate(cfg)
-        metrics = compute_metrics(result, cfg.sampling_period, reference_of(cfg).hold_start)
+        done = _simulate(cfg)
+        result, metrics = done.result, done.metrics
         require_free_space(out_dir, result)
-        write_single_run(path, result, config=resolved_dict(cfg), metrics=metrics)
+        done.save(path)
     except KeyboardInterrupt as exc:
         _interrupted(exc, "; nothing was written")
     except (ArchiveError, OSError) as exc:

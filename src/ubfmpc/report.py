@@ -1291,8 +1291,9 @@ def render_markdown(report: Report) -> str:
         "",
         TABLE1_CAPTION,
         "",
-        _table1_markdown(report.table1_rows) if report.table1_rows else "No run of the paper's "
-        "robot (`plant.model: pkm4rrr`): no Table I.",
+        _table1_markdown(report.table1_rows)
+        if report.table1_rows
+        else "No run of the paper's robot (`plant.model: pkm4rrr`): no Table I.",
         _table1_links(report) if report.table1_rows else "",
         "",
         "## Claims (DESIGN §7)",

@@ -1,0 +1,277 @@
+"""The Python API: what notebooks and the command line call (docs/api.md).
+
+>>> import ubfmpc
+>>> run = ubfmpc.run("configs/exp1.yaml", set={"controller.horizon": 20}, seed=3)
+>>> run.x_hat, run.x_lo, run.x_hi          # numpy arrays (T, n)
+>>> run.metrics["rmse_y"]                   # the figures `ubfmpc run` prints
+>>> run.save("results/h20.h5")              # the archive `ubfmpc run` writes
+>>> runs = ubfmpc.load("results/paper/sweep.h5")
+>>> df = ubfmpc.metrics_table(runs)         # pandas: one row per run
+>>> ds = run.to_xarray()                    # labelled by time and the plant's signal names
+
+pandas and xarray are imported only by the functions that return their objects.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .config import Config, apply_overrides, read_yaml, resolved_dict, validate_config
+from .loop import RunResult
+from .plants.base import PlantInfo
+
+if TYPE_CHECKING:
+    import pandas
+    import xarray
+
+    from .archive import RunInfo
+
+ConfigLike = str | os.PathLike[str] | Mapping[str, Any] | Config
+
+
+def overrides_of(values: Mapping[str, Any]) -> list[str]:
+    """``{"controller.horizon": 20}`` → ``["controller.horizon=20"]`` (values as JSON, which
+    YAML reads back exactly)."""
+    return [f"{key}={json.dumps(value)}" for key, value in values.items()]
+
+
+def config_of(config: ConfigLike, set: Mapping[str, Any] | None = None) -> Config:
+    """A validated :class:`Config` from a path, a mapping (the YAML's content) or a Config,
+    with the dotted-key overrides ``set`` applied. Raises :class:`~ubfmpc.config.ConfigError`."""
+    overrides = overrides_of(set or {})
+    where: tuple[Path, ...] = ()
+    if isinstance(config, Config):
+        if not overrides:
+            return config
+        data, source = resolved_dict(config), "<config>"
+    elif isinstance(config, Mapping):
+        data, source = dict(config), "<dict>"
+    else:
+        path = Path(config)
+        data, source, where = read_yaml(path), str(path), (path.parent,)
+    source += " (with set)" if overrides else ""
+    return validate_config(apply_overrides(data, overrides), source, where)
+
+
+class Run:
+    """One closed-loop run: its arrays, figures of merit, resolved config and plant.
+
+    Made by :func:`run` (in memory) or :func:`load` (from an archive, read on first access of
+    an array). Arrays follow :class:`~ubfmpc.loop.RunResult`: ``t`` (T,), ``w``, ``y`` (T, ny),
+    ``x``, ``x_hat``, ``x_lo``, ``x_hi`` (T, n), ``u`` (T, nu).
+    """
+
+    def __init__(
+        self,
+        config: Mapping[str, Any],
+        metrics: Mapping[str, Any],
+        *,
+        result: RunResult | None = None,
+        loader: Callable[[], RunResult] | None = None,
+        run_id: str | None = None,
+        info: RunInfo | None = None,
+    ) -> None:
+        self.config: dict[str, Any] = dict(config)
+        self.metrics: dict[str, Any] = dict(metrics)
+        self._result = result
+        self._loader = loader
+        self.run_id = run_id or _run_id(self.config)
+        self._info = info
+
+    def __repr__(self) -> str:
+        return (
+            f"Run({self.run_id}: {self.name}, {self.estimator} & {self.cost}, seed {self.seed}, "
+            f"{self.status})"
+        )
+
+    @property
+    def result(self) -> RunResult:
+        """The :class:`~ubfmpc.loop.RunResult` (loaded from the archive on first use)."""
+        if self._result is None:
+            assert self._loader is not None
+            self._result = self._loader()
+        return self._result
+
+    # what is known without the trajectories
+    @property
+    def name(self) -> str:
+        return str(self.config.get("name", self._info.name if self._info else ""))
+
+    @property
+    def seed(self) -> int:
+        return int(self.config.get("seed", self._info.seed if self._info else 0))
+
+    @property
+    def estimator(self) -> str:
+        return str(self.config.get("estimator", {}).get("kind", ""))
+
+    @property
+    def cost(self) -> str:
+        return str(self.config.get("controller", {}).get("cost", ""))
+
+    @property
+    def status(self) -> str:
+        return self._info.status if self._info is not None else self.result.status
+
+    @property
+    def error(self) -> str:
+        return self._info.error if self._info is not None else self.result.error
+
+    @property
+    def plant(self) -> PlantInfo:
+        return self.result.plant
+
+    # trajectories
+    t = property(lambda self: self.result.t, doc="(T,) time [s]")
+    w = property(lambda self: self.result.w, doc="(T, ny) reference")
+    x = property(lambda self: self.result.x, doc="(T, n) true state")
+    y = property(lambda self: self.result.y, doc="(T, ny) measured outputs")
+    u = property(lambda self: self.result.u, doc="(T, nu) inputs")
+    x_hat = property(lambda self: self.result.x_hat, doc="(T, n) state estimate")
+    x_lo = property(lambda self: self.result.x_lo, doc="(T, n) lower edge of the estimate's box")
+    x_hi = property(lambda self: self.result.x_hi, doc="(T, n) upper edge of the estimate's box")
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the run as a single-run archive (the file `ubfmpc run` writes), atomically."""
+        from .archive import write_single_run
+
+        target = Path(path)
+        write_single_run(target, self.result, config=self.config, metrics=self.metrics)
+        return target
+
+    def figures(self, out_dir: str | os.PathLike[str], stem: str | None = None) -> list[Path]:
+        """The one-run PNG figures `ubfmpc run` writes, into ``out_dir``; returns their paths."""
+        from .config import build_plant
+        from .plots import save_run_figures
+
+        plant = build_plant(validate_config(self.config, f"run {self.run_id}"))[0]
+        return save_run_figures(self.result, plant, Path(out_dir), stem or self.run_id)
+
+    def to_xarray(self) -> xarray.Dataset:
+        """The trajectories as an ``xarray.Dataset`` with coordinates ``time`` [s] and the
+        plant's ``state``, ``input`` and ``output`` names; metrics and identity as attrs."""
+        import xarray as xr
+
+        r, info = self.result, self.result.plant
+        st, inp, outp = ("time", "state"), ("time", "input"), ("time", "output")
+        data = {
+            "x": (st, r.x),
+            "x_hat": (st, r.x_hat),
+            "x_lo": (st, r.x_lo),
+            "x_hi": (st, r.x_hi),
+            "u": (inp, r.u),
+            "y": (outp, r.y),
+            "w": (outp, r.w),
+            "cost": (("time",), r.cost_J),
+            "events_empty": (("time",), r.events_empty),
+        }
+        coords = {
+            "time": r.t,
+            "state": list(info.state_names),
+            "input": list(info.input_names),
+            "output": list(info.output_names),
+            "state_unit": ("state", list(info.state_units)),
+            "input_unit": ("input", list(info.input_units)),
+            "output_unit": ("output", list(info.output_units)),
+        }
+        attrs = {"run_id": self.run_id, "name": self.name, "seed": self.seed,
+                 "estimator": self.estimator, "cost": self.cost, "status": self.status,
+                 "plant": info.name, "config_json": json.dumps(self.config)}  # fmt: skip
+        return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def _run_id(config: Mapping[str, Any]) -> str:
+    from .archive import canonical_json, run_id
+
+    return run_id(canonical_json(dict(config)))
+
+
+def run(
+    config: ConfigLike,
+    set: Mapping[str, Any] | None = None,
+    seed: int | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> Run:
+    """Simulate one closed-loop experiment and compute its figures of merit.
+
+    ``config``: a YAML path, a mapping (the YAML's content) or a :class:`Config`; ``set``:
+    overrides by the dotted keys of ``--set`` with Python values; ``seed`` overrides the
+    config's. ``progress(k)`` is called after each step. `ubfmpc run` calls this.
+    """
+    from .config import reference_of
+    from .experiment import run_experiment
+    from .metrics import compute_metrics
+
+    values = dict(set or {})
+    if seed is not None:
+        values["seed"] = seed
+    cfg = config_of(config, values)
+    result = run_experiment(cfg, progress)
+    metrics = compute_metrics(result, cfg.sampling_period, reference_of(cfg).hold_start)
+    return Run(resolved_dict(cfg), metrics, result=result)
+
+
+def load(path: str | os.PathLike[str]) -> list[Run]:
+    """The finished runs of an archive, each read lazily: metrics and config now, trajectories
+    on first access. Raises :class:`~ubfmpc.archive.ArchiveError` for a bad archive."""
+    from .archive import list_runs, load_run
+
+    archive = Path(path)
+
+    def loader(rid: str) -> Callable[[], RunResult]:
+        return lambda: load_run(archive, rid).result
+
+    return [
+        Run(info.config, info.metrics, loader=loader(info.run_id), run_id=info.run_id, info=info)
+        for info in list_runs(archive)
+    ]
+
+
+def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, Mapping):
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = json.dumps(v) if isinstance(v, list) else v
+    return out
+
+
+def metrics_table(runs: Sequence[Run]) -> pandas.DataFrame:
+    """One row per run: ``run_id``, ``status``, every config key (dotted; lists as JSON text)
+    and every figure of merit (a vector metric as one column per component, named
+    ``rmse_y[x_TCP]`` by the plant's signal names when the run records them)."""
+    import pandas as pd
+
+    rows = []
+    for r in runs:
+        row: dict[str, Any] = {"run_id": r.run_id, "status": r.status}
+        row.update(_flatten(r.config))
+        names = _component_names(r)
+        for key, value in r.metrics.items():
+            arr = np.atleast_1d(np.asarray(value))
+            if np.ndim(value) == 0:
+                row[key] = arr[0].item()
+                continue
+            labels = names.get(key) or [str(i) for i in range(arr.size)]
+            for label, v in zip(labels, arr.tolist(), strict=False):
+                row[f"{key}[{label}]"] = v
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _component_names(r: Run) -> dict[str, list[str]]:
+    info = r._info.plant if r._info is not None else (r._result.plant if r._result else None)
+    if info is None:
+        return {}
+    by_size = {"rmse_y": info.output_names, "rmse_y_true": info.output_names,
+               "hold_p2p": info.output_names, "hold_std": info.output_names,
+               "rmse_x_hat": info.state_names, "enclosure_rate": info.state_names,
+               "du_rms": info.input_names}  # fmt: skip
+    return {k: list(v) for k, v in by_size.items()}
