@@ -1,6 +1,7 @@
-"""The HDF5 archive (DESIGN §5): exact layout, lossless round trip, crash safety, reader errors.
+"""The HDF5 archive (docs/archive.md): exact layout, lossless round trip, crash safety, errors.
 
-References: the layout table of DESIGN §5 (checked with plain h5py, as other tools read it) and
+References: the layout table of docs/archive.md (checked with plain h5py, as other tools read
+it) and
 the RunResult contract of ``ubfmpc.experiment``. Round trips compare arrays by their bytes, so
 "equal" means bit-identical (−0.0 and NaN payloads included).
 """
@@ -81,7 +82,7 @@ RUN_ATTRS = {
 
 
 def make_result(T: int = 8, seed: int = 0, *, status: str = "complete", **kw: Any) -> RunResult:
-    """A small RunResult with random trajectories of the DESIGN §5 shapes."""
+    """A small RunResult with random trajectories of the docs/archive.md shapes."""
     rng = np.random.default_rng(seed)
 
     def r(*shape: int) -> np.ndarray:
@@ -253,7 +254,7 @@ def test_round_trip_of_an_empty_failed_run(tmp_path: Path) -> None:
     assert stored.error == "boom\\x00 \\udcff"  # NUL and lone surrogates escaped, not lost
 
 
-# --- the format of DESIGN §5 --------------------------------------------------------------------
+# --- the format of docs/archive.md -------------------------------------------------------------
 
 
 def test_layout_matches_design(tmp_path: Path) -> None:

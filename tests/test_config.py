@@ -1,4 +1,4 @@
-"""Config schema: defaults of DESIGN §4, one-line errors naming the key, typed overrides."""
+"""Config schema: defaults of docs/configuration.md, one-line errors naming the key, overrides."""
 
 from pathlib import Path
 
@@ -29,7 +29,7 @@ def _errors(tmp_path: Path, data: object, overrides: tuple[str, ...] = ()) -> li
 
 
 def test_paper_configs_equal_the_schema_defaults_where_they_share_keys() -> None:
-    """configs/exp1.yaml spells out DESIGN §4, which the schema defaults also encode."""
+    """configs/exp1.yaml spells out docs/configuration.md, which the schema defaults also encode."""
     assert resolved_dict(load_config(EXP1)) == resolved_dict(Config())
     exp2 = load_config("configs/exp2.yaml")
     assert exp2.reference.stop_at == 1 and exp2.name == "exp2"

@@ -42,7 +42,7 @@ def test_unknown_discretization_is_named() -> None:
 
 def _one_step_errors(robot: PKM, method: str) -> np.ndarray:
     """Max |one-step model prediction − RK4(20 sub-steps)| per state along Experiment I,
-    with the minimum-norm inverse-dynamics torques of the reference (notes §7)."""
+    with the minimum-norm inverse-dynamics torques of the reference (docs/robot.md §7)."""
     ref = reference_of(load_config("configs/exp1.yaml"))
     disc = discretizer(method)
     err = np.zeros(6)

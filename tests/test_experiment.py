@@ -1,4 +1,4 @@
-"""The closed loop (DESIGN §1) and its figures of merit (DESIGN §6)."""
+"""The closed loop (docs/architecture.md) and its figures of merit (docs/archive.md)."""
 
 import numpy as np
 import pytest
@@ -53,7 +53,7 @@ def test_recorded_arrays_follow_the_archive_shapes() -> None:
 
 
 def test_noise_free_exact_state_feedback_tracks_closely() -> None:
-    """No noise, the controller sees x: the error is the MPC's lag alone (notes §10: ≈0.5 mm)."""
+    """No noise, the controller sees x: the error is the MPC's lag alone (robot.md §10: ≈0.5 mm)."""
     cfg = load_config("configs/exp1.yaml", ["sensor.noise_bound=[0, 0, 0]", "controller.cost=stcf"])
     r = run_experiment(cfg, state_feedback=True)
     m = compute_metrics(r, cfg.sampling_period)
@@ -83,7 +83,7 @@ def test_nonlinear_plant_enclosure_is_reported(exp1_ubf_incf) -> None:
 
 def test_without_model_mismatch_the_ubf_box_holds_the_true_state() -> None:
     """Plant = the estimator's own discrete model at the true state, true bounds: the box is a
-    guaranteed enclosure (estimators.md §2.6) and no intersection is empty."""
+    guaranteed enclosure (docs/estimators.md §2.6) and no intersection is empty."""
     cfg = load_config(
         "configs/exp1.yaml",
         [

@@ -1,4 +1,4 @@
-"""The 4-RRR PKM model against the independent references of pkm_model.md §12."""
+"""The 4-RRR PKM model against the independent references of docs/robot.md §12."""
 
 import numpy as np
 import pytest
@@ -172,7 +172,7 @@ def test_multiplier_form_gives_same_accelerations(b_v: float) -> None:
 
 @pytest.mark.parametrize("b_v", [0.0, 0.03])
 def test_linear_like_factorisation_is_exact(b_v: float) -> None:
-    """A_c(x) x = [ẏ; f(y, ẏ)] and B_c = [0; g] (paper Sec. IV-A, notes §6)."""
+    """A_c(x) x = [ẏ; f(y, ẏ)] and B_c = [0; g] (paper Sec. IV-A, docs/robot.md §6)."""
     robot = PKM(PKMParams(b_v=b_v))
     rng = np.random.default_rng(1)
     for _ in range(5):

@@ -58,7 +58,7 @@ def _config(model: str = "test_plants:SpringMass", **extra: Any) -> dict[str, An
             "dwell": 0.1,
             "lead_in": 0.1,
             "tail": 0.2,
-        },  # fmt: skip
+        },
         "estimator": {"rho": [1e-6, 1e-6], "r": [1e-3], "prior_halfwidth": [1e-3, 1e-4]},
         "controller": {"q_u": 1e-3},
     }

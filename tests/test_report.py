@@ -102,7 +102,7 @@ def test_table1_is_mean_and_std_of_the_stored_metrics(made, archive):
             assert row["mean"] == pytest.approx(np.mean(values[:, i]), rel=1e-12)
             assert row["std"] == pytest.approx(np.std(values[:, i], ddof=1), rel=1e-12)
             assert row["paper"] == TABLE1[combo][i]
-            # magnitude as the paper's (DESIGN §7): RMSE of ~1e-3 m with r = 1e-3 noise
+            # magnitude as the paper's (docs/model.md): RMSE of ~1e-3 m with r = 1e-3 noise
             assert 2e-4 < row["mean"] < 5e-3
 
 

@@ -1,4 +1,4 @@
-"""UBF tests (``reference/estimators.md`` §2.10), each against an independent reference:
+"""UBF tests (docs/estimators.md §2.10), each against an independent reference:
 brute-force vertices, ``scipy.optimize.linprog`` boxes, analytic toy cases and the enclosure
 invariant of a simulated exact model."""
 

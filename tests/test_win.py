@@ -1,4 +1,4 @@
-"""WIN tests (``reference/estimators.md`` §3.3 b): exact recovery from noise-free data, bound
+"""WIN tests (docs/estimators.md §3.3 b): exact recovery from noise-free data, bound
 estimates at or below the true scale with bounded noise, and independence of solver warm starts."""
 
 from __future__ import annotations

@@ -27,7 +27,7 @@ TIMING_PARTS = ("model", "controller", "plant", "estimator")
 
 @dataclass
 class RunResult:
-    """Everything one closed-loop run records (DESIGN §5), k = 0 … T−1.
+    """Everything one closed-loop run records (docs/archive.md), k = 0 … T−1.
 
     Attributes
     ----------

@@ -616,7 +616,7 @@ def hold_window(result: RunResult, settle: float = HOLD_SETTLING) -> tuple[float
     its final rest (Experiment II: the held turning point) to the end of the run [s].
 
     Read off ``result.w`` (the last sample at which the reference still moves), so it needs no
-    configuration; ``settle`` defaults to the hold statistics' settling time (DESIGN §6).
+    configuration; ``settle`` defaults to the hold statistics' settling time (docs/archive.md).
     """
     moving = np.flatnonzero(np.any(np.diff(result.w, axis=0) != 0.0, axis=1))
     t_rest = float(result.t[moving[-1] + 1]) if moving.size else float(result.t[0])

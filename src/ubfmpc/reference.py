@@ -1,4 +1,4 @@
-"""Turning-point reference trajectories (notes §9, DESIGN §4).
+"""Turning-point reference trajectories (docs/robot.md §9, docs/configuration.md).
 
 The path starts at rest at turning point 0 and, after ``lead_in`` seconds, moves along straight
 segments in (x, y, ψ) to each following turning point with the rest-to-rest quintic time law
@@ -34,7 +34,7 @@ class Reference:
     hold_start: float | None
 
     def preview(self, k: int, N: int) -> np.ndarray:
-        """W = (w_{k+1}, …, w_{k+N}) (N, 3); past the end the last point is repeated (DESIGN §1)."""
+        """W = (w_{k+1}, …, w_{k+N}) (N, ny); past the end the last point is repeated."""
         idx = np.minimum(np.arange(k + 1, k + N + 1), self.t.shape[0] - 1)
         return self.w[idx]
 

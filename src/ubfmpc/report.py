@@ -1,4 +1,4 @@
-"""The paper's results regenerated from an archive: Table I, Fig. 2–4, the claims (DESIGN §7).
+"""The paper's results regenerated from an archive: Table I, Fig. 2–4, the claims (docs/model.md).
 
 :func:`make_report` reads a ubfmpc archive (one run or a sweep) and writes, into ``out_dir``,
 
@@ -22,7 +22,7 @@ whole path), set → Experiment II (stop and hold). Runs are grouped by :class:`
 appended when it is not the paper's (``ubf`` = paper two-stage update, ``ubf-joint``). Seeds are
 replicates. Failed runs (and runs that cannot be read) are listed and excluded.
 
-Decision rules of the claims (DESIGN §7)
+Decision rules of the claims (docs/model.md)
 ----------------------------------------
 Every comparison sets side A (the claim's subject) against side B over the seeds of a group.
 Statistics: mean and sample std (ddof = 1; NaN for one seed) over the runs of a group.
@@ -421,7 +421,7 @@ def compare(
 
 @dataclass(frozen=True)
 class Claim:
-    """A claim of the paper (DESIGN §7) with its rule, the comparisons and the verdict."""
+    """A claim of the paper (docs/model.md) with its rule, the comparisons and the verdict."""
 
     key: str
     statement: str
@@ -605,7 +605,7 @@ CLAIMS: tuple[Callable[[GroupedMetrics], Claim], ...] = (
 
 
 def check_claims(groups: GroupedMetrics) -> list[Claim]:
-    """The four claims (a)–(d) of DESIGN §7 on grouped metrics."""
+    """The four claims (a)–(d) of docs/model.md on grouped metrics."""
     return [rule(groups) for rule in CLAIMS]
 
 
@@ -1285,7 +1285,7 @@ def render_markdown(report: Report) -> str:
         f"run(s) used, {len(report.failed)} excluded. Reproduces Kuklišová Pavelková & Belda, "
         "CoDIT 2020; every number below comes from the runs' stored metrics (nothing was "
         "re-simulated). Our robot's parameters are our own, so numbers agree with the paper in "
-        "magnitude, not digit by digit (DESIGN §7).",
+        "magnitude, not digit by digit (docs/model.md).",
         "",
         "## Table I",
         "",
@@ -1296,7 +1296,7 @@ def render_markdown(report: Report) -> str:
         else "No run of the paper's robot (`plant.model: pkm4rrr`): no Table I.",
         _table1_links(report) if report.table1_rows else "",
         "",
-        "## Claims (DESIGN §7)",
+        "## Claims (docs/model.md)",
         "",
         "Each comparison sets side A (the claim's subject, first named) against side B. A rule "
         "`A < B` holds iff the mean over seeds of A is below that of B; `A/B within [lo, hi]` "

@@ -1,7 +1,8 @@
 """Sweeps: the grid of configs × estimators × costs × any config key × seeds, run and archived.
 
 A sweep is a list of :class:`Task` — one fully resolved, validated config each, identified by
-``run_id`` (the first 16 hex digits of sha256 of its canonical JSON, DESIGN §5). The archive is
+``run_id`` (the first 16 hex digits of sha256 of its canonical JSON, docs/archive.md). The
+archive is
 the memory of a sweep: tasks whose run is already finished in it are skipped, so rerunning an
 interrupted sweep computes only what is missing, and a changed config is a new run id, never a
 silent overwrite.

@@ -1,12 +1,12 @@
 """The contract every state estimator keeps: settings, the estimate record and the protocol.
 
-Model (paper eq. 1, ``reference/estimators.md`` §1)::
+Model (paper eq. 1, docs/estimators.md §1)::
 
     x_k = A_{k-1} x_{k-1} + B_{k-1} u_{k-1} + ν_k,   ν_k ~ U(−ρ, ρ)
     y_k = C x_k + n_k,                                n_k ~ U(−r, r)
     x_0 ~ U(prior_lo, prior_hi)
 
-Timing convention (``estimators.md`` §2.9): ``initial()`` is the estimate at k = 0, the prior
+Timing convention (docs/estimators.md §2.9): ``initial()`` is the estimate at k = 0, the prior
 centre and the prior box; ``y_0`` is **not** assimilated (the prior box is taken as already
 conditioned on whatever was known at k = 0). Each ``step`` then advances k by one: it takes
 ``u_{k-1}``, the discrete model ``A_{k-1}, B_{k-1}`` and the new measurement ``y_k``.
@@ -43,8 +43,8 @@ class EstimatorSettings:
     r : (ny,) measurement-noise bound r > 0, units of the output.
     prior_lo, prior_hi : (n,) the prior box x_0 ∈ [prior_lo, prior_hi] (paper eq. 2).
     C : (ny, n) output matrix.
-    ubf_update : ``"paper"`` (two-stage, eq. 9–11) or ``"joint"`` (``estimators.md`` §2.7).
-    on_empty : what the UBF does with an empty box ∩ strip (``estimators.md`` §2.6):
+    ubf_update : ``"paper"`` (two-stage, eq. 9–11) or ``"joint"`` (docs/estimators.md §2.7).
+    on_empty : what the UBF does with an empty box ∩ strip (docs/estimators.md §2.6):
         ``"inflate_r"``, ``"skip"`` or ``"raise"``.
     win_window : WIN window length M; the window holds M+1 samples.
 

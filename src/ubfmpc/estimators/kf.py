@@ -1,4 +1,4 @@
-"""Linear Kalman filter baseline on the same time-varying model (DESIGN §3).
+"""Linear Kalman filter baseline on the same time-varying model (docs/model.md).
 
 The uniform bounds become variances of the uniform distributions::
 

@@ -1,11 +1,11 @@
-"""The uniform Bayesian filter (UBF): paper Sec. III-A, ``reference/estimators.md`` §2.
+"""The uniform Bayesian filter (UBF): paper Sec. III-A, docs/estimators.md §2.
 
 The posterior is kept as a uniform pdf on a box [x_lo, x_hi] (paper eq. 11), held internally in
 centre–radius form c = (x_lo + x_hi)/2, d = (x_hi − x_lo)/2.
 
 * ``update="paper"``: the two-stage scheme. Time update by interval arithmetic (eq. 9–10)::
 
-      c⁺ = A c + B u,    d⁺ = |A| d + ρ                                  (estimators.md §2.4)
+      c⁺ = A c + B u,    d⁺ = |A| d + ρ                                  (docs/estimators.md §2.4)
 
   then the data update: the tight axis-aligned bounding box of
   P = [c⁺ − d⁺, c⁺ + d⁺] ∩ {x : y − r ≤ C x ≤ y + r}, the KL-optimal orthotope (§2.3, §2.5).
@@ -74,7 +74,7 @@ def _time_update(lo, hi, A, Bu, rho):
 def ubf_time_update(
     lo: np.ndarray, hi: np.ndarray, A: np.ndarray, Bu: np.ndarray, rho: np.ndarray
 ) -> Box:
-    """Interval-arithmetic time update, paper eq. (9)–(10), ``estimators.md`` §2.4.
+    """Interval-arithmetic time update, paper eq. (9)–(10), docs/estimators.md §2.4.
 
     Centre–radius form ``c⁺ = A c + B u``, ``d⁺ = |A| d + ρ``; this is exactly the bounding box
     of the zonotope A·[lo, hi] ⊕ {B u} ⊕ [−ρ, ρ]. (A numba kernel: it runs every step.)
@@ -99,7 +99,7 @@ def ubf_time_update(
 def unit_rows(C: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """``(idx, coef)`` with ``C[k] = coef[k]·e_{idx[k]}ᵀ`` for every row, or ``None``.
 
-    Rows of this kind make box ∩ strip itself a box (closed form, ``estimators.md`` §2.5 case 1).
+    Rows of this kind make box ∩ strip itself a box (closed form, docs/estimators.md §2.5 case 1).
     """
     nonzero = C != 0
     if not np.all(nonzero.sum(axis=1) == 1):
@@ -148,7 +148,7 @@ def clip_unit_rows(
     r: np.ndarray,
     tol: float = FEAS_TOL,
 ) -> Box | None:
-    """Closed-form data update for unit-row C (``estimators.md`` §2.5 case 1), paper eq. (11).
+    """Closed-form data update for unit-row C (docs/estimators.md §2.5 case 1), paper eq. (11).
 
     Row k reads ``y_k − r_k ≤ coef_k x_{idx_k} ≤ y_k + r_k``, i.e. x_{idx_k} lies in
     ``[(y_k ∓ r_k)/coef_k]`` (ends swapped when coef_k < 0); the new box is the intersection.
@@ -268,7 +268,7 @@ def ubf_data_update(
     rows: tuple[np.ndarray, np.ndarray] | None = None,
     tol: float = FEAS_TOL,
 ) -> Box | None:
-    """Data update, paper eq. (11), ``estimators.md`` §2.5: bbox([lo, hi] ∩ {|y − C x| ≤ r}).
+    """Data update, paper eq. (11), docs/estimators.md §2.5: bbox([lo, hi] ∩ {|y − C x| ≤ r}).
 
     Closed form for unit-row C (:func:`clip_unit_rows`; ``rows = unit_rows(C)`` may be passed
     precomputed), otherwise 2n LPs (exact for any C; per-row clipping is not tight for coupled
@@ -309,7 +309,7 @@ def ubf_joint_update(
     rows: tuple[np.ndarray, np.ndarray] | None = None,
     tol: float = FEAS_TOL,
 ) -> Box | None:
-    """Joint one-step update, ``estimators.md`` §2.7: the bounding box of
+    """Joint one-step update, docs/estimators.md §2.7: the bounding box of
 
         {A x + B u + ν : lo ≤ x ≤ hi, −ρ ≤ ν ≤ ρ, y − r ≤ C(A x + B u + ν) ≤ y + r},
 

@@ -1,4 +1,4 @@
-"""The moving-window estimator (WIN): ``reference/estimators.md`` §3.3 (b), §3.4.
+"""The moving-window estimator (WIN): docs/estimators.md §3.3 (b), §3.4.
 
 MAP of the uniform likelihood over the window τ = k−W … k (W = min(k, M), M+1 samples when
 full) with bounds of known shape ρ = θρ̄, r = θr̄ (ρ̄ = ``settings.rho``, r̄ = ``settings.r``):
