@@ -1,4 +1,6 @@
-"""Square-root MPC with the standard and incremental cost (paper Sec. III-B, eq. 13–28).
+"""Condensed square-root MPC: one QR of the stacked system (paper Sec. III-B, eq. 13–28).
+
+The reference solver (``solver="qr"``), cost O(N³) in the horizon N.
 
 The controller minimises, over the horizon N (prediction horizon = control horizon),
 
@@ -36,39 +38,14 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import lapack
 
+from ubfmpc.mpc.base import MPCSettings, MPCSolution, check_settings
+
 __all__ = [
     "MPC",
-    "MPCSettings",
-    "MPCSolution",
     "PredictionMatrices",
     "prediction_matrices",
     "stacked_system",
 ]
-
-
-@dataclass(frozen=True)
-class MPCSettings:
-    """Tuning of the MPC (paper eq. 13, Sec. IV-B).
-
-    Attributes
-    ----------
-    horizon : int
-        N, prediction horizon = control horizon.
-    q_yw : ndarray, shape (ny,)
-        Diagonal of Q_yw, the tracking weight inside the norm ‖Q_yw (ŷ − w)‖².
-    q_dy : ndarray, shape (ny,)
-        Diagonal of Q_Δy, the output-increment weight (all zeros: the standard cost StCF).
-    q_u : ndarray, shape (nu,)
-        Diagonal of Q_u, the input weight inside the norm ‖Q_u u‖².
-    u_max : ndarray, shape (nu,), optional
-        Symmetric input bound |u| ≤ u_max [N·m] on every step of the horizon (extension).
-    """
-
-    horizon: int
-    q_yw: np.ndarray
-    q_dy: np.ndarray
-    q_u: np.ndarray
-    u_max: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -83,25 +60,6 @@ class PredictionMatrices:
     G: np.ndarray
     F_d: np.ndarray
     G_d: np.ndarray
-
-
-@dataclass(frozen=True)
-class MPCSolution:
-    """Result of one MPC step.
-
-    Attributes
-    ----------
-    u : ndarray, shape (nu,)
-        First move u_k = M U [N·m].
-    U : ndarray, shape (N nu,)
-        Whole input sequence (u_k, …, u_{k+N−1}) (eq. 15).
-    J : float
-        Optimal cost J = ‖c_z‖² (eq. 28); with bounds, the cost (eq. 13) at the bounded optimum.
-    """
-
-    u: np.ndarray
-    U: np.ndarray
-    J: float
 
 
 def _output_powers(A: np.ndarray, C: np.ndarray, N: int, out: np.ndarray) -> np.ndarray:
@@ -206,7 +164,10 @@ def stacked_system(
 
 
 class MPC:
-    """Square-root MPC (eq. 24–28) with buffers built once per run.
+    """Condensed square-root MPC (eq. 24–28) with buffers built once per run.
+
+    ``solver_name = "qr"`` whatever ``settings.solver`` says (:func:`ubfmpc.mpc.make_mpc` reads
+    that field).
 
     Parameters
     ----------
@@ -228,30 +189,18 @@ class MPC:
     are left out.
     """
 
+    solver_name = "qr"
+
     def __init__(self, settings: MPCSettings, C: np.ndarray, nu: int) -> None:
-        N = int(settings.horizon)
         C = np.array(C, dtype=float)
         ny, n = C.shape
-        q_yw = np.asarray(settings.q_yw, dtype=float).reshape(-1)
-        q_dy = np.asarray(settings.q_dy, dtype=float).reshape(-1)
-        q_u = np.asarray(settings.q_u, dtype=float).reshape(-1)
-        if N < 1:
-            raise ValueError(f"horizon must be ≥ 1, got {N}")
-        if q_yw.shape != (ny,) or q_dy.shape != (ny,):
-            raise ValueError(f"q_yw and q_dy need {ny} values, got {q_yw.size} and {q_dy.size}")
-        if q_u.shape != (nu,):
-            raise ValueError(f"q_u needs {nu} values, got {q_u.size}")
-        if settings.u_max is None:
-            self._U_max: np.ndarray | None = None
-        else:
-            u_max = np.asarray(settings.u_max, dtype=float).reshape(-1)
-            if u_max.shape != (nu,) or np.any(u_max <= 0.0):
-                raise ValueError(f"u_max needs {nu} positive values, got {settings.u_max!r}")
-            self._U_max = np.tile(u_max, N)  # (N nu,)
+        chk = check_settings(settings, ny, nu)
+        N, q_yw, q_dy, q_u = chk.N, chk.q_yw, chk.q_dy, chk.q_u
+        self._U_max = None if chk.u_max is None else np.tile(chk.u_max, N)  # (N nu,)
         self.settings = settings
         self.C = C
         self.N, self.n, self.ny, self.nu = N, n, ny, nu
-        self.incremental = bool(np.any(q_dy != 0.0))  # InCF; StCF drops the Q_ΔY rows
+        self.incremental = chk.incremental  # InCF; StCF drops the Q_ΔY rows
 
         nY, nU, nH = N * ny, N * nu, N * ny * nu
         n_dy = nY if self.incremental else 0

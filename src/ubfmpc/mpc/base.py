@@ -1,0 +1,120 @@
+"""What every MPC solver shares: the settings, the solution record, the protocol, the checks.
+
+The problem each solver answers (paper eq. 13, weights inside the norms, A, B frozen over the
+horizon, ŷ_{k+j} = C x_{k+j} predicted from x_k = x̂_k by x_{k+j+1} = A x_{k+j} + B u_{k+j}):
+
+    J = Σ_{j=1..N} ‖Q_yw (ŷ_{k+j} − w_{k+j})‖² + ‖Q_Δy Δŷ_{k+j}‖² + ‖Q_u u_{k+j−1}‖²,
+
+    Δŷ_{k+j} = ŷ_{k+j} − ŷ_{k+j−1},   Δŷ_{k+1} = ŷ_{k+1} − C x̂_k   (eq. 17–18).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+SOLVER_NAMES = ("auto", "qr", "riccati")  # "auto" and the keys of ubfmpc.mpc.SOLVERS
+
+
+@dataclass(frozen=True)
+class MPCSettings:
+    """Tuning of the MPC (paper eq. 13, Sec. IV-B).
+
+    Attributes
+    ----------
+    horizon : int
+        N, prediction horizon = control horizon.
+    q_yw : ndarray, shape (ny,)
+        Diagonal of Q_yw, the tracking weight inside the norm ‖Q_yw (ŷ − w)‖².
+    q_dy : ndarray, shape (ny,)
+        Diagonal of Q_Δy, the output-increment weight (all zeros: the standard cost StCF).
+    q_u : ndarray, shape (nu,)
+        Diagonal of Q_u, the input weight inside the norm ‖Q_u u‖².
+    u_max : ndarray, shape (nu,), optional
+        Symmetric input bound |u| ≤ u_max [N·m] on every step of the horizon (extension).
+    solver : str
+        ``"qr"`` (condensed QR, eq. 24–28), ``"riccati"`` (square-root Riccati recursion, linear
+        in N) or ``"auto"`` (chosen by :func:`ubfmpc.mpc.make_mpc` from N and u_max).
+    """
+
+    horizon: int
+    q_yw: np.ndarray
+    q_dy: np.ndarray
+    q_u: np.ndarray
+    u_max: np.ndarray | None = None
+    solver: str = "auto"
+
+    def __post_init__(self) -> None:
+        if self.solver not in SOLVER_NAMES:
+            raise ValueError(
+                f"solver must be one of {', '.join(SOLVER_NAMES)}, got {self.solver!r}"
+            )
+
+
+@dataclass(frozen=True)
+class MPCSolution:
+    """Result of one MPC step.
+
+    Attributes
+    ----------
+    u : ndarray, shape (nu,)
+        First move u_k = M U [N·m].
+    U : ndarray, shape (N nu,)
+        Whole input sequence (u_k, …, u_{k+N−1}) (eq. 15).
+    J : float
+        Optimal cost J = ‖c_z‖² (eq. 28); with bounds, the cost (eq. 13) at the bounded optimum.
+    """
+
+    u: np.ndarray
+    U: np.ndarray
+    J: float
+
+
+class MPCSolver(Protocol):
+    """What the closed loop needs of a solver: its name, horizon, and one step."""
+
+    solver_name: str  # the solver actually used: "qr" or "riccati"
+    settings: MPCSettings
+    N: int
+
+    def solve(
+        self, A: np.ndarray, B: np.ndarray, x_hat: np.ndarray, W: np.ndarray
+    ) -> MPCSolution: ...
+
+
+@dataclass(frozen=True)
+class CheckedSettings:
+    """The settings as float vectors of the right sizes (see :func:`check_settings`)."""
+
+    N: int
+    q_yw: np.ndarray  # (ny,)
+    q_dy: np.ndarray  # (ny,)
+    q_u: np.ndarray  # (nu,)
+    u_max: np.ndarray | None  # (nu,) positive, or None
+
+    @property
+    def incremental(self) -> bool:
+        """InCF (some Q_Δy ≠ 0); StCF otherwise."""
+        return bool(np.any(self.q_dy != 0.0))
+
+
+def check_settings(settings: MPCSettings, ny: int, nu: int) -> CheckedSettings:
+    """Validate ``settings`` against the sizes ny (from C) and nu; raise ValueError if wrong."""
+    N = int(settings.horizon)
+    q_yw = np.asarray(settings.q_yw, dtype=float).reshape(-1)
+    q_dy = np.asarray(settings.q_dy, dtype=float).reshape(-1)
+    q_u = np.asarray(settings.q_u, dtype=float).reshape(-1)
+    if N < 1:
+        raise ValueError(f"horizon must be ≥ 1, got {N}")
+    if q_yw.shape != (ny,) or q_dy.shape != (ny,):
+        raise ValueError(f"q_yw and q_dy need {ny} values, got {q_yw.size} and {q_dy.size}")
+    if q_u.shape != (nu,):
+        raise ValueError(f"q_u needs {nu} values, got {q_u.size}")
+    u_max = None
+    if settings.u_max is not None:
+        u_max = np.asarray(settings.u_max, dtype=float).reshape(-1)
+        if u_max.shape != (nu,) or np.any(u_max <= 0.0):
+            raise ValueError(f"u_max needs {nu} positive values, got {settings.u_max!r}")
+    return CheckedSettings(N=N, q_yw=q_yw, q_dy=q_dy, q_u=q_u, u_max=u_max)
