@@ -1,0 +1,263 @@
+"""Square-root Riccati MPC: the cost eq. 13 minimised stage by stage, cost linear in the horizon N.
+
+The same problem as the condensed QR (:mod:`ubfmpc.mpc.qr`, eq. 24–28) is solved by dynamic
+programming. Stage i = 0 … N−1 stands for x_i = x_{k+i}, u_i = u_{k+i}, with x_0 = x̂_k and
+x_{i+1} = A x_i + B u_i (A, B frozen over the horizon, ŷ = C x). The terms of eq. 13 with index
+j = i + 1 depend on (x_i, u_i) only:
+
+    Q_yw (ŷ_{k+i+1} − w_{k+i+1}) = Q_yw (C A x_i + C B u_i − w_{k+i+1})
+    Q_Δy Δŷ_{k+i+1}              = Q_Δy (C (A − I) x_i + C B u_i)          (eq. 17–18)
+    Q_u u_{k+i}                  = Q_u u_i
+
+The increment Δŷ_{k+i+1} = C x_{i+1} − C x_i needs the previous output ŷ_{k+i} = C x_i, which is
+a function of the current stage state, so no state augmentation (z = [x; ŷ_prev]) is needed: the
+increment penalty of InCF becomes a stage cost with a state–input cross term, and its first
+term is Δŷ_{k+1} = ŷ_{k+1} − C x̂_k as in eq. 18. StCF is Q_Δy = 0. Hence
+
+    J = Σ_{i=0}^{N−1} ‖D_u u_i + D_x x_i + d_i‖²,
+    D_u = [Q_yw C B; Q_Δy C B; Q_u],   D_x = [Q_yw C A; Q_Δy C (A − I); 0],
+    d_i = [−Q_yw w_{k+i+1}; 0; 0]                                          (2 ny + nu rows).
+
+The cost-to-go from stage i is kept in square-root form, V_i(x) = ‖S_i x + s_i‖² + ρ_i, with
+S_i (n × n, upper triangular) and V_N = 0. Backward sweep, i = N−1 … 0: one orthogonal Q_i
+triangularises the stage matrix (columns u, x, 1)
+
+    Q_iᵀ [D_u        D_x        d_i    ]   [R_uu,i  R_ux,i  r_u,i]
+         [S_{i+1} B  S_{i+1} A  s_{i+1}] = [0       S_i     s_i  ]
+                                           [0       0       e_i  ]
+
+so that u_i* = −R_uu,i⁻¹ (R_ux,i x + r_u,i) and ρ_i = ρ_{i+1} + ‖e_i‖². D_u and D_x are the same
+at every stage: they are triangularised once per call, Q_Dᵀ [D_u D_x | d_0 … d_{N−1}] =
+[R_D | d̃_0 … d̃_{N−1}] (the rows of d̃_i below R_D add to ρ_i), and each stage is then a QR
+*update* of the (nu + n)-triangular R_D by the n dense rows of the cost-to-go:
+O(n (nu + n)²) flops per stage, O(N) in all. Forward pass: x_0 = x̂_k,
+u_i = −R_uu,i⁻¹ (R_ux,i x_i + r_u,i), x_{i+1} = A x_i + B u_i; and J = V_0(x̂_k), the same optimum
+as the QR's ‖c_z‖² (eq. 28).
+
+R_uu,i is nonsingular when every q_u > 0 (Q_u is a block of D_u). There are no input bounds on
+this path; :func:`ubfmpc.mpc.make_mpc` sends a problem with ``u_max`` to the QR solver.
+
+The whole step (D from A, B, C, the two sweeps) runs in one numba kernel; the class keeps the
+weights and the work arrays built once per run.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ubfmpc.mpc.base import MPCSettings, MPCSolution, check_settings
+
+__all__ = ["RiccatiMPC"]
+
+
+@njit(cache=True)
+def _triangularise(M, p, dense_from):
+    """In place: Householder reflections zero ``M[r, c]`` for c < p, r > c (M is m × ncol).
+
+    The reflection of column c acts on row c and rows ``max(c + 1, dense_from) … m − 1`` only,
+    so rows c+1 … dense_from−1 must already be zero in column c: ``dense_from = 0`` is a plain
+    Householder QR, ``dense_from = p`` updates an upper-triangular top block by the rows below.
+    All ``ncol`` columns are transformed (those ≥ p are the right-hand sides). Reflector as in
+    LAPACK ``dlarfg``: H = I − τ v vᵀ, v = [1; x_rest / (x_c − β)], β = −sign(x_c) ‖x‖.
+    """
+    m, ncol = M.shape
+    for c in range(p):
+        r0 = max(c + 1, dense_from)
+        sigma = 0.0
+        for r in range(r0, m):
+            sigma += M[r, c] * M[r, c]
+        if sigma == 0.0:  # nothing to eliminate
+            continue
+        a = M[c, c]
+        beta = -np.sqrt(a * a + sigma) if a >= 0.0 else np.sqrt(a * a + sigma)
+        v0 = a - beta
+        tau = -v0 / beta
+        for r in range(r0, m):  # v below its leading 1, kept in column c
+            M[r, c] /= v0
+        for j in range(c + 1, ncol):  # M[:, j] −= τ v (vᵀ M[:, j])
+            w = M[c, j]
+            for r in range(r0, m):
+                w += M[r, c] * M[r, j]
+            w *= tau
+            M[c, j] -= w
+            for r in range(r0, m):
+                M[r, j] -= w * M[r, c]
+        M[c, c] = beta
+        for r in range(r0, m):
+            M[r, c] = 0.0
+
+
+@njit(cache=True)
+def _riccati_step(A, B, C, x_hat, W, q_yw, q_dy, q_u, D, T, K, S, U):
+    """One MPC step by the square-root Riccati recursion (module docstring); fills U.
+
+    Parameters
+    ----------
+    A (n, n), B (n, nu), C (ny, n) : the frozen model.
+    x_hat (n,) : x̂_k.   W (N, ny) : the preview w_{k+1} … w_{k+N}.
+    q_yw, q_dy (ny,), q_u (nu,) : the weight diagonals.
+    D (max(2 ny + nu, nu + n), nu + n + N), T (2 n + nu, nu + n + 1), K (N, nu, nu + n + 1),
+    S (n, n + 1) : work arrays, overwritten.
+    U (N nu,) : output, the input sequence.
+
+    Returns
+    -------
+    J : float
+        The optimal cost V_0(x̂_k).
+    info : int
+        0, or i + 1 when R_uu,i is singular (U is then not filled).
+    """
+    n, nu = B.shape
+    ny = C.shape[0]
+    N = W.shape[0]
+    p = nu + n
+
+    # stage rows [D_u D_x | d_0 … d_{N−1}], then Q_Dᵀ of them: [R_D | d̃_0 … d̃_{N−1}]
+    D[:, :] = 0.0
+    for r in range(ny):
+        for c in range(nu):
+            cb = 0.0
+            for k in range(n):
+                cb += C[r, k] * B[k, c]
+            D[r, c] = q_yw[r] * cb  # Q_yw C B
+            D[ny + r, c] = q_dy[r] * cb  # Q_Δy C B
+        for c in range(n):
+            ca = 0.0
+            for k in range(n):
+                ca += C[r, k] * A[k, c]
+            D[r, nu + c] = q_yw[r] * ca  # Q_yw C A
+            D[ny + r, nu + c] = q_dy[r] * (ca - C[r, c])  # Q_Δy C (A − I)
+        for i in range(N):
+            D[r, p + i] = -q_yw[r] * W[i, r]  # d_i = −Q_yw w_{k+i+1}
+    for c in range(nu):
+        D[2 * ny + c, c] = q_u[c]  # Q_u
+    _triangularise(D, p, 0)
+
+    # backward sweep: V_i(x) = ‖S_i x + s_i‖² + ρ_i from V_{i+1}, V_N = 0
+    S[:, :] = 0.0  # [S_N | s_N]
+    rho = 0.0
+    for i in range(N - 1, -1, -1):
+        for r in range(p):
+            for c in range(p):
+                T[r, c] = D[r, c]  # R_D
+            T[r, p] = D[r, p + i]  # d̃_i
+        for r in range(p, D.shape[0]):
+            rho += D[r, p + i] * D[r, p + i]  # rows of d̃_i below R_D
+        for r in range(n):  # [S_{i+1} B  S_{i+1} A  s_{i+1}], S_{i+1} upper triangular
+            for c in range(nu):
+                acc = 0.0
+                for k in range(r, n):
+                    acc += S[r, k] * B[k, c]
+                T[p + r, c] = acc
+            for c in range(n):
+                acc = 0.0
+                for k in range(r, n):
+                    acc += S[r, k] * A[k, c]
+                T[p + r, nu + c] = acc
+            T[p + r, p] = S[r, n]
+        _triangularise(T, p, p)
+        for r in range(n):
+            rho += T[p + r, p] * T[p + r, p]  # ρ_i = ρ_{i+1} + ‖e_i‖²
+        K[i, :, :] = T[:nu, :]  # [R_uu,i  R_ux,i  r_u,i]
+        S[:, :] = T[nu:p, nu:]  # [S_i | s_i]
+
+    # J = V_0(x̂) = ‖S_0 x̂ + s_0‖² + ρ_0
+    J = rho
+    for r in range(n):
+        acc = S[r, n]
+        for c in range(r, n):
+            acc += S[r, c] * x_hat[c]
+        J += acc * acc
+
+    # forward pass: u_i = −R_uu,i⁻¹ (R_ux,i x_i + r_u,i), x_{i+1} = A x_i + B u_i
+    x = x_hat.copy()
+    x_next = np.empty(n)
+    for i in range(N):
+        Ki = K[i]
+        u = U[i * nu : (i + 1) * nu]
+        for r in range(nu - 1, -1, -1):  # back substitution on the upper-triangular R_uu,i
+            if Ki[r, r] == 0.0:
+                return J, i + 1
+            acc = -Ki[r, p]
+            for c in range(n):
+                acc -= Ki[r, nu + c] * x[c]
+            for c in range(r + 1, nu):
+                acc -= Ki[r, c] * u[c]
+            u[r] = acc / Ki[r, r]
+        for r in range(n):
+            acc = 0.0
+            for c in range(n):
+                acc += A[r, c] * x[c]
+            for c in range(nu):
+                acc += B[r, c] * u[c]
+            x_next[r] = acc
+        x[:] = x_next
+    return J, 0
+
+
+class RiccatiMPC:
+    """Square-root Riccati MPC (module docstring), work arrays built once per run.
+
+    Parameters
+    ----------
+    settings : MPCSettings
+        ``u_max`` must be None (no bounds on this path); ``solver`` is not read here.
+    C : ndarray, shape (ny, n)
+        Output matrix, fixed within a run.
+    nu : int
+        Number of inputs.
+    """
+
+    solver_name = "riccati"
+
+    def __init__(self, settings: MPCSettings, C: np.ndarray, nu: int) -> None:
+        C = np.array(C, dtype=float)
+        ny, n = C.shape
+        chk = check_settings(settings, ny, nu)
+        if chk.u_max is not None:
+            raise ValueError(
+                "the Riccati MPC solver does not support input bounds (u_max); "
+                "use solver='qr' (or 'auto', which picks qr when u_max is set)"
+            )
+        N, p = chk.N, nu + n
+        self.settings = settings
+        self.C = C
+        self.N, self.n, self.ny, self.nu = N, n, ny, nu
+        self._q = (chk.q_yw, chk.q_dy, chk.q_u)
+        self._D = np.empty((max(2 * ny + nu, p), p + N), order="F")  # [R_D | d̃_0 … d̃_{N−1}]
+        self._T = np.empty((p + n, p + 1), order="F")  # stage matrix
+        self._K = np.empty((N, nu, p + 1))  # [R_uu,i  R_ux,i  r_u,i]
+        self._S = np.empty((n, n + 1))  # [S_i | s_i]
+        self._shapes = ((n, n), (n, nu), (n,), (N, ny))  # A, B, x̂, W: the kernel trusts them
+
+    def solve(self, A: np.ndarray, B: np.ndarray, x_hat: np.ndarray, W: np.ndarray) -> MPCSolution:
+        """One MPC step: the minimiser of eq. 13 by the square-root Riccati recursion.
+
+        Parameters
+        ----------
+        A : ndarray, shape (n, n)
+            Discrete state matrix, frozen over the horizon.
+        B : ndarray, shape (n, nu)
+            Discrete input matrix, frozen over the horizon.
+        x_hat : ndarray, shape (n,)
+            State estimate x̂_k.
+        W : ndarray, shape (N, ny)
+            Reference preview (w_{k+1}, …, w_{k+N}).
+
+        Returns
+        -------
+        MPCSolution
+            First move u_k [N·m], the sequence U and the optimal cost J = V_0(x̂_k).
+        """
+        shapes = (A.shape, B.shape, x_hat.shape, W.shape)
+        if shapes != self._shapes:
+            raise ValueError(f"A, B, x_hat, W must have shapes {self._shapes}, got {shapes}")
+        U = np.empty(self.N * self.nu)
+        q_yw, q_dy, q_u = self._q
+        J, info = _riccati_step(
+            A, B, self.C, x_hat, W, q_yw, q_dy, q_u, self._D, self._T, self._K, self._S, U
+        )
+        if info != 0:
+            raise np.linalg.LinAlgError(f"R_uu of stage {info - 1} is singular (Q_u > 0 needed)")
+        return MPCSolution(u=U[: self.nu].copy(), U=U, J=float(J))
