@@ -104,6 +104,7 @@ ROWS: tuple[Row, ...] = (
         note="shown for honesty",
     ),
     Row("mpc", "MPC / lstsq", "ratio_mpc_lstsq", "x"),
+    *(Row(**row) for row in bench_mpc.HORIZON_ROWS),
     Row("estimator", "UBF paper step", "est_ubf_paper_s", "µs", "<=", 20e-6),
     Row("estimator", "UBF joint step", "est_ubf_joint_s", "µs", "<=", 1e-3),
     Row("estimator", "WIN step (M = 20)", "est_win_m20_s", "µs", "<=", 3e-3),
@@ -234,7 +235,9 @@ def collect(
             "timings": {k: v.as_dict() for k, v in r.timings.items()},
             "ratios": r.ratios,
             "checks": r.checks,
+            "horizons": r.horizons,
         }
+        figures.update(r.horizons)
         for k, v in r.timings.items():
             figures[f"{k}_s"] = v.median_s
         figures["ratio_mpc_osqp_loop"] = r.ratios["mpc_over_osqp_loop"]
@@ -277,7 +280,7 @@ def collect(
     plan: list[tuple[str, Callable[[], None]]] = [
         ("recording (exp1, UBF & InCF)", record),
         ("model update and RK4", model),
-        ("MPC vs OSQP and lstsq", mpc),
+        ("MPC vs OSQP, DAQP and lstsq; N = 5 … 80", mpc),
         ("estimators", estimators),
     ]
     if not skip_closed_loop:

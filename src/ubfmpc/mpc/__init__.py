@@ -30,10 +30,11 @@ SOLVERS: dict[str, Callable[[MPCSettings, np.ndarray, int], MPCSolver]] = {
     "riccati": RiccatiMPC,
 }
 
-# "auto" keeps the condensed QR (the paper's eq. 24–28, bit-identical to earlier runs) up to the
-# paper's horizon N = 10, where it costs ≈ 50 µs; above it the QR grows as N³ (≈ 6× the Riccati
-# at N = 20, ≈ 18× at N = 40, ≈ 60× at N = 80 in make bench). The Riccati is faster at every N
-# measured (≈ 2.5× at N ≤ 10), so the threshold is a fidelity choice, not a speed crossover.
+# "auto" keeps the condensed QR up to the paper's horizon N = 10 (make bench, one BLAS thread):
+# there the Riccati saves ≈ 30 µs a step, ≈ 40 ms over a 1200-step run, about what loading its
+# numba kernel from the cache costs a new process (≈ 35 ms; a first compile takes seconds), and
+# the paper's runs stay on eq. 24–28 bit for bit. From N = 20 on the QR costs ≈ 5× the Riccati
+# (≈ 200 vs 40 µs), ≈ 20× at N = 40 and ≈ 80× at N = 80: there the Riccati wins by far.
 RICCATI_MIN_HORIZON = 10
 
 
