@@ -165,3 +165,46 @@ def test_hold_statistics_need_two_samples_after_settling() -> None:
     r = run_experiment(cfg)
     m = compute_metrics(r, cfg.sampling_period, reference_of(cfg).hold_start)
     assert np.all(np.isnan(m["hold_p2p"])) and np.all(np.isnan(m["hold_std"]))
+
+
+def test_the_mpc_solver_that_ran_is_recorded_and_archived(tmp_path) -> None:
+    """controller.solver: auto keeps the paper's QR at N = 10 and takes the Riccati solver above
+    it; the archive says which one ran. Riccati with u_max is a config error."""
+    from ubfmpc.api import load
+    from ubfmpc.api import run as api_run
+    from ubfmpc.config import ConfigError
+
+    short = load_config("configs/exp2.yaml", [*SHORT, "controller.horizon=20"])
+    long_run = api_run(short)
+    assert long_run.result.mpc_solver == "riccati"
+    qr_run = api_run(short, set={"controller.solver": "qr"})
+    assert qr_run.result.mpc_solver == "qr"
+    # the same minimiser: the first moves agree to rounding over the whole run
+    scale = np.max(np.abs(qr_run.u))
+    assert np.max(np.abs(long_run.u - qr_run.u)) <= 1e-6 * scale
+    long_run.save(tmp_path / "r.h5")
+    (stored,) = load(tmp_path / "r.h5")
+    assert stored.result.mpc_solver == "riccati"
+    assert run_experiment(load_config("configs/exp2.yaml", SHORT)).mpc_solver == "qr"
+    with pytest.raises(ConfigError, match=r"controller\.solver: riccati does not support u_max"):
+        load_config("configs/exp2.yaml", ["controller.solver=riccati", "controller.u_max=5"])
+
+
+def test_a_run_limits_blas_to_one_thread_unless_the_user_set_it(monkeypatch) -> None:
+    """Inside a run OpenBLAS/MKL pools are at one thread; a user's OPENBLAS_NUM_THREADS wins."""
+    from threadpoolctl import threadpool_info
+
+    from ubfmpc import experiment
+
+    def blas_threads() -> set[int]:
+        return {p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"}
+
+    for var in experiment.THREAD_VARIABLES:
+        monkeypatch.delenv(var, raising=False)
+    before = blas_threads()
+    with experiment.single_threaded_blas():
+        assert blas_threads() == {1}
+    assert blas_threads() == before
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")
+    with experiment.single_threaded_blas():
+        assert blas_threads() == before

@@ -21,7 +21,8 @@ Layout (``format_version = 1``)
           config_sha256 hashes), platform (platform.platform() of the writer);
           the plant (0.2): plant (its name), state_names, input_names, output_names,
           state_units, input_units, output_units (JSON lists of str), C (float64 (ny, n));
-          runs without them are the paper's robot's (n = 6, nu = 4, ny = 3)
+          runs without them are the paper's robot's (n = 6, nu = 4, ny = 3);
+          mpc_solver (0.2): the MPC solver that ran, "qr" or "riccati" ("" before)
        t (T,)  w (T,ny)  x (T,n)  y (T,ny)  x_hat (T,n)  x_lo (T,n)  x_hi (T,n)  u (T,nu)
        A (T,n,n)  B (T,n,nu)  cost (T,)                    float64 (cost = RunResult.cost_J)
        timing/{model,controller,plant,estimator} (T,)      float64 seconds
@@ -466,6 +467,7 @@ def _prepare(result: RunResult, config: Mapping[str, Any], metrics: Mapping[str,
         "finished_utc": _check_text("result.finished_utc", result.finished_utc),
         "wall_s": np.float64(result.wall_s),
         "steps": _int64("result.steps", result.steps),
+        "mpc_solver": _check_text("result.mpc_solver", result.mpc_solver),
         **_plant_attrs(info),
     }
     return _Payload(digest[:16], result.status, attrs, arrays, stored_metrics)
@@ -794,6 +796,7 @@ class Archive:
             status=_str(a["status"]),
             error=_str(a["error"]),
             steps=int(a.get("steps", 0)),
+            mpc_solver=_str(a.get("mpc_solver", "")),
             started_utc=_str(a["started_utc"]),
             finished_utc=_str(a["finished_utc"]),
             wall_s=float(a["wall_s"]),

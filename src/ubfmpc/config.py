@@ -38,7 +38,7 @@ from .discretize import discretizer
 from .estimators import make_estimator
 from .estimators.base import EstimatorSettings
 from .loop import LoopSetup
-from .mpc import MPC, MPCSettings
+from .mpc import MPCSettings, make_mpc
 from .plants import PlantInfo, add_search_path, fingerprint, make_plant
 from .reference import Reference, build_reference
 
@@ -268,6 +268,19 @@ class Controller(_Model):
     u_max: PosWeight | None = Field(
         None, description="optional input bound |u| <= u_max, scalar or nu values"
     )
+    solver: Literal["auto", "qr", "riccati"] = Field(
+        "auto",
+        description="qr: the paper's condensed QR (eq. 24-28); riccati: square-root Riccati, "
+        "linear in N, no u_max; auto: riccati above N = 10 without u_max, else qr",
+    )
+
+    @model_validator(mode="after")
+    def _solver_supports_bounds(self) -> Controller:
+        if self.solver == "riccati" and self.u_max is not None:
+            raise ValueError(
+                "solver: riccati does not support u_max; use solver: qr (or auto) with bounds"
+            )
+        return self
 
 
 def _get(data: dict[str, Any], key: str) -> Any:
@@ -616,6 +629,7 @@ def mpc_settings(cfg: Config, ny: int | None = None, nu: int | None = None) -> M
         q_dy=q_dy,
         q_u=_diag(c.q_u, nu),
         u_max=None if c.u_max is None else _diag(c.u_max, nu),
+        solver=c.solver,
     )
 
 
@@ -643,7 +657,7 @@ def loop_setup(cfg: Config) -> LoopSetup:
         info=info,
         reference=reference_of(cfg),
         discretize=discretizer(cfg.model.discretization),
-        mpc=MPC(mpc_settings(cfg, info.ny, info.nu), info.C, info.nu),
+        mpc=make_mpc(mpc_settings(cfg, info.ny, info.nu), info.C, info.nu),
         estimator=make_estimator(cfg.estimator.kind, estimator_settings(cfg, info.C)),
         Ts=cfg.sampling_period,
         x0=np.asarray(p.x0, dtype=float),

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from .estimators import EmptyIntersectionError, Estimator
-from .mpc import MPC
+from .mpc import MPCSolver
 from .plants import PlantInfo, state_bound, stepper
 from .reference import Reference
 
@@ -54,6 +54,7 @@ class RunResult:
         with ``"step k: "``; ``steps`` is the number of samples recorded, k + 1 for a run that
         failed at step k (its rows 0 … k hold x, y and x̂; later rows are NaN except x_{k+1},
         y_{k+1} when the estimator failed on them), T for a complete run.
+    mpc_solver : the MPC solver that ran (``"qr"`` or ``"riccati"``; ``""`` if unknown).
     started_utc, finished_utc : ISO 8601 strings; wall_s : float, wall-clock seconds.
     """
 
@@ -80,6 +81,7 @@ class RunResult:
     status: str = "complete"
     error: str = ""
     steps: int = 0
+    mpc_solver: str = ""
     started_utc: str = ""
     finished_utc: str = ""
     wall_s: float = 0.0
@@ -137,7 +139,8 @@ class LoopSetup:
     plant : a plant of the contract (:mod:`ubfmpc.plants.base`); info : its PlantInfo.
     reference : the sampled reference ``w`` (T, ny) and its preview.
     discretize : ``(A_c, B_c, Ts) → (A_k, B_k)``, ZOH or Euler (paper eq. 30).
-    mpc : the controller (``solve(A, B, x̂, W) → MPCSolution``, paper eq. 13–28).
+    mpc : the controller (``solve(A, B, x̂, W) → MPCSolution``, paper eq. 13–28; its
+        ``solver_name`` is recorded with the run).
     estimator : the state estimator (``initial()``, ``step(u, A, B, y)``).
     Ts : sampling period [s].
     x0 : (n,) the true initial state.
@@ -153,7 +156,7 @@ class LoopSetup:
     info: PlantInfo
     reference: Reference
     discretize: Callable[[np.ndarray, np.ndarray, float], tuple[np.ndarray, np.ndarray]]
-    mpc: MPC
+    mpc: MPCSolver
     estimator: Estimator
     Ts: float
     x0: np.ndarray
@@ -328,6 +331,7 @@ def simulate(
         status=status,
         error=error,
         steps=steps,
+        mpc_solver=mpc.solver_name,
         started_utc=started.isoformat(),
         finished_utc=finished.isoformat(),
         wall_s=time.perf_counter() - wall0,
