@@ -173,8 +173,8 @@ def test_runs_are_classified_by_their_stored_config(made, archive):
     report, _, _ = made
     by_id = {e.run_id: e for e in report.runs}
     for (exp, est, cost, seed), rid in archive["ids"].items():
-        e = by_id[rid]
-        assert (e.experiment, e.estimator, e.cost, e.seed) == (
+        key = rp.group_key(by_id[rid])
+        assert (key.experiment, key.estimator, key.cost, by_id[rid].seed) == (
             "I" if exp == "exp1" else "II",
             est,
             cost,

@@ -30,7 +30,7 @@ if TYPE_CHECKING:
     import pandas
     import xarray
 
-    from .archive import RunInfo
+    from .archive import StoredRun
 
 ConfigLike = str | os.PathLike[str] | Mapping[str, Any] | Config
 
@@ -75,7 +75,7 @@ class Run:
         result: RunResult | None = None,
         loader: Callable[[], RunResult] | None = None,
         run_id: str | None = None,
-        info: RunInfo | None = None,
+        info: StoredRun | None = None,
     ) -> None:
         self.config: dict[str, Any] = dict(config)
         self.metrics: dict[str, Any] = dict(metrics)
@@ -220,12 +220,12 @@ def run(
 def load(path: str | os.PathLike[str]) -> list[Run]:
     """The finished runs of an archive, each read lazily: metrics and config now, trajectories
     on first access. Raises :class:`~ubfmpc.archive.ArchiveError` for a bad archive."""
-    from .archive import list_runs, load_run
+    from .archive import list_runs, load_result
 
     archive = Path(path)
 
     def loader(rid: str) -> Callable[[], RunResult]:
-        return lambda: load_run(archive, rid).result
+        return lambda: load_result(archive, rid)
 
     return [
         Run(info.config, info.metrics, loader=loader(info.run_id), run_id=info.run_id, info=info)

@@ -81,7 +81,7 @@ import platform
 import socket
 import subprocess
 from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, Literal
@@ -277,8 +277,16 @@ def utc_now() -> str:
 
 
 @dataclass(frozen=True)
-class RunInfo:
-    """A finished run as :func:`list_runs` reports it (attributes and metrics, no trajectories)."""
+class StoredRun:
+    """A finished run of an archive — the one record of a stored run.
+
+    :func:`list_runs` gives its attributes, metrics, config, plant and provenance, with
+    ``result = None`` (no trajectories read); :func:`load_run` adds ``result``, the equal
+    :class:`RunResult` (bit-identical arrays). Metrics stored as 0-d datasets come back as
+    Python scalars, others as arrays. ``config`` is the resolved config (``{}`` for a run
+    written without ``config_json``); ``plant`` the run's plant (the robot for runs written
+    before runs recorded it).
+    """
 
     run_id: str
     name: str
@@ -292,29 +300,21 @@ class RunInfo:
     started_utc: str
     finished_utc: str
     wall_s: float
-    metrics: dict[str, MetricValue] = field(default_factory=dict)
-    config: dict[str, Any] = field(default_factory=dict)
-    plant: PlantInfo | None = None
+    metrics: dict[str, MetricValue]
+    config: dict[str, Any]
+    plant: PlantInfo
+    provenance: Provenance
+    result: RunResult | None = None
 
     @property
     def failed(self) -> bool:
         """True for a run that stopped with an error (``status == "failed"``)."""
         return self.status == "failed"
 
-
-@dataclass(frozen=True)
-class StoredRun:
-    """A run loaded back: the equal :class:`RunResult`, its metrics, config and provenance.
-
-    Metrics stored as 0-d datasets come back as Python scalars, others as arrays.
-    """
-
-    run_id: str
-    result: RunResult
-    metrics: dict[str, MetricValue]
-    config: dict[str, Any]
-    config_sha256: str
-    provenance: Provenance
+    @property
+    def ubfmpc_version(self) -> str:
+        """The version of ubfmpc that wrote the run."""
+        return str(self.provenance.versions.get("ubfmpc", "?"))
 
 
 @dataclass(frozen=True)
@@ -721,20 +721,27 @@ class Archive:
         """Ids a resumed sweep skips: runs with status complete (and failed, by default)."""
         return set(self.run_ids(include_failed=include_failed))
 
-    def list_runs(self) -> list[RunInfo]:
-        """Every finished run (complete or failed) with its attributes and metrics, by run_id."""
+    def list_runs(self) -> list[StoredRun]:
+        """Every finished run (complete or failed) without its trajectories, by run_id."""
         infos = []
         runs = self._runs()
         for rid in self.run_ids():
             try:
-                infos.append(self._info(rid, runs[rid]))
+                infos.append(self._record(rid, runs[rid]))
             except Exception:  # a torn group that still carries a status: not a result
                 continue
         return infos
 
-    def _info(self, rid: str, g: Any) -> RunInfo:
+    def _record(self, rid: str, g: Any, result: RunResult | None = None) -> StoredRun:
         a = g.attrs
-        return RunInfo(
+        prov = Provenance(
+            git_commit=_str(a["git_commit"]),
+            git_dirty=bool(a["git_dirty"]),
+            versions=json.loads(_str(a["versions"])),
+            host=_str(a["host"]),
+            platform=_str(a.get("platform", "")),
+        )
+        return StoredRun(
             run_id=rid,
             name=_str(a["name"]),
             status=_str(a["status"]),
@@ -749,7 +756,9 @@ class Archive:
             wall_s=float(a["wall_s"]),
             metrics=_read_metrics(g),
             config=json.loads(_str(a["config_json"])) if "config_json" in a else {},
-            plant=_read_plant(a),
+            plant=result.plant if result is not None else _read_plant(a),
+            provenance=prov,
+            result=result,
         )
 
     def _group(self, rid: str) -> Any:
@@ -801,22 +810,7 @@ class Archive:
             finished_utc=_str(a["finished_utc"]),
             wall_s=float(a["wall_s"]),
         )
-        config_json = _str(a["config_json"]) if "config_json" in a else "{}"
-        prov = Provenance(
-            git_commit=_str(a["git_commit"]),
-            git_dirty=bool(a["git_dirty"]),
-            versions=json.loads(_str(a["versions"])),
-            host=_str(a["host"]),
-            platform=_str(a.get("platform", "")),
-        )
-        return StoredRun(
-            run_id=rid,
-            result=result,
-            metrics=_read_metrics(g),
-            config=json.loads(config_json),
-            config_sha256=_str(a["config_sha256"]),
-            provenance=prov,
-        )
+        return self._record(rid, g, result)
 
     # writing
     def _writable(self) -> Any:
@@ -1076,8 +1070,9 @@ def write_single_run(
     return rid
 
 
-def list_runs(source: PathLike | Archive) -> list[RunInfo]:
-    """The finished runs (complete or failed; see ``RunInfo.failed``) of an archive."""
+def list_runs(source: PathLike | Archive) -> list[StoredRun]:
+    """The finished runs (complete or failed; see ``StoredRun.failed``) of an archive, without
+    their trajectories (``result = None``)."""
     with _reading(source) as archive:
         return archive.list_runs()
 
@@ -1092,6 +1087,13 @@ def load_run(source: PathLike | Archive, rid: str) -> StoredRun:
     """Load finished run ``rid``; :class:`ArchiveError` if it is missing or incomplete."""
     with _reading(source) as archive:
         return archive.load_run(rid)
+
+
+def load_result(source: PathLike | Archive, rid: str) -> RunResult:
+    """The trajectories of run ``rid`` (:attr:`StoredRun.result` of :func:`load_run`)."""
+    result = load_run(source, rid).result
+    assert result is not None  # load_run always reads them
+    return result
 
 
 def read_table(source: PathLike | Archive, name: str = "table1") -> Table:

@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import dataclasses
 import io
 import json
 import math
@@ -66,10 +67,9 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from . import __version__
-from .archive import Archive, ArchiveError, StoredRun
+from .archive import Archive, ArchiveError, StoredRun, load_result
 from .loop import RunResult
 from .paper import COST_NAMES, TABLE1, TABLE1_ORDER, combo_label, is_paper_plant
-from .plants.base import PlantInfo
 
 FORMATS = ("md", "csv", "tex")
 
@@ -114,42 +114,6 @@ def _sort_key(key: tuple[str, str]) -> tuple[int, str, int, str]:
     return (_ESTIMATOR_ORDER.get(est, 9), est, _COST_ORDER.get(cost, 9), cost)
 
 
-@dataclass(frozen=True)
-class RunEntry:
-    """One archived run as the report sees it (metrics and config, no trajectories)."""
-
-    run_id: str
-    name: str
-    status: str
-    error: str
-    seed: int
-    steps: int
-    experiment: str  # "I", "II" or "?" (no config stored)
-    estimator: str
-    cost: str
-    metrics: Mapping[str, Any]
-    config: Mapping[str, Any]
-    git_commit: str
-    git_dirty: bool
-    ubfmpc_version: str
-    plant: PlantInfo | None = None  # None: unreadable
-
-    @property
-    def is_paper_plant(self) -> bool:
-        """A run of the paper's robot (the only ones Table I, the claims and Figs. 2–4 use)."""
-        return self.plant is not None and is_paper_plant(self.plant.name)
-
-    @property
-    def key(self) -> GroupKey:
-        """The group of the run."""
-        return GroupKey(self.experiment, self.estimator, self.cost)
-
-    @property
-    def label(self) -> str:
-        """``"UBF & InCF"`` etc."""
-        return combo_label(self.estimator, self.cost)
-
-
 def classify(config: Mapping[str, Any]) -> tuple[str, str, str]:
     """(experiment, estimator variant, cost) of a resolved config.
 
@@ -165,29 +129,32 @@ def classify(config: Mapping[str, Any]) -> tuple[str, str, str]:
     return experiment, kind, str(config["controller"]["cost"])
 
 
-def _entry(stored: StoredRun) -> RunEntry:
-    res = stored.result
+def group_key(run: StoredRun) -> GroupKey:
+    """The group of a run: its experiment, estimator variant and cost (experiment ``"?"`` for
+    a run stored without its config)."""
     try:
-        experiment, estimator, cost = classify(stored.config)
+        return GroupKey(*classify(run.config))
     except (KeyError, TypeError, AttributeError):
-        experiment, estimator, cost = "?", res.estimator, res.cost
-    return RunEntry(
-        run_id=stored.run_id,
-        name=res.name,
-        status=res.status,
-        error=res.error,
-        seed=int(res.seed),
-        steps=int(res.steps),
-        experiment=experiment,
-        estimator=estimator,
-        cost=cost,
-        metrics=dict(stored.metrics),
-        config=stored.config,
-        git_commit=stored.provenance.git_commit,
-        git_dirty=stored.provenance.git_dirty,
-        ubfmpc_version=str(stored.provenance.versions.get("ubfmpc", "?")),
-        plant=res.plant,
-    )
+        return GroupKey("?", run.estimator, run.cost)
+
+
+def _exp(run: StoredRun) -> str:
+    return group_key(run).experiment
+
+
+def _combo(run: StoredRun) -> tuple[str, str]:
+    key = group_key(run)
+    return key.estimator, key.cost
+
+
+def run_label(run: StoredRun) -> str:
+    """``"UBF & InCF"`` etc."""
+    return combo_label(*_combo(run))
+
+
+def is_paper_run(run: StoredRun) -> bool:
+    """A run of the paper's robot (the only ones Table I, the claims and Figs. 2–4 use)."""
+    return is_paper_plant(run.plant.name)
 
 
 #: Per group, the (seed, metrics) of its complete runs — what the rules below consume.
@@ -195,12 +162,12 @@ GroupedMetrics = Mapping[GroupKey, Sequence[tuple[int, Mapping[str, Any]]]]
 
 
 def group_metrics(
-    entries: Iterable[RunEntry],
+    entries: Iterable[StoredRun],
 ) -> dict[GroupKey, list[tuple[int, Mapping[str, Any]]]]:
     """Complete runs grouped by :class:`GroupKey`, each as (seed, metrics), by seed."""
     out: dict[GroupKey, list[tuple[int, Mapping[str, Any]]]] = {}
     for e in entries:
-        out.setdefault(e.key, []).append((e.seed, e.metrics))
+        out.setdefault(group_key(e), []).append((e.seed, e.metrics))
     return {k: sorted(v, key=lambda sv: sv[0]) for k, v in out.items()}
 
 
@@ -217,19 +184,18 @@ GROUP_METRICS: dict[str, str] = {
 }
 
 
-def plant_group_rows(entries: Sequence[RunEntry]) -> list[dict[str, Any]]:
+def plant_group_rows(entries: Sequence[StoredRun]) -> list[dict[str, Any]]:
     """Long-form table of :data:`GROUP_METRICS` per group — runs with the same plant, name,
     estimator and cost, seeds as replicates: one row per group × metric × component with the
     mean, the sample std (ddof 1; NaN for one run) and n. SI units."""
-    groups: dict[tuple[str, str, str, str], list[RunEntry]] = {}
+    groups: dict[tuple[str, str, str, str], list[StoredRun]] = {}
     for e in entries:
-        plant = e.plant.name if e.plant is not None else "?"
-        groups.setdefault((plant, e.name, e.estimator, e.cost), []).append(e)
+        groups.setdefault((e.plant.name, e.name, *_combo(e)), []).append(e)
     rows: list[dict[str, Any]] = []
     for (plant, name, est, cost), runs in sorted(groups.items()):
         info = runs[0].plant
         for metric, names_attr in GROUP_METRICS.items():
-            names = getattr(info, names_attr) if names_attr and info is not None else ("",)
+            names = getattr(info, names_attr) if names_attr else ("",)
             for i, component in enumerate(names):
                 values = [
                     float(np.ravel(e.metrics[metric])[i]) for e in runs if metric in e.metrics
@@ -795,7 +761,7 @@ def fig3_window(
     return float(t[s]), float(t[s + n])
 
 
-def _fig2(stored: StoredRun) -> Figure:
+def _fig2(stored: StoredRun, res: RunResult) -> Figure:
     from .config import ConfigError, build_plant, validate_config
     from .plots import plot_path
 
@@ -805,8 +771,7 @@ def _fig2(stored: StoredRun) -> Figure:
         raise _MissingRunsError(
             f"the config of run {stored.run_id} does not validate: {exc}"
         ) from None
-    fig = plot_path(stored.result, robot)
-    res = stored.result
+    fig = plot_path(res, robot)
     fig.suptitle(
         "Fig. 2 — robot wireframe (home pose) and the testing trajectory (reference, magenta); "
         f"true TCP path of {combo_label(res.estimator, res.cost)}, Exp. I, seed {res.seed}",
@@ -915,7 +880,8 @@ class Report:
     """What :func:`make_report` made.
 
     archive, out_dir : the paths read and written.
-    runs : the complete runs used (each a :class:`RunEntry`), by group then seed.
+    runs : the complete runs used (each a :class:`~ubfmpc.archive.StoredRun` without its
+        trajectories), by group then seed.
     failed : runs excluded — failed, unreadable, or without a classifiable config.
     table1_rows : Table I in long form (:func:`table1_rows`; SI units, ``label`` to display),
         from the runs of the paper's robot only.
@@ -930,8 +896,8 @@ class Report:
 
     archive: Path
     out_dir: Path
-    runs: list[RunEntry]
-    failed: list[RunEntry]
+    runs: list[StoredRun]
+    failed: list[StoredRun]
     table1_rows: list[dict[str, Any]]
     claims: list[Claim]
     figures: dict[str, list[Path]]
@@ -962,40 +928,25 @@ def _check_out_dir(out_dir: Path) -> None:
         ) from None
 
 
-def _load_all(archive: Archive) -> tuple[list[RunEntry], list[RunEntry]]:
+def _load_all(archive: Archive) -> tuple[list[StoredRun], list[StoredRun]]:
+    """The complete runs to report (their trajectories read once to check them, then dropped)
+    and the runs excluded: failed, unreadable, or stored without a config."""
     used, excluded = [], []
     for info in archive.list_runs():
         try:
-            entry = _entry(archive.load_run(info.run_id))
+            archive.load_run(info.run_id)
         except ArchiveError as exc:
-            excluded.append(
-                RunEntry(
-                    run_id=info.run_id,
-                    name=info.name,
-                    status="unreadable",
-                    error=str(exc),
-                    seed=info.seed,
-                    steps=info.steps,
-                    experiment="?",
-                    estimator=info.estimator,
-                    cost=info.cost,
-                    metrics={},
-                    config={},
-                    git_commit="unknown",
-                    git_dirty=False,
-                    ubfmpc_version="?",
-                )
-            )
+            excluded.append(dataclasses.replace(info, status="unreadable", error=str(exc)))
             continue
-        if entry.status != "complete":
-            excluded.append(entry)
-        elif entry.experiment == "?":
+        if info.status != "complete":
+            excluded.append(info)
+        elif _exp(info) == "?":
             excluded.append(
-                RunEntry(**{**entry.__dict__, "error": "no stored config: experiment unknown"})
+                dataclasses.replace(info, error="no stored config: experiment unknown")
             )
         else:
-            used.append(entry)
-    key = lambda e: (e.experiment, *_sort_key((e.estimator, e.cost)), e.seed, e.run_id)  # noqa: E731
+            used.append(info)
+    key = lambda e: (_exp(e), *_sort_key(_combo(e)), e.seed, e.run_id)  # noqa: E731
     return sorted(used, key=key), sorted(excluded, key=lambda e: e.run_id)
 
 
@@ -1009,12 +960,12 @@ def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
     return out
 
 
-def _group_warnings(entries: Sequence[RunEntry]) -> list[str]:
+def _group_warnings(entries: Sequence[StoredRun]) -> list[str]:
     """Groups whose runs differ in more than the seed (or repeat a seed) are pooled; say so."""
     notes = []
-    by: dict[GroupKey, list[RunEntry]] = {}
+    by: dict[GroupKey, list[StoredRun]] = {}
     for e in entries:
-        by.setdefault(e.key, []).append(e)
+        by.setdefault(group_key(e), []).append(e)
     for key, runs in by.items():
         flats = [_flatten(e.config) for e in runs]
         keys = set().union(*flats)
@@ -1034,22 +985,22 @@ def _group_warnings(entries: Sequence[RunEntry]) -> list[str]:
 
 
 def _pick(
-    entries: Sequence[RunEntry], experiment: str, combos: Sequence[tuple[str, str]]
-) -> tuple[int, dict[tuple[str, str], RunEntry]]:
+    entries: Sequence[StoredRun], experiment: str, combos: Sequence[tuple[str, str]]
+) -> tuple[int, dict[tuple[str, str], StoredRun]]:
     """The runs of ``combos`` on ``experiment`` at the smallest seed present (preferring the
     smallest seed all of them share)."""
-    cands = [e for e in entries if e.experiment == experiment and (e.estimator, e.cost) in combos]
+    cands = [e for e in entries if _exp(e) == experiment and _combo(e) in combos]
     if not cands:
         return -1, {}
     by_combo: dict[tuple[str, str], set[int]] = {}
     for e in cands:
-        by_combo.setdefault((e.estimator, e.cost), set()).add(e.seed)
+        by_combo.setdefault(_combo(e), set()).add(e.seed)
     shared = set.intersection(*by_combo.values())
     seed = min(shared) if shared else min(e.seed for e in cands)
-    chosen: dict[tuple[str, str], RunEntry] = {}
+    chosen: dict[tuple[str, str], StoredRun] = {}
     for e in cands:
-        if e.seed == seed and (e.estimator, e.cost) not in chosen:
-            chosen[(e.estimator, e.cost)] = e
+        if e.seed == seed and _combo(e) not in chosen:
+            chosen[_combo(e)] = e
     return seed, {c: chosen[c] for c in combos if c in chosen}
 
 
@@ -1058,22 +1009,22 @@ def _missing(combos: Sequence[tuple[str, str]], have: Mapping[tuple[str, str], A
 
 
 def _make_figures(
-    archive: Archive, entries: Sequence[RunEntry], out_dir: Path
+    archive: Archive, entries: Sequence[StoredRun], out_dir: Path
 ) -> tuple[dict[str, list[Path]], list[str]]:
     figures: dict[str, list[Path]] = {}
     notes: list[str] = []
     # Fig. 3/4 overlay order: the paper's caption order, so UBF (red) lands on top
     paper = [("win", "stcf"), ("win", "incf"), ("ubf", "stcf"), ("ubf", "incf")]
 
-    def load(e: RunEntry) -> RunResult:
-        return archive.load_run(e.run_id).result
+    def load(e: StoredRun) -> RunResult:
+        return load_result(archive, e.run_id)
 
     def fig2() -> Figure:
-        exp1 = [e for e in entries if e.experiment == "I"]
+        exp1 = [e for e in entries if _exp(e) == "I"]
         if not exp1:
             raise _MissingRunsError("no complete Exp. I run")
-        first = sorted(exp1, key=lambda e: (*_sort_key((e.estimator, e.cost)), e.seed))[0]
-        return _fig2(archive.load_run(first.run_id))
+        first = sorted(exp1, key=lambda e: (*_sort_key(_combo(e)), e.seed))[0]
+        return _fig2(first, load(first))
 
     def paper_comparison(experiment: str, fig: str, draw: Callable[..., Figure]) -> Figure:
         """Fig. 3 (Exp. I) or Fig. 4 (Exp. II): the paper's four combinations, one seed."""
@@ -1092,13 +1043,13 @@ def _make_figures(
         return paper_comparison("II", "Fig. 4", _fig4)
 
     def bands() -> Figure:
-        exp1 = [e for e in entries if e.experiment == "I"]
+        exp1 = [e for e in entries if _exp(e) == "I"]
         if not exp1:
             raise _MissingRunsError("no complete Exp. I run")
         costs = {e.cost for e in exp1}
         cost = "incf" if "incf" in costs else sorted(costs)[0]
         variants = sorted(
-            {e.estimator for e in exp1 if e.cost == cost}, key=lambda v: _sort_key((v, cost))
+            {_combo(e)[0] for e in exp1 if e.cost == cost}, key=lambda v: _sort_key((v, cost))
         )
         seed, have = _pick(entries, "I", [(v, cost) for v in variants])
         return _band_figure({combo_label(*c): load(e) for c, e in have.items()}, cost, seed)
@@ -1119,8 +1070,10 @@ def _make_figures(
     return figures, notes
 
 
-def _provenance(archive_path: Path, entries: Sequence[RunEntry]) -> dict[str, Any]:
-    commits = sorted({e.git_commit + ("+dirty" if e.git_dirty else "") for e in entries})
+def _provenance(archive_path: Path, entries: Sequence[StoredRun]) -> dict[str, Any]:
+    commits = sorted(
+        {e.provenance.git_commit + ("+dirty" if e.provenance.git_dirty else "") for e in entries}
+    )
     versions = sorted({e.ubfmpc_version for e in entries})
     return {
         "archive": str(archive_path),
@@ -1170,14 +1123,14 @@ def make_report(
                 "writable or report without the archive table (table_in_archive=False)"
             )
         _check_out_dir(out)
-        paper_runs = [e for e in entries if e.is_paper_plant]
+        paper_runs = [e for e in entries if is_paper_run(e)]
         groups = group_metrics(paper_runs)
         rows = table1_rows(groups) if paper_runs else []
         claims = check_claims(groups) if paper_runs else []
         notes = _group_warnings(paper_runs)
         figures, fig_notes = _make_figures(arc, paper_runs, out) if paper_runs else ({}, [])
     notes += fig_notes
-    plant_rows = plant_group_rows([e for e in entries if not e.is_paper_plant])
+    plant_rows = plant_group_rows([e for e in entries if not is_paper_run(e)])
     if not paper_runs:
         table_in_archive = False  # Table I is the paper's robot's
         notes.append(
@@ -1357,8 +1310,8 @@ def render_markdown(report: Report) -> str:
         "|---|---|---|---|---:|---:|---|",
     ]
     lines += [
-        f"| `{e.run_id}` | {e.name} | {e.experiment} | {e.label} | {e.seed} | {e.steps} | "
-        f"`{e.git_commit[:12]}`{'+dirty' if e.git_dirty else ''} |"
+        f"| `{e.run_id}` | {e.name} | {_exp(e)} | {run_label(e)} | {e.seed} | {e.steps} | "
+        f"`{e.provenance.git_commit[:12]}`{'+dirty' if e.provenance.git_dirty else ''} |"
         for e in report.runs
     ]
     lines += ["", "## Failed runs (excluded from the statistics)", ""]
@@ -1368,7 +1321,7 @@ def render_markdown(report: Report) -> str:
             "|---|---|---|---|---:|---|---|",
         ]
         lines += [
-            f"| `{e.run_id}` | {e.name} | {e.experiment} | {e.label} | {e.seed} | {e.status} | "
+            f"| `{e.run_id}` | {e.name} | {_exp(e)} | {run_label(e)} | {e.seed} | {e.status} | "
             f"{e.error.replace('|', '/').splitlines()[0] if e.error else ''} |"
             for e in report.failed
         ]
