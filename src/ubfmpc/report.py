@@ -941,9 +941,7 @@ def _load_all(archive: Archive) -> tuple[list[StoredRun], list[StoredRun]]:
         if info.status != "complete":
             excluded.append(info)
         elif _exp(info) == "?":
-            excluded.append(
-                dataclasses.replace(info, error="no stored config: experiment unknown")
-            )
+            excluded.append(dataclasses.replace(info, error="no stored config: experiment unknown"))
         else:
             used.append(info)
     key = lambda e: (_exp(e), *_sort_key(_combo(e)), e.seed, e.run_id)  # noqa: E731
