@@ -37,7 +37,8 @@ consecutive recorded steps (from K/3 on, the robot moving) with the previews w_{
 - ``daqp_n{N}``: ``daqp.solve`` alone on ``min ½ UᵀHU + fᵀU`` (no constraints) with
   H = 𝒜ᵀ𝒜, f = −𝒜ᵀb formed beforehand, the strongest dense peer (it factorises H each call).
 
-Repetitions and warm-up shrink as 10/N above N = 10, so the O(N³) solvers finish at N = 80.
+Repetitions and warm-up of the O(N³) solvers (QR, OSQP, DAQP) shrink as 10/N above N = 10, so
+they finish at N = 80; the Riccati keeps the full counts (a longer sample is steadier under load).
 Everything here runs with one BLAS thread (``threadpoolctl``) when that package is installed.
 """
 
@@ -309,8 +310,8 @@ def _horizon_sweep(
         problems = [(rec.A[k], rec.B[k], rec.x_hat[k], ref.preview(k, N)) for k in steps]
         n_rep, n_warm, n_osqp = _scaled(reps, N), _scaled(warmup, N), _scaled(reps_osqp, N)
         solvers = {name: make_mpc(replace(s, solver=name), C, N_ARMS) for name in ("qr", "riccati")}
-        for name, mpc in solvers.items():
-            t[f"mpc_{name}_n{N}"] = median_time(solve_on(mpc, problems), n_rep, n_warm)
+        t[f"mpc_qr_n{N}"] = median_time(solve_on(solvers["qr"], problems), n_rep, n_warm)
+        t[f"mpc_riccati_n{N}"] = median_time(solve_on(solvers["riccati"], problems), reps, warmup)
         osqp_loop = osqp_in_the_loop(s, C, problems)
         t[f"osqp_loop_n{N}"] = median_time(osqp_loop, n_osqp, n_warm)
         daqp_solve = daqp_on(s, C, problems)
