@@ -158,15 +158,15 @@ def test_riccati_replays_a_robot_run_like_the_qr(robot_run, N, incf, stride):
     """Steps k of the run (every one, or every ``stride``-th at N = 40, where the QR is slow):
     both solvers on the recorded A_k, B_k, x̂_k and the preview w_{k+1…k+N}."""
     from ubfmpc.config import mpc_settings
-    from ubfmpc.plants.pkm4rrr import C_OUT, N_ARMS
 
     cfg, ref, result = robot_run
-    s0 = mpc_settings(cfg)
+    C, nu = result.plant.C, result.plant.nu
+    s0 = mpc_settings(cfg, result.plant.ny, nu)
     s = dataclasses.replace(s0, horizon=N, q_dy=s0.q_dy if incf else np.zeros_like(s0.q_dy))
-    qr, riccati = MPC(s, C_OUT, N_ARMS), RiccatiMPC(s, C_OUT, N_ARMS)
+    qr, riccati = MPC(s, C, nu), RiccatiMPC(s, C, nu)
     steps = range(0, result.n_steps - 1, stride)
     K = len(steps)
-    u_qr, u_ri = np.empty((K, N_ARMS)), np.empty((K, N_ARMS))
+    u_qr, u_ri = np.empty((K, nu)), np.empty((K, nu))
     J_qr, J_ri = np.empty(K), np.empty(K)
     for i, k in enumerate(steps):
         args = (result.A[k], result.B[k], result.x_hat[k], ref.preview(k, N))
