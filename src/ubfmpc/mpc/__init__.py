@@ -31,10 +31,10 @@ SOLVERS: dict[str, Callable[[MPCSettings, np.ndarray, int], MPCSolver]] = {
 }
 
 # "auto" keeps the condensed QR up to the paper's horizon N = 10 (make bench, one BLAS thread):
-# there the Riccati saves ≈ 30 µs a step, ≈ 40 ms over a 1200-step run, about what loading its
-# numba kernel from the cache costs a new process (≈ 35 ms; a first compile takes seconds), and
-# the paper's runs stay on eq. 24–28 bit for bit. From N = 20 on the QR costs ≈ 5× the Riccati
-# (≈ 200 vs 40 µs), ≈ 20× at N = 40 and ≈ 80× at N = 80: there the Riccati wins by far.
+# there the Riccati saves ≈ 27 µs a step (41 → 15 µs), ≈ 30 ms over a 1200-step run, about what
+# loading its numba kernel from the cache costs a new process (≈ 35 ms; a first compile takes
+# seconds), and the paper's runs stay on eq. 24–28 bit for bit. From N = 20 on the QR costs ≈ 6×
+# the Riccati (170 vs 26 µs), ≈ 19× at N = 40 and ≈ 60× at N = 80: there the Riccati wins.
 RICCATI_MIN_HORIZON = 10
 
 
