@@ -43,7 +43,10 @@ def contract_data(seed: int = 0):
     return data
 
 
-VARIANTS = [(kind, {}) for kind in sorted(ESTIMATORS)] + [("ubf", {"ubf_update": "joint"})]
+VARIANTS = [(kind, {}) for kind in sorted(ESTIMATORS)] + [
+    ("ubf", {"ubf_update": "joint"}),
+    ("win", {"win_solver": "dual"}),
+]
 
 
 def run(kind: str, kw: dict) -> list[Estimate]:

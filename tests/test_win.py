@@ -1,12 +1,18 @@
 """WIN tests (docs/estimators.md §3.3 b): exact recovery from noise-free data, bound
-estimates at or below the true scale with bounded noise, and independence of solver warm starts."""
+estimates at or below the true scale with bounded noise, and independence of solver warm starts,
+each for both LP solvers (``win_solver``: HiGHS and the dual simplex of ``win_lp``)."""
 
 from __future__ import annotations
+
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 
 from ubfmpc.estimators import EstimatorSettings
+from ubfmpc.estimators.base import WIN_SOLVERS
 from ubfmpc.estimators.win import WIN
 
 
@@ -15,7 +21,10 @@ def double_integrators(n_pos: int, Ts: float) -> np.ndarray:
     return np.block([[eye, Ts * eye], [0 * eye, eye]])
 
 
-def win_settings(n_pos, rho, r, M, halfwidth=(0.05, 0.5), centre=0.0):
+SOLVERS = pytest.mark.parametrize("solver", WIN_SOLVERS)
+
+
+def win_settings(n_pos, rho, r, M, halfwidth=(0.05, 0.5), centre=0.0, solver="highs"):
     n = 2 * n_pos
     hw = np.repeat(halfwidth, n_pos)
     return EstimatorSettings(
@@ -25,6 +34,7 @@ def win_settings(n_pos, rho, r, M, halfwidth=(0.05, 0.5), centre=0.0):
         prior_hi=centre + hw,
         C=np.eye(n_pos, n),
         win_window=M,
+        win_solver=solver,
     )
 
 
@@ -43,9 +53,10 @@ def simulate(s, rng, steps, Ts=0.05, noise=True, vary=True):
     return xs, data
 
 
-def test_noise_free_data_give_the_true_state() -> None:
+@SOLVERS
+def test_noise_free_data_give_the_true_state(solver: str) -> None:
     rng = np.random.default_rng(0)
-    s = win_settings(2, rho=1e-6, r=1e-6, M=6)
+    s = win_settings(2, rho=1e-6, r=1e-6, M=6, solver=solver)
     xs, data = simulate(s, rng, 30, noise=False)
     win = WIN(s)
     for k, (x, d) in enumerate(zip(xs, data, strict=True), start=1):
@@ -56,10 +67,11 @@ def test_noise_free_data_give_the_true_state() -> None:
             assert win.theta < 1e-3
 
 
+@SOLVERS
 @pytest.mark.parametrize("seed", range(3))
-def test_bounded_noise_theta_below_true_scale_error_of_noise_order(seed: int) -> None:
+def test_bounded_noise_theta_below_true_scale_error_of_noise_order(seed: int, solver: str) -> None:
     rng = np.random.default_rng(seed)
-    s = win_settings(2, rho=1e-3, r=1e-2, M=15)
+    s = win_settings(2, rho=1e-3, r=1e-2, M=15, solver=solver)
     xs, data = simulate(s, rng, 60)
     win = WIN(s)
     for k, (x, d) in enumerate(zip(xs, data, strict=True), start=1):
@@ -75,15 +87,16 @@ def test_bounded_noise_theta_below_true_scale_error_of_noise_order(seed: int) ->
             assert np.all(np.abs(est.x_hat[2:] - x[2:]) <= 1.0)  # velocity: ~r / Ts order
 
 
-def test_result_does_not_depend_on_warm_start_or_history() -> None:
+@SOLVERS
+def test_result_does_not_depend_on_warm_start_or_history(solver: str) -> None:
     rng = np.random.default_rng(11)
     M, k0 = 8, 20
-    s = win_settings(2, rho=1e-3, r=1e-2, M=M)
+    s = win_settings(2, rho=1e-3, r=1e-2, M=M, solver=solver)
     _, data = simulate(s, rng, 50)
     warm, cold = WIN(s), WIN(s, warm_start=False)
     # a fresh estimator started at k0: once its window slid past its own x_0 (step M+1), it
     # holds exactly the long-running window; its prior box is wide so as not to matter before
-    fresh = WIN(win_settings(2, rho=1e-3, r=1e-2, M=M, halfwidth=(10.0, 10.0)))
+    fresh = WIN(win_settings(2, rho=1e-3, r=1e-2, M=M, halfwidth=(10.0, 10.0), solver=solver))
     for k, d in enumerate(data, start=1):
         a, b = warm.step(*d), cold.step(*d)
         if k > M:
@@ -96,10 +109,13 @@ def test_result_does_not_depend_on_warm_start_or_history() -> None:
                 np.testing.assert_allclose(a.x_hat, c.x_hat, rtol=0, atol=1e-8)
 
 
-def test_box_is_window_end_bbox_and_encloses_truth_when_inflated_past_true_bounds() -> None:
+@SOLVERS
+def test_box_is_window_end_bbox_and_encloses_truth_when_inflated_past_true_bounds(
+    solver: str,
+) -> None:
     rng = np.random.default_rng(2)
     M = 6
-    s = win_settings(2, rho=1e-3, r=1e-2, M=M)
+    s = win_settings(2, rho=1e-3, r=1e-2, M=M, solver=solver)
     xs, data = simulate(s, rng, 25)
     narrow, wide = WIN(s), WIN(s, box_inflation=10.0)
     for k, (x, d) in enumerate(zip(xs, data, strict=True), start=1):
@@ -140,3 +156,39 @@ def test_a_differently_sized_highs_scheduler_is_accepted() -> None:
         a, b = ref.step(*d), odd.step(*d)
         assert b.events == 0
         np.testing.assert_array_equal(a.x_hat, b.x_hat)
+
+
+def test_a_run_after_a_default_option_highs_in_the_same_process() -> None:
+    # The issue HIGHS_THREADS = 1 meets: a default-option HiGHS solve sizes the process-wide
+    # scheduler to all cores first; WIN's one-thread models must still solve (run_highs
+    # retries with the default). A fresh process, so that no earlier test sized it.
+    code = """
+import highspy, numpy as np
+from ubfmpc.estimators.highs import HIGHS_THREADS
+h = highspy.Highs(); h.setOptionValue("output_flag", False)
+h.addVar(0.0, 1.0); h.changeColCost(0, -1.0); h.run()
+assert h.getModelStatus() == highspy.HighsModelStatus.kOptimal
+from ubfmpc.estimators import EstimatorSettings
+from ubfmpc.estimators.win import WIN
+s = EstimatorSettings(rho=np.full(2, 1e-3), r=np.full(1, 1e-2), prior_lo=-np.ones(2),
+                      prior_hi=np.ones(2), C=np.eye(1, 2), win_window=3)
+win = WIN(s)
+x = np.zeros(2)
+for k in range(8):
+    x = np.array([[1, 0.1], [0, 1]]) @ x + np.array([0.0, 0.01])
+    e = win.step(np.zeros(1), np.array([[1, 0.1], [0, 1]]), np.array([[0.0], [0.01]]),
+                 x[:1] + 0.005 * (-1) ** k)
+    assert e.events == 0
+assert HIGHS_THREADS == 1 and win._h.getOptionValue("threads")[1] == 0  # refused once, retried
+print("ok")
+"""
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=os.environ, timeout=120
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().endswith("ok")
+
+
+def test_unknown_solver_is_refused() -> None:
+    with pytest.raises(ValueError, match=r"win_solver: expected one of \('highs', 'dual'\)"):
+        win_settings(2, rho=1e-3, r=1e-2, M=5, solver="simplex")

@@ -21,6 +21,7 @@ import numpy as np
 
 UBF_UPDATES = ("paper", "joint")
 ON_EMPTY_POLICIES = ("inflate_r", "skip", "raise")
+WIN_SOLVERS = ("highs", "dual")
 
 
 def _vector(name: str, value: np.ndarray, size: int | None = None) -> np.ndarray:
@@ -47,6 +48,8 @@ class EstimatorSettings:
     on_empty : what the UBF does with an empty box ∩ strip (docs/estimators.md §2.6):
         ``"inflate_r"``, ``"skip"`` or ``"raise"``.
     win_window : WIN window length M; the window holds M+1 samples.
+    win_solver : how WIN solves its LPs: ``"highs"`` (HiGHS models, the reference) or
+        ``"dual"`` (the dual simplex on the window's banded basis, ``estimators.win_lp``).
 
     Arrays are copied to float arrays and checked on construction.
     """
@@ -59,6 +62,7 @@ class EstimatorSettings:
     ubf_update: str = "paper"
     on_empty: str = "inflate_r"
     win_window: int = 20
+    win_solver: str = "highs"
 
     def __post_init__(self) -> None:
         C = np.array(self.C, dtype=float)
@@ -85,6 +89,8 @@ class EstimatorSettings:
             raise ValueError(
                 f"on_empty: expected one of {ON_EMPTY_POLICIES}, got {self.on_empty!r}"
             )
+        if self.win_solver not in WIN_SOLVERS:
+            raise ValueError(f"win_solver: expected one of {WIN_SOLVERS}, got {self.win_solver!r}")
         if int(self.win_window) < 1:
             raise ValueError(f"win_window: expected an integer ≥ 1, got {self.win_window}")
 

@@ -42,7 +42,7 @@ from ubfmpc.estimators.base import (
     EstimatorSettings,
     prior_estimate,
 )
-from ubfmpc.estimators.highs import quiet_highs
+from ubfmpc.estimators.highs import quiet_highs, run_highs
 
 FEAS_TOL = 1e-9
 """Relative feasibility tolerance: a box inverted by less than ``FEAS_TOL·(1 + |x|)`` is collapsed
@@ -209,7 +209,7 @@ class BoxPolytopeBBox:
                 h.changeColsCost(self.N, self._cols, sign * F[i])
                 if not self.warm_start:
                     h.clearSolver()
-                h.run()
+                run_highs(h)
                 status = h.getModelStatus()
                 if status == highspy.HighsModelStatus.kInfeasible:
                     return None

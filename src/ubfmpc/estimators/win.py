@@ -44,37 +44,28 @@ of its measurement rows.
   ranged row ``c − θ_b ≤ a·x ≤ c + θ_b``: half the rows, a basis half the size. Each of its 2n
   LPs restarts from the basis the same LP ended with one step earlier (the ring keeps a time
   at its place, so that basis is nearly optimal: typically 0–2 simplex iterations).
+
+With ``settings.win_solver = "dual"`` the same LPs are solved by :class:`win_lp.DualWindow`
+instead (a dual simplex on the window's banded basis, numba; see ``win_lp``); the estimate and
+the fallback are the same.
 """
 
 from __future__ import annotations
-
-import os
 
 import highspy
 import numpy as np
 
 from ubfmpc.estimators.base import Estimate, EstimatorSettings, prior_estimate
-from ubfmpc.estimators.highs import quiet_highs
+from ubfmpc.estimators.highs import HIGHS_THREADS, quiet_highs, run_highs
 from ubfmpc.estimators.ubf import ubf_time_update
+from ubfmpc.estimators.win_lp import DualWindow
 
 INF = highspy.kHighsInf
+__all__ = ["BOX_INFLATION", "HIGHS_THREADS", "THETA_FLOOR", "WIN"]
 BOX_INFLATION = 0.1
 """δ: the window-end box is computed with the bounds (1 + δ)·θ*ρ̄, (1 + δ)·θ*r̄."""
 THETA_FLOOR = 1e-6
 """Added to (1 + δ)θ* so that noise-free data (θ* = 0) leave a non-degenerate polytope."""
-HIGHS_THREADS = os.cpu_count() or 1
-"""``threads`` of the WIN models: the size HiGHS (1.16) gives its process-wide scheduler by
-default, so it coexists with default-option users; set explicitly, it spares HiGHS querying
-the CPU count (a /sys read) on every run. If another user sized the scheduler differently, the
-run is refused and repeated with the default (see ``_run_lp``)."""
-
-
-def _run_lp(h: highspy.Highs) -> None:
-    """``h.run()``; a run refused because the process-wide HiGHS scheduler was sized with another
-    thread count than ``HIGHS_THREADS`` is repeated with the default ``threads`` (0)."""
-    if h.run() == highspy.HighsStatus.kError:
-        h.setOptionValue("threads", 0)
-        h.run()
 
 
 class _RingLP:
@@ -97,7 +88,6 @@ class _RingLP:
         self.used = np.zeros(self.nrows, dtype=bool)
         self.slot_blocks = np.full((M, 2), -1)  # (from, to) block of each transition slot
         h = self.h = quiet_highs()
-        h.setOptionValue("threads", HIGHS_THREADS)
         h.setOptionValue("presolve", "off")
         h.setOptionValue("solver", "simplex")
         h.setOptionValue("simplex_strategy", 4)  # primal: warm bases stay (nearly) feasible
@@ -211,7 +201,8 @@ class WIN:
 
     Parameters
     ----------
-    settings : ``rho`` (= ρ̄), ``r`` (= r̄), the prior box, ``C`` and ``win_window`` (= M).
+    settings : ``rho`` (= ρ̄), ``r`` (= r̄), the prior box, ``C``, ``win_window`` (= M) and
+        ``win_solver`` (``"highs"`` or ``"dual"``).
     warm_start : start each LP from its basis of the previous step (default); without it the
         solvers are cleared before every solve. The estimate agrees to solver tolerance either
         way whenever the window is observable (θ* and the box optima are unique).
@@ -237,9 +228,11 @@ class WIN:
         self.box_inflation = box_inflation
         M = int(settings.win_window)
         self.M = M
-        self._theta_lp = _RingLP(settings, M, scaled=True)
-        self._box_lp = _RingLP(settings, M, scaled=False)
-        self._h = self._theta_lp.h
+        self._dual = DualWindow(settings, M) if settings.win_solver == "dual" else None
+        if self._dual is None:
+            self._theta_lp = _RingLP(settings, M, scaled=True)
+            self._box_lp = _RingLP(settings, M, scaled=False)
+            self._h = self._theta_lp.h
         self.initial()
 
     def initial(self) -> Estimate:
@@ -248,9 +241,12 @@ class WIN:
         self.k = 0
         self.n_events = 0
         self.theta = 0.0
-        self._theta_lp.reset()
-        self._box_lp.reset()
         self._box_bases: list[highspy.HighsBasis | None] = [None] * (2 * n)
+        if self._dual is not None:
+            self._dual.reset()
+        else:
+            self._theta_lp.reset()
+            self._box_lp.reset()
         est = prior_estimate(s, rho_hat=np.zeros(n), r_hat=np.zeros(s.ny))
         self._last = est
         return est
@@ -261,16 +257,16 @@ class WIN:
         optimal = highspy.HighsModelStatus.kOptimal
         if not self.warm_start:
             h.clearSolver()
-        _run_lp(h)
+        run_highs(h)
         if h.getModelStatus() != optimal and self.warm_start:
             h.clearSolver()
-            _run_lp(h)
+            run_highs(h)
         return h.getModelStatus() == optimal
 
-    def _solve(self, block: int, A: np.ndarray, Bu: np.ndarray) -> Estimate:
+    def _solve_highs(self, block: int) -> tuple[float, np.ndarray, np.ndarray] | None:
         """Stage 1: θ* = min θ. Stage 2: the window-end bbox of the window polytope with
-        θ_b = (1 + box_inflation)·θ* + THETA_FLOOR (2n LPs); x̂ is its centre."""
-        s, n = self.settings, self.settings.n
+        θ_b = (1 + box_inflation)·θ* + THETA_FLOOR (2n LPs). None if an LP failed."""
+        n = self.settings.n
         ends = np.empty((2, n))
         ok = self._run(self._h)
         if ok:
@@ -290,13 +286,23 @@ class WIN:
                     hb.changeColCost(int(cols[i]), 0.0)
                     self._box_bases[lp] = hb.getBasis() if ok else None
         if ok:
-            self.theta = theta
-            lo, hi = np.minimum(ends[0], ends[1]), np.maximum(ends[0], ends[1])
-            return Estimate(0.5 * (lo + hi), lo, hi, 0, theta * s.rho, theta * s.r)
-        self.n_events += 1
+            return theta, np.minimum(ends[0], ends[1]), np.maximum(ends[0], ends[1])
         for ring in (self._theta_lp, self._box_lp):  # do not warm-start from a failed solve
             ring.h.clearSolver()
         self._box_bases = [None] * (2 * n)
+        return None
+
+    def _estimate(
+        self, solved: tuple[float, np.ndarray, np.ndarray] | None, A: np.ndarray, Bu: np.ndarray
+    ) -> Estimate:
+        """x̂ = the box centre; if an LP failed, the prediction A x̂ + B u with the previous
+        box propagated by interval arithmetic (ρ = θ*ρ̄ of the last success)."""
+        s = self.settings
+        if solved is not None:
+            theta, lo, hi = solved
+            self.theta = theta
+            return Estimate(0.5 * (lo + hi), lo, hi, 0, theta * s.rho, theta * s.r)
+        self.n_events += 1
         last = self._last
         lo, hi = ubf_time_update(last.x_lo, last.x_hi, A, Bu, self.theta * s.rho)
         x_hat = A @ last.x_hat + Bu
@@ -316,12 +322,17 @@ class WIN:
         k = self.k
         block, prev_block, slot = k % (M + 1), (k - 1) % (M + 1), (k - 1) % M
         Bu = B @ u_prev
-        free = np.full(n, INF)
-        for ring in (self._theta_lp, self._box_lp):
-            # the new state block (it held x_{k−M−1}, possibly x_0 with the prior box): free
-            ring.set_block_bounds(block, -free, free)
-            ring.set_measurement(block, y / s.r)
-            ring.set_transition(slot, prev_block, block, A, Bu / s.rho)
-        est = self._solve(block, A, Bu)
+        if self._dual is not None:
+            self._dual.push(k, A, Bu, y)
+            solved = self._dual.solve(k, self.box_inflation, THETA_FLOOR, self.warm_start)
+        else:
+            free = np.full(n, INF)
+            for ring in (self._theta_lp, self._box_lp):
+                # the new state block (it held x_{k−M−1}, possibly x_0 with the prior box): free
+                ring.set_block_bounds(block, -free, free)
+                ring.set_measurement(block, y / s.r)
+                ring.set_transition(slot, prev_block, block, A, Bu / s.rho)
+            solved = self._solve_highs(block)
+        est = self._estimate(solved, A, Bu)
         self._last = est
         return est

@@ -1,0 +1,759 @@
+"""WIN's LPs by a dual simplex on the window's banded basis (``win_solver="dual"``).
+
+The LPs are those of :mod:`ubfmpc.estimators.win` (min-θ fit, then the 2n window-end bounds).
+In the scaled state ξ_τ = x_τ / ρ̄ (elementwise; ρ̄ = ``settings.rho``) every constraint of the
+window τ = s … k is one *row* j, a vector g_j over the window's columns with a centre c_j, a
+weight t_j ∈ {0, 1} of the bound scale and a fixed half-width h_j::
+
+    |g_j·ξ − c_j| ≤ t_j θ + h_j
+
+    transition (τ, i), τ > s :  ξ_{τ,i} − (Ã_{τ−1} ξ_{τ−1})_i,  c = (B_{τ−1}u_{τ−1})_i / ρ̄_i,  t = 1
+                                (Ã = diag(1/ρ̄) A diag(ρ̄))
+    measurement (τ, l), τ ≥ 1:  (C̃ ξ_τ)_l,  c = y_{τ,l} / r̄_l,  t = 1   (C̃ = diag(1/r̄) C diag(ρ̄))
+    prior (0, i), s = 0       :  ξ_{0,i},  c = mid_i / ρ̄_i,  h = halfwidth_i / ρ̄_i,  t = 0
+    artificial (τ, i)         :  ξ_{τ,i},  c = ξ̄_{τ,i},  h = BIG,  t = 0
+
+The artificial bounds (ξ̄: the last min-θ solution, shifted, and its prediction for the new
+block) are the dual simplex's *artificial bounding*: they never bind at the optimum (checked:
+an optimal basis holding one is a failure), but they fill a basis that the window's slide left
+rank-deficient. Each row gives the two inequalities of sign σ = ±1::
+
+    σ (g_j·ξ − c_j) − t_j θ ≤ h_j.
+
+Both LPs read ``max cᵀz`` over these inequalities, z = (ξ, θ) with c = −e_θ (min θ) or z = ξ,
+θ = θ_b fixed and c = ±e_{k,i} (the box ends). A basis is a set 𝓑 of N = dim z active
+inequalities (j, σ_j) with nonsingular matrix B (rows σ_j a_j) and multipliers μ = B⁻ᵀc ≥ 0
+(dual feasible); z = B⁻¹b is its vertex. One iteration of the dual simplex (Dantzig's rule on
+the largest violation, Harris's two-pass ratio test)::
+
+    p = argmax_j (|g_j·ξ − c_j| − t_j θ − h_j)          entering row, σ_p its violated side
+    α = B⁻ᵀ a_p                                          a_p in terms of the active rows
+    q = argmin_{α_i > 0} μ_i / α_i                        leaving row (keeps μ ≥ 0)
+    𝓑 ← 𝓑 − q + p
+
+and it stops when no row is violated by more than ``FEAS_TOL`` (θ units): z is then optimal.
+
+*Any* nonsingular set of rows is a dual feasible start: the box LP's rows all have two finite
+sides, so a row with μ_j < 0 takes its other side (bound flipping, μ_j → |μ_j|); for the min-θ
+LP, λ = F⁻ᵀc for the unsigned rows is the null vector of the reference rows' g's (Stiefel's
+exchange), and the sides σ_j = ε sign λ_j are dual feasible for either ε — the one with the
+larger θ is taken. So each LP restarts from the basis it ended with one step earlier: the rows
+of the time that left the window are dropped, the n transitions into the new time added.
+
+Linear algebra: the rows of B sorted by time form a band matrix (a row touches at most two
+consecutive blocks of n columns; the θ column is a dense border), factorised by Gaussian
+elimination with threshold partial pivoting on a *pool* of candidate rows (:func:`_factor`):
+a column without a pivot gets an artificial row (rank repair), a row left over at the end is
+dependent and dropped. With band width w ≈ 2n a factorisation costs O(N w²) and a solve
+O(N w): linear in the window length M.
+
+Row codes: ``code = τ·R + slot`` with R = 3n + ny; slots [0, n) transition into τ, [n, n+ny)
+measurement, [n+ny, 2n+ny) prior, [2n+ny, 3n+ny) artificial. Sorting by code sorts by time.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ubfmpc.estimators.base import EstimatorSettings
+
+BIG = 1e8
+"""Half-width h of the artificial bounds |ξ_{τ,i} − ξ̄_{τ,i}| ≤ BIG (scaled state units)."""
+FEAS_TOL = 1e-9
+"""Largest violation an optimal vertex may leave, in scaled state units (rows have unit
+coefficients)."""
+PIVOT_TOL = 1e-11
+"""Smallest pivot the factorisation accepts; below it the column gets an artificial row."""
+RATIO_TOL = 1e-7
+"""Entries of α below RATIO_TOL·max(1, max|α|) are not pivots of the ratio test."""
+DUAL_TOL = 1e-12
+"""Harris's tolerance on μ ≥ 0 (relative to max μ)."""
+THRESHOLD = 0.1
+"""Threshold pivoting: a pooled row is preferred if its pivot is ≥ THRESHOLD × the largest."""
+
+MAX_ITER_PER_COLUMN = 10
+"""Iteration limit of one LP: this many per column of the window."""
+
+# status codes of one LP solve
+OPTIMAL, SINGULAR, INFEASIBLE, ITERATIONS, ARTIFICIAL = 0, 1, 2, 3, 4
+
+
+@njit(cache=True)
+def _row(code, s, n, ny, M, At, bt, yt, xbar, Ct, kap, pmid, phw, buf):
+    """Row ``code`` in the local columns of the window starting at time s.
+
+    Writes the coefficients into ``buf[:length]`` (columns ``lo … lo + length − 1``) and
+    returns ``(lo, length, t, c, h)``: the row reads |g·ξ − c| ≤ tθ + h.
+    """
+    R = 3 * n + ny
+    tau = code // R
+    slot = code - tau * R
+    b = tau % (M + 1)
+    base = n * (tau - s)
+    if slot < n:  # ξ_{τ,i} − (Ã ξ_{τ−1})_i ∈ b̃_i ± θ
+        for j in range(n):
+            buf[j] = -At[b, slot, j]
+        for j in range(slot):
+            buf[n + j] = 0.0
+        buf[n + slot] = 1.0
+        return base - n, n + slot + 1, 1.0, bt[b, slot], 0.0
+    if slot < n + ny:  # (C̃ ξ_τ)_l ∈ ỹ_l ± κ_l θ
+        m = slot - n
+        for j in range(n):
+            buf[j] = Ct[m, j]
+        return base, n, kap[m], yt[b, m], 0.0
+    buf[0] = 1.0
+    if slot < 2 * n + ny:  # ξ_{0,i} ∈ prior
+        i = slot - n - ny
+        return base + i, 1, 0.0, pmid[i], phw[i]
+    i = slot - 2 * n - ny  # ξ_{τ,i} ∈ ξ̄_{τ,i} ± BIG
+    return base + i, 1, 0.0, xbar[b, i], BIG
+
+
+@njit(cache=True)
+def _row_start(code, s, n, ny):
+    """First block column of row ``code`` (nondecreasing along sorted codes)."""
+    R = 3 * n + ny
+    tau = code // R
+    base = n * (tau - s)
+    return base - n if code - tau * R < n else base
+
+
+@njit(cache=True)
+def _factor(pool_code, pool_sign, pool_prio, P, ncol, has_theta, s, n, ny, M, data, xbar, ws):
+    """Factorise the rows of the pool (sorted by code) into a basis; returns (status, P).
+
+    Gaussian elimination column by column (θ last): the pivot of column j is taken among the
+    live rows covering j, largest first, a basis row (prio 0) preferred to a spare one
+    (prio 1) if within THRESHOLD. A column with no pivot ≥ PIVOT_TOL gets an artificial row
+    (appended to the pool); rows never chosen are dependent and leave the basis. ``ws``
+    keeps the factors: ``piv[j]`` the pivot row of column j, the rows' values ``V`` in a
+    circular buffer over columns, and the elimination ``row_r −= l·row_p`` as ops.
+    """
+    At, bt, yt, Ct, kap, pmid, phw = data
+    V, lo, hi, tv, used, piv, op_r, op_p, op_l, nops, buf, live = ws
+    W = V.shape[1]
+    for r in range(P):
+        code = pool_code[r]
+        lo_r, length, t, _c, _h = _row(code, s, n, ny, M, At, bt, yt, xbar, Ct, kap, pmid, phw, buf)
+        for j in range(length):
+            V[r, (lo_r + j) % W] = buf[j]
+        lo[r] = lo_r
+        hi[r] = lo_r + length - 1
+        tv[r] = -pool_sign[r] * t if has_theta else 0.0  # F row (g_j, −σ_j t_j)
+        used[r] = False
+    nlive = 0
+    nxt = 0
+    k_ops = 0
+    for j in range(ncol):
+        while nxt < P and _row_start(pool_code[nxt], s, n, ny) <= j:
+            live[nlive] = nxt
+            nlive += 1
+            nxt += 1
+        best, best_v = -1, 0.0
+        for a in range(nlive):
+            r = live[a]
+            if lo[r] <= j <= hi[r]:
+                v = abs(V[r, j % W])
+                if v > best_v:
+                    best, best_v = r, v
+        if best_v < PIVOT_TOL:  # rank repair: an artificial row ξ_j ∈ ξ̄_j ± BIG
+            if pool_code.shape[0] <= P:
+                return SINGULAR, P
+            tau = s + j // n
+            pool_code[P] = tau * (3 * n + ny) + 2 * n + ny + (j % n)
+            pool_sign[P] = 1
+            pool_prio[P] = 0
+            V[P, j % W] = 1.0
+            lo[P] = j
+            hi[P] = j
+            tv[P] = 0.0
+            used[P] = False
+            best = P
+            P += 1
+        else:  # threshold pivoting: a basis row before a spare one, then the largest
+            vbest = 0.0
+            best = -1
+            for a in range(nlive):
+                r = live[a]
+                if lo[r] <= j <= hi[r]:
+                    v = abs(V[r, j % W])
+                    if v >= THRESHOLD * best_v and (
+                        best < 0
+                        or pool_prio[r] < pool_prio[best]
+                        or (pool_prio[r] == pool_prio[best] and v > vbest)
+                    ):
+                        best, vbest = r, v
+        p = best
+        used[p] = True
+        piv[j] = p
+        vp = V[p, j % W]
+        hp = hi[p]
+        m = 0
+        for a in range(nlive):
+            r = live[a]
+            if r == p:
+                continue
+            if lo[r] <= j <= hi[r]:
+                vr = V[r, j % W]
+                V[r, j % W] = 0.0
+                lo[r] = j + 1
+                if vr != 0.0:
+                    lr = vr / vp
+                    if hp > hi[r]:
+                        if hp - lo[r] >= W:
+                            return SINGULAR, P
+                        for col in range(hi[r] + 1, hp + 1):
+                            V[r, col % W] = 0.0
+                        hi[r] = hp
+                    for col in range(j + 1, hp + 1):
+                        V[r, col % W] -= lr * V[p, col % W]
+                    tv[r] -= lr * tv[p]
+                    op_r[k_ops] = r
+                    op_p[k_ops] = p
+                    op_l[k_ops] = lr
+                    k_ops += 1
+            live[m] = r
+            m += 1
+        nlive = m
+    if has_theta:
+        while nxt < P:
+            live[nlive] = nxt
+            nlive += 1
+            nxt += 1
+        best_v = 0.0
+        for a in range(nlive):
+            r = live[a]
+            if not used[r]:
+                best_v = max(best_v, abs(tv[r]))
+        if best_v < PIVOT_TOL:
+            return SINGULAR, P
+        best, vbest = -1, 0.0
+        for a in range(nlive):  # threshold pivoting as for the other columns
+            r = live[a]
+            v = abs(tv[r])
+            if (
+                not used[r]
+                and v >= THRESHOLD * best_v
+                and (
+                    best < 0
+                    or pool_prio[r] < pool_prio[best]
+                    or (pool_prio[r] == pool_prio[best] and v > vbest)
+                )
+            ):
+                best, vbest = r, v
+        used[best] = True
+        piv[ncol] = best
+    nops[0] = k_ops
+    return OPTIMAL, P
+
+
+@njit(cache=True)
+def _fsolve(rhs, ncol, has_theta, ws, w, z):
+    """z = F⁻¹ rhs (rhs indexed by pool row; ``w`` a work copy): ops, then back substitution."""
+    V, hi, tv, piv, op_r, op_p, op_l, nops = ws[0], ws[2], ws[3], ws[5], ws[6], ws[7], ws[8], ws[9]
+    W = V.shape[1]
+    w[:] = rhs
+    for a in range(nops[0]):  # w_r −= l w_p in elimination order
+        w[op_r[a]] -= op_l[a] * w[op_p[a]]
+    zt = 0.0
+    if has_theta:
+        p = piv[ncol]
+        zt = w[p] / tv[p]
+        z[ncol] = zt
+    for j in range(ncol - 1, -1, -1):  # U z = w
+        p = piv[j]
+        acc = w[p] - tv[p] * zt
+        for col in range(j + 1, hi[p] + 1):
+            acc -= V[p, col % W] * z[col]
+        z[j] = acc / V[p, j % W]
+
+
+@njit(cache=True)
+def _tsolve(cvec, ncol, has_theta, ws, ct, y):
+    """y = F⁻ᵀ c (y indexed by pool row, 0 off the basis): Uᵀν = c, then y = Eᵀν."""
+    V, hi, tv, piv, op_r, op_p, op_l, nops = ws[0], ws[2], ws[3], ws[5], ws[6], ws[7], ws[8], ws[9]
+    W = V.shape[1]
+    N = ncol + 1 if has_theta else ncol
+    ct[:N] = cvec[:N]
+    y[:] = 0.0
+    for j in range(ncol):
+        p = piv[j]
+        nu = ct[j] / V[p, j % W]
+        y[p] = nu
+        for col in range(j + 1, hi[p] + 1):
+            ct[col] -= V[p, col % W] * nu
+        if has_theta:
+            ct[ncol] -= tv[p] * nu
+    if has_theta:
+        p = piv[ncol]
+        y[p] = ct[ncol] / tv[p]
+    for a in range(nops[0] - 1, -1, -1):  # y_p −= l y_r in reverse order
+        y[op_p[a]] -= op_l[a] * y[op_r[a]]
+
+
+@njit(cache=True)
+def _sort_rows(code, sign, prio, P):
+    """Sort the first P pool entries by (code, sign)."""
+    key = code[:P] * 2 + (sign[:P] > 0)
+    order = np.argsort(key, kind="mergesort")
+    code[:P] = code[:P][order]
+    sign[:P] = sign[:P][order]
+    prio[:P] = prio[:P][order]
+
+
+@njit(cache=True)
+def _compact(code, sign, prio, used, P, q, q_code, q_sign):
+    """Keep the pivot rows of the pool (row q replaced by (q_code, q_sign)), sorted; → count."""
+    m = 0
+    for r in range(P):
+        if used[r]:
+            if r == q:
+                code[m], sign[m] = q_code, q_sign
+            else:
+                code[m], sign[m] = code[r], sign[r]
+            prio[m] = 0
+            m += 1
+    _sort_rows(code, sign, prio, m)
+    return m
+
+
+@njit(cache=True)
+def _workspace(N, nspare, n):
+    """Arrays of one LP solve (pool rows ≤ 2N + nspare + 2, circular row width 8n + 2)."""
+    Pmax = 2 * N + nspare + 2
+    W = 8 * n + 2
+    return (
+        np.zeros((Pmax, W)),  # V: row values, circular over columns
+        np.zeros(Pmax, np.int64),  # lo: first column a row may be nonzero in
+        np.zeros(Pmax, np.int64),  # hi: last column
+        np.zeros(Pmax),  # tv: θ entry of F
+        np.zeros(Pmax, np.bool_),  # used: the row is a pivot row (in the basis)
+        np.zeros(N, np.int64),  # piv: pivot row of each column
+        np.zeros(Pmax * W, np.int64),  # op_r
+        np.zeros(Pmax * W, np.int64),  # op_p
+        np.zeros(Pmax * W),  # op_l
+        np.zeros(1, np.int64),  # nops
+        np.zeros(2 * n),  # buf
+        np.zeros(Pmax, np.int64),  # live
+    )
+
+
+@njit(cache=True)
+def _exists(tau, slot, s, n, ny):
+    """Whether row (τ, slot) belongs to the window starting at s."""
+    if slot < n:
+        return tau > s  # transitions into every block but the first
+    if slot < n + ny:
+        return tau >= 1  # no y_0
+    if slot < 2 * n + ny:
+        return tau == 0 and s == 0  # the prior while x_0 is in the window
+    return True
+
+
+@njit(cache=True)
+def _primal_ratio(
+    s, k, M, n, ny, data, xbar, has_theta, theta, z, q, delta, sign, P, ws, inb, skip, rhs, wv, d,
+):  # fmt: skip
+    """Phase 1's step: along the edge B d = δ e_q, the first row to become active.
+
+    slack_j(t) = h_j + t_j θ(t) − σ(g_j·ξ(t) − c_j) falls at the rate σ g_j·d_ξ − t_j d_θ;
+    Harris's two passes (bounds relaxed by FEAS_TOL, then the largest rate). Rows in the
+    basis, skipped rows and artificial rows do not block. Returns (code, side) or (−1, 0).
+    """
+    At, bt, yt, Ct, kap, pmid, phw = data
+    buf = ws[10]
+    R = 3 * n + ny
+    ncol = n * (k - s + 1)
+    nloc = (k - s + 1) * R
+    rhs[:P] = 0.0
+    rhs[q] = delta * sign[q]  # F d = δ σ_q e_q
+    _fsolve(rhs, ncol, has_theta, ws, wv, d)
+    dth = d[ncol] if has_theta else 0.0
+    rtol = RATIO_TOL * np.max(np.abs(d[: ncol + 1 if has_theta else ncol]))
+    best_t, best_rate, j_code, j_sign = np.inf, 0.0, -1, 0
+    for pass_ in range(2):
+        for lc_ in range(nloc):
+            tau = s + lc_ // R
+            slot = lc_ - (lc_ // R) * R
+            if skip[lc_] or slot >= 2 * n + ny or not _exists(tau, slot, s, n, ny):
+                continue
+            lo_j, length, t, c, h = _row(
+                tau * R + slot, s, n, ny, M, At, bt, yt, xbar, Ct, kap, pmid, phw, buf
+            )
+            g, gd = -c, 0.0
+            for a in range(length):
+                g += buf[a] * z[lo_j + a]
+                gd += buf[a] * d[lo_j + a]
+            for sg in (-1, 1):
+                if inb[lc_, 1 if sg > 0 else 0]:
+                    continue
+                rate = sg * gd - t * dth
+                if rate <= rtol:
+                    continue
+                slack = max(h + t * theta - sg * g, 0.0)
+                if pass_ == 0:  # Harris: the step with the bounds relaxed by FEAS_TOL
+                    best_t = min(best_t, (slack + FEAS_TOL) / rate)
+                elif slack / rate <= best_t and rate > best_rate:
+                    best_rate, j_code, j_sign = rate, tau * R + slot, sg
+    return j_code, j_sign
+
+
+@njit(cache=True)
+def solve_window_lp(
+    s, k, M, n, ny, data, xbar, has_theta, theta_1, theta_2, obj_col, obj_sign,
+    bcode, bsign, nb, spare, nspare, z, max_iter, phase_1,
+):  # fmt: skip
+    """One window LP from the basis ``bcode, bsign`` (``nb[0]`` rows); returns (status, its).
+
+    ``has_theta``: min θ over z = (ξ, θ); else max obj_sign·ξ[obj_col] with θ = θ_b.
+
+    ``phase_1`` = 0 (a cold basis): the sides are set for dual feasibility (bound flipping,
+    Stiefel's signs) and the dual simplex runs. ``phase_1`` ≥ 1 (a basis carried over from
+    the previous step, whose vertex is ``xbar`` (ξ̄, and θ when ``has_theta``) with the box
+    bound θ_b = ``theta_1``): *phase 1*, a primal simplex that starts at that vertex
+    (the artificial rows the factorisation adds are centred there) and ignores the rows it
+    violates. It first releases each artificial row along its edge (the direction that does
+    not lower cᵀz) up to the first blocking row; with ``phase_1`` = 2 it then leaves each row
+    of negative multiplier until μ ≥ 0. *Phase 2* is the dual simplex with θ_b = ``theta_2``
+    and all rows (box LP: after bound flipping for the new objective). ``spare``: rows the
+    factorisation may take besides the basis (at lower priority). On return the basis arrays
+    hold the final basis and z its vertex.
+    """
+    At, bt, yt, Ct, kap, pmid, phw = data
+    ncol = n * (k - s + 1)
+    N = ncol + 1 if has_theta else ncol
+    R = 3 * n + ny
+    ws = _workspace(N, nspare, n)
+    Pmax = ws[0].shape[0]
+    used, buf = ws[4], ws[10]
+    code = np.zeros(Pmax, np.int64)
+    sign = np.zeros(Pmax, np.int64)
+    prio = np.zeros(Pmax, np.int64)
+    P = nb[0]
+    code[:P] = bcode[:P]
+    sign[:P] = bsign[:P]
+    for a in range(nspare):  # side −1: a θ entry that does not cancel that of a +1 transition
+        code[P], sign[P], prio[P] = spare[a], -1, 1
+        P += 1
+    _sort_rows(code, sign, prio, P)
+    cvec = np.zeros(N)
+    if has_theta:
+        cvec[ncol] = -1.0  # max −θ
+    else:
+        cvec[obj_col] = obj_sign
+    rhs, wv, y, alpha = np.zeros(Pmax), np.zeros(Pmax), np.zeros(Pmax), np.zeros(Pmax)
+    ct, ap, d = np.zeros(N), np.zeros(N), np.zeros(N)
+    cen, hw, tt = np.zeros(Pmax), np.zeros(Pmax), np.zeros(Pmax)
+    nloc = (k - s + 1) * R
+    inb = np.zeros((nloc, 2), np.bool_)  # (local code, side) in the basis
+    skip = np.zeros(nloc, np.bool_)  # phase 1: rows violated at its start
+    phase = 1 if phase_1 > 0 else 2
+    theta_b = theta_1 if phase == 1 else theta_2
+    first = True  # phase 1 has not yet marked the rows it skips
+    signfix = True  # phase 2 has not yet set the sides
+    it = 0
+    while True:
+        status, P = _factor(code, sign, prio, P, ncol, has_theta, s, n, ny, M, data, xbar, ws)
+        if status != OPTIMAL:
+            return status, it
+        for r in range(P):
+            if used[r]:
+                _lo, _len, t, c, h = _row(
+                    code[r], s, n, ny, M, At, bt, yt, xbar, Ct, kap, pmid, phw, buf
+                )
+                if phase == 1 and code[r] - (code[r] // R) * R >= 2 * n + ny:
+                    h = 0.0  # phase 1: an artificial row pins ξ_j at ξ̄_j
+                cen[r], hw[r], tt[r] = c, h, t
+        _tsolve(cvec, ncol, has_theta, ws, ct, y)  # λ = F⁻ᵀc, μ = σλ
+        if signfix and phase == 2:
+            signfix = False
+            if has_theta and phase_1 == 0:  # sides σ = ε sign λ (Stiefel), ε: the larger θ
+                lc = 0.0
+                for r in range(P):
+                    lc += y[r] * cen[r]
+                eps = -1 if lc > 0 else 1
+                flip = False
+                for r in range(P):
+                    if used[r] and y[r] != 0.0:
+                        sg = eps if y[r] > 0 else -eps
+                        flip = flip or sg != sign[r]
+                        sign[r] = sg
+                if flip:  # the θ column of F holds −σt: factorise again
+                    P = _compact(code, sign, prio, used, P, -1, 0, 0)
+                    continue
+            elif not has_theta:  # bound flipping: σ = sign λ makes μ = σλ ≥ 0
+                for r in range(P):
+                    if y[r] * sign[r] < 0:
+                        sign[r] = -sign[r]
+        # the vertex: F z = σ(h + tθ_b) + c  (min θ: σh + c, θ a column)
+        for r in range(P):
+            extra = 0.0 if has_theta else tt[r] * theta_b
+            rhs[r] = sign[r] * (hw[r] + extra) + cen[r]
+        _fsolve(rhs, ncol, has_theta, ws, wv, z)
+        theta = z[ncol] if has_theta else theta_b
+        inb[:, :] = False
+        for r in range(P):
+            if used[r]:
+                inb[code[r] - s * R, 1 if sign[r] > 0 else 0] = True
+        if phase == 1:
+            if first:  # the rows violated at the start of phase 1 wait for phase 2
+                first = False
+                for lc_ in range(nloc):
+                    tau = s + lc_ // R
+                    slot = lc_ - (lc_ // R) * R
+                    skip[lc_] = False
+                    if _exists(tau, slot, s, n, ny) and slot < 2 * n + ny:
+                        lo_j, length, t, c, h = _row(
+                            tau * R + slot, s, n, ny, M, At, bt, yt, xbar, Ct, kap, pmid, phw, buf
+                        )
+                        g = -c
+                        for a in range(length):
+                            g += buf[a] * z[lo_j + a]
+                        skip[lc_] = abs(g) - t * theta - h > FEAS_TOL
+            # the row to leave: an artificial one, else (phase_1 = 2) the most negative μ
+            q, delta = -1, 0.0
+            for r in range(P):
+                if used[r] and code[r] - (code[r] // R) * R >= 2 * n + ny:
+                    q = r
+                    delta = 1.0 if sign[r] * y[r] >= 0.0 else -1.0
+                    break
+            if q < 0 and phase_1 == 2:
+                mumin = -DUAL_TOL
+                for r in range(P):
+                    if used[r] and sign[r] * y[r] < mumin:
+                        q, mumin = r, sign[r] * y[r]
+                delta = -1.0
+            if q < 0:
+                phase = 2
+                theta_b = theta_2
+                continue
+            if it >= max_iter:
+                return ITERATIONS, it
+            it += 1
+            artificial = code[q] - (code[q] // R) * R >= 2 * n + ny
+            j_code, j_sign = -1, 0
+            for _attempt in range(2 if artificial else 1):  # an artificial edge: either way
+                j_code, j_sign = _primal_ratio(
+                    s,
+                    k,
+                    M,
+                    n,
+                    ny,
+                    data,
+                    xbar,
+                    has_theta,
+                    theta,
+                    z,
+                    q,
+                    delta,
+                    sign,
+                    P,
+                    ws,
+                    inb,
+                    skip,
+                    rhs,
+                    wv,
+                    d,
+                )
+                if j_code >= 0:
+                    break
+                delta = -delta
+            if j_code < 0:
+                return INFEASIBLE, it
+            P = _compact(code, sign, prio, used, P, q, j_code, j_sign)
+            continue
+        # phase 2: the most violated inequality
+        best_v, best_code, best_sign = FEAS_TOL, -1, 0
+        for lc_ in range(nloc):
+            tau = s + lc_ // R
+            slot = lc_ - (lc_ // R) * R
+            if not _exists(tau, slot, s, n, ny):
+                continue
+            code_j = tau * R + slot
+            lo_j, length, t, c, h = _row(
+                code_j, s, n, ny, M, At, bt, yt, xbar, Ct, kap, pmid, phw, buf
+            )
+            g = -c
+            for a in range(length):
+                g += buf[a] * z[lo_j + a]
+            viol = abs(g) - t * theta - h
+            sg = 1 if g > 0 else -1
+            if viol > best_v and not inb[lc_, 1 if sg > 0 else 0]:
+                best_v, best_code, best_sign = viol, code_j, sg
+        if best_code < 0:  # optimal
+            P = _compact(code, sign, prio, used, P, -1, 0, 0)
+            for r in range(P):  # an artificial bound may not be active at the optimum
+                if code[r] - (code[r] // R) * R >= 2 * n + ny:
+                    return ARTIFICIAL, it
+            nb[0] = P
+            bcode[:P] = code[:P]
+            bsign[:P] = sign[:P]
+            return OPTIMAL, it
+        if it >= max_iter:
+            return ITERATIONS, it
+        it += 1
+        # α = B⁻ᵀa_p = σ_p σ_B F⁻ᵀF_p: the entering row in terms of the basis rows
+        lo_p, length, t, c, h = _row(
+            best_code, s, n, ny, M, At, bt, yt, xbar, Ct, kap, pmid, phw, buf
+        )
+        ap[:] = 0.0
+        for a in range(length):
+            ap[lo_p + a] = buf[a]
+        if has_theta:
+            ap[ncol] = -best_sign * t
+        _tsolve(ap, ncol, has_theta, ws, ct, alpha)
+        amax, mumax = 0.0, 0.0
+        for r in range(P):
+            alpha[r] *= sign[r] * best_sign
+            y[r] *= sign[r]  # μ = σλ
+            amax = max(amax, alpha[r])
+            mumax = max(mumax, y[r])
+        if amax <= 0.0:
+            return INFEASIBLE, it
+        atol = RATIO_TOL * max(1.0, amax)
+        dtol = DUAL_TOL * max(1.0, mumax)
+        tmax = np.inf
+        for r in range(P):  # Harris, pass 1: the step with μ relaxed by dtol
+            if alpha[r] > atol:
+                tmax = min(tmax, (max(y[r], 0.0) + dtol) / alpha[r])
+        q, qa = -1, 0.0
+        for r in range(P):  # pass 2: the largest pivot within that step
+            if alpha[r] > atol and max(y[r], 0.0) / alpha[r] <= tmax and alpha[r] > qa:
+                q, qa = r, alpha[r]
+        P = _compact(code, sign, prio, used, P, q, best_code, best_sign)
+
+
+class DualWindow:
+    """The books of the dual-simplex WIN: the window's data in a ring, one basis per LP.
+
+    Ring layout: time τ lives in block τ mod (M+1) of ``At`` (Ã_{τ−1}, (M+1, n, n)), ``bt``
+    (B_{τ−1}u_{τ−1}/ρ̄, (M+1, n)) and ``yt`` (κ y_τ/r̄, (M+1, ny)). LP 0 is the min-θ LP, LP
+    1 + 2i + side the max (side 0) or min (side 1) of ξ_{k,i}; each keeps its basis (codes and
+    sides) and its last vertex ξ in ``centres[lp]`` (ring, (M+1, n)), where the next step's
+    phase 1 starts.
+    """
+
+    def __init__(self, settings: EstimatorSettings, M: int):
+        s = settings
+        self.M, self.n, self.ny = M, s.n, s.ny
+        n, ny = s.n, s.ny
+        self.rho, self.r = s.rho, s.r
+        Ct = s.C * s.rho[None, :] / s.r[:, None]  # C̃ = diag(1/r̄) C diag(ρ̄)
+        peak = np.abs(Ct).max(axis=1)
+        self.kap = 1.0 / np.where(peak > 0, peak, 1.0)  # κ: unit rows κ C̃
+        self.Ct = Ct * self.kap[:, None]
+        pmid = 0.5 * (s.prior_lo + s.prior_hi) / s.rho
+        phw = 0.5 * (s.prior_hi - s.prior_lo) / s.rho
+        self.At = np.zeros((M + 1, n, n))
+        self.bt = np.zeros((M + 1, n))
+        self.yt = np.zeros((M + 1, ny))
+        self.data = (self.At, self.bt, self.yt, self.Ct, self.kap, pmid, phw)
+        n_lp = 2 * n + 1
+        size = n * (M + 1) + 1 + n + ny
+        self.codes = np.zeros((n_lp, size), np.int64)
+        self.sides = np.ones((n_lp, size), np.int64)
+        self.counts = np.zeros((n_lp, 1), np.int64)
+        self.centres = np.zeros((n_lp, M + 1, n))
+        self.z = np.zeros(n * (M + 1) + 1)
+        self.reset()
+
+    @property
+    def R(self) -> int:
+        """Row slots per time block (transitions, measurements, prior, artificial)."""
+        return 3 * self.n + self.ny
+
+    def reset(self) -> None:
+        """Every LP's basis: the prior rows of x_0; no data; the previous θ, θ_b = 0."""
+        self.counts[:] = 0
+        self.theta = 0.0
+        self.theta_b = 0.0
+        self.cold = True
+
+    def _cold_basis(self, lp: int, s: int, k: int) -> None:
+        """The prior (s = 0) or artificial rows of x_s and every transition of the window."""
+        n, ny, R = self.n, self.ny, self.R
+        first = np.arange(n) + (n + ny if s == 0 else 2 * n + ny) + s * R
+        trans = (np.arange(s + 1, k + 1)[:, None] * R + np.arange(n)[None, :]).ravel()
+        rows = np.r_[first, trans]
+        self.codes[lp, : rows.size] = rows
+        self.sides[lp, : rows.size] = 1
+        self.counts[lp, 0] = rows.size
+
+    def _carry(self, lp: int, s: int, k: int, theta: float) -> None:
+        """Drop the rows of the time that left (τ < s, and the transitions into s), add the
+        n transitions into k on side +1; the centre of block k is that vertex's ξ_k."""
+        n, R, M = self.n, self.R, self.M
+        m = int(self.counts[lp, 0])
+        codes, sides = self.codes[lp, :m], self.sides[lp, :m]
+        tau, slot = codes // R, codes % R
+        keep = (tau > s) | ((tau == s) & (slot >= n))
+        kept = int(keep.sum())
+        self.codes[lp, :kept] = codes[keep]
+        self.sides[lp, :kept] = sides[keep]
+        self.codes[lp, kept : kept + n] = k * R + np.arange(n)
+        self.sides[lp, kept : kept + n] = 1
+        self.counts[lp, 0] = kept + n
+        b, bp = k % (M + 1), (k - 1) % (M + 1)
+        c = self.centres[lp]
+        c[b] = self.At[b] @ c[bp] + self.bt[b] + theta  # ξ_k = Ãξ_{k−1} + b̃ + θ (side +1)
+
+    def push(self, k: int, A: np.ndarray, Bu: np.ndarray, y: np.ndarray) -> None:
+        """Store the data of time k: Ã_{k−1}, B_{k−1}u_{k−1}/ρ̄ and κ y_k/r̄."""
+        b = k % (self.M + 1)
+        rho = self.rho
+        self.At[b] = A * rho[None, :] / rho[:, None]
+        self.bt[b] = Bu / rho
+        self.yt[b] = self.kap * y / self.r
+
+    def _lp(self, lp: int, s: int, k: int, theta_1: float, theta_2: float, phase_1: int) -> int:
+        """Solve LP ``lp`` of the window s … k into ``self.z``; its vertex becomes its centre."""
+        n, ny, M, R = self.n, self.ny, self.M, self.R
+        ncol = n * (k - s + 1)
+        spare = k * R + n + np.arange(ny) if lp == 0 else np.empty(0, np.int64)
+        obj_col = ncol - n + (lp - 1) // 2
+        obj_sign = 1.0 if lp % 2 == 1 else -1.0
+        status, _ = solve_window_lp(
+            s, k, M, n, ny, self.data, self.centres[lp], lp == 0, theta_1, theta_2,
+            obj_col, obj_sign, self.codes[lp], self.sides[lp], self.counts[lp], spare,
+            spare.size, self.z, MAX_ITER_PER_COLUMN * ncol, phase_1,
+        )  # fmt: skip
+        if status == OPTIMAL:
+            blocks = np.arange(s, k + 1) % (M + 1)
+            self.centres[lp, blocks] = self.z[:ncol].reshape(-1, n)
+        return int(status)
+
+    def solve(self, k: int, inflation: float, floor: float, warm: bool) -> tuple | None:
+        """θ* and the window-end box (x_lo, x_hi) of the window ending at k, or None if an LP
+        failed (after a retry from the cold basis). ``warm=False``: always the cold basis."""
+        n, M = self.n, self.M
+        s = max(0, k - M)
+        cold = self.cold or not warm
+        for lp in range(2 * n + 1):
+            if cold:
+                self._cold_basis(lp, s, k)
+            else:
+                self._carry(lp, s, k, self.theta if lp == 0 else self.theta_b)
+        status = self._lp(0, s, k, 0.0, 0.0, 0 if cold else 2)
+        if status != OPTIMAL and not cold:
+            self._cold_basis(0, s, k)
+            status = self._lp(0, s, k, 0.0, 0.0, 0)
+        if status != OPTIMAL:
+            self.cold = True
+            return None
+        theta = max(float(self.z[n * (k - s + 1)]), 0.0)
+        theta_b = (1.0 + inflation) * theta + floor
+        ends = np.empty((2, n))
+        for lp in range(1, 2 * n + 1):
+            status = self._lp(lp, s, k, self.theta_b, theta_b, 0 if cold else 1)
+            if status != OPTIMAL and not cold:
+                self._cold_basis(lp, s, k)
+                status = self._lp(lp, s, k, self.theta_b, theta_b, 0)
+            if status != OPTIMAL:
+                self.cold = True
+                return None
+            i, side = (lp - 1) // 2, (lp - 1) % 2
+            ends[side, i] = self.z[n * (k - s) + i] * self.rho[i]
+        self.theta, self.theta_b, self.cold = theta, theta_b, False
+        return theta, ends[1], ends[0]

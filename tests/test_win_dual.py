@@ -1,0 +1,143 @@
+"""The dual-simplex WIN (``win_solver="dual"``, ``estimators.win_lp``) against references.
+
+* Whole-run replay: a closed-loop WIN run of Experiment I (shortened), its recorded u_k, A_k,
+  B_k, y_{k+1} fed to a fresh estimator of each solver; θ*, the box and x̂ compared step by step.
+* Exactness: at chosen steps the window LPs are rebuilt densely from the raw data (independently
+  of ``win_lp``'s row code) and solved by ``scipy.optimize.linprog`` (HiGHS, tolerances 1e-10).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.optimize import linprog
+
+from ubfmpc.config import estimator_settings, load_config
+from ubfmpc.estimators import EstimatorSettings
+from ubfmpc.estimators.win import BOX_INFLATION, THETA_FLOOR, WIN
+from ubfmpc.experiment import run_experiment
+
+SHORT = [
+    "estimator.kind=win",
+    "estimator.win.window=8",
+    "reference.points=[[0, 0, 0], [0.02, 0.01, 0.02]]",
+    "reference.segment_time=0.3",
+    "reference.lead_in=0.05",
+    "reference.tail=0.05",
+    "reference.dwell=0.0",
+]
+
+
+def assert_close_to_box(got, want, lo, hi, rho, tol, what) -> None:
+    """|got − want| ≤ tol · scale_i, scale_i = ρ̄_i · max_j max(|lo_j|, |hi_j|)/ρ̄_j: the box's
+    magnitude in the LPs' scaled state units, back in the units of component i."""
+    scale = np.max(np.maximum(np.abs(lo), np.abs(hi)) / rho) * rho
+    err = np.abs(np.asarray(got) - np.asarray(want))
+    assert np.all(err <= tol * scale), f"{what}: {err / scale} > {tol}"
+
+
+@pytest.fixture(scope="module")
+def replay():
+    """The recorded run and the two estimators' outputs on it, step by step."""
+    cfg = load_config("configs/exp1.yaml", SHORT)
+    res = run_experiment(cfg)
+    assert res.status == "complete"
+    base = estimator_settings(cfg)
+    outs = {}
+    for solver in ("highs", "dual"):
+        win = WIN(dataclasses.replace(base, win_solver=solver))
+        win.initial()
+        outs[solver] = [
+            (win.step(res.u[k], res.A[k], res.B[k], res.y[k + 1]), win.theta)
+            for k in range(res.n_steps - 1)
+        ]
+    return res, base, outs
+
+
+def test_replay_dual_agrees_with_highs(replay) -> None:
+    _, base, outs = replay
+    assert len(outs["dual"]) > 3 * (base.win_window + 1)  # the run slides its window
+    for (a, ta), (b, tb) in zip(outs["highs"], outs["dual"], strict=True):
+        assert a.events == 0 and b.events == 0
+        # θ* to 1e-7 relative; the box to 1e-6 of its scale: on this run the HiGHS models stop
+        # up to 3e-7 from the exact vertex (ill-conditioned: ρ̄/r̄ = 1e-3), the dual 7e-9
+        # (test_replay_dual_is_exact); measured here: 1.5e-7
+        np.testing.assert_allclose(tb, ta, rtol=1e-7, atol=1e-12)
+        for field in ("x_lo", "x_hi", "x_hat"):
+            got, want = getattr(b, field), getattr(a, field)
+            assert_close_to_box(got, want, a.x_lo, a.x_hi, base.rho, 1e-6, field)
+
+
+def window_lps(s: EstimatorSettings, data, k: int, M: int):
+    """θ* and the window-end box of the window ending at k, from dense LPs (scipy HiGHS)."""
+    n, ny = s.n, s.ny
+    t0 = max(0, k - M)
+    W = k - t0 + 1
+    rows, centres, theta_w, fixed = [], [], [], []
+    for tau in range(t0, k + 1):
+        j = tau - t0
+        if tau > t0:  # (x_τ − A x_{τ−1} − Bu) / ρ̄
+            u, A, B, _ = data[tau - 1]
+            for i in range(n):
+                g = np.zeros(n * W)
+                g[n * j + i] = 1.0
+                g[n * (j - 1) : n * j] = -A[i]
+                rows.append(g / s.rho[i])
+                centres.append((B @ u)[i] / s.rho[i])
+                theta_w.append(1.0)
+                fixed.append(0.0)
+        if tau >= 1:  # (y − C x) / r̄
+            y = data[tau - 1][3]
+            for l in range(ny):
+                g = np.zeros(n * W)
+                g[n * j : n * j + n] = s.C[l]
+                rows.append(g / s.r[l])
+                centres.append(y[l] / s.r[l])
+                theta_w.append(1.0)
+                fixed.append(0.0)
+    G, c, tw = np.array(rows), np.array(centres), np.array(theta_w)
+    bounds = [(None, None)] * (n * W)
+    if t0 == 0:
+        bounds[:n] = list(zip(s.prior_lo, s.prior_hi, strict=True))
+    opts = {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10}
+    # min θ: G x − θ tw ≤ c, −G x − θ tw ≤ −c
+    A_ub = np.block([[G, -tw[:, None]], [-G, -tw[:, None]]])
+    res = linprog(
+        np.r_[np.zeros(n * W), 1.0],
+        A_ub=A_ub,
+        b_ub=np.r_[c, -c],
+        bounds=[*bounds, (0, None)],
+        method="highs",
+        options=opts,
+    )
+    theta = res.x[-1]
+    theta_b = (1 + BOX_INFLATION) * theta + THETA_FLOOR
+    lo, hi = np.empty(n), np.empty(n)
+    for i in range(n):
+        for sign, out in ((1.0, lo), (-1.0, hi)):
+            cost = np.zeros(n * W)
+            cost[n * (W - 1) + i] = sign
+            r = linprog(
+                cost,
+                A_ub=np.r_[G, -G],
+                b_ub=np.r_[c + theta_b * tw, -c + theta_b * tw],
+                bounds=bounds,
+                method="highs",
+                options=opts,
+            )
+            out[i] = r.x[n * (W - 1) + i]
+    return theta, lo, hi
+
+
+def test_replay_dual_is_exact(replay) -> None:
+    res, base, outs = replay
+    M = base.win_window
+    data = [(res.u[k], res.A[k], res.B[k], res.y[k + 1]) for k in range(res.n_steps - 1)]
+    for k in (1, 3, M, M + 1, M + 2, 2 * M + 5, len(data)):  # growing, sliding, the last
+        est, theta = outs["dual"][k - 1]
+        ref_theta, lo, hi = window_lps(base, data, k, M)
+        np.testing.assert_allclose(theta, ref_theta, rtol=1e-9, atol=1e-12)
+        assert_close_to_box(est.x_lo, lo, lo, hi, base.rho, 1e-7, f"x_lo at k = {k}")
+        assert_close_to_box(est.x_hi, hi, lo, hi, base.rho, 1e-7, f"x_hi at k = {k}")
