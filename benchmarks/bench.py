@@ -27,6 +27,7 @@ import bench_estimators
 import bench_model
 import bench_mpc
 from bench_harness import ROOT, load_average, machine_info, record_closed_loop
+from ubfmpc.estimators.base import WIN_SOLVERS
 
 
 @dataclass(frozen=True)
@@ -108,6 +109,30 @@ ROWS: tuple[Row, ...] = (
     Row("estimator", "UBF paper step", "est_ubf_paper_s", "µs", "<=", 20e-6),
     Row("estimator", "UBF joint step", "est_ubf_joint_s", "µs", "<=", 1e-3),
     Row("estimator", "WIN step (M = 20)", "est_win_m20_s", "µs", "<=", 3e-3),
+    *(
+        Row(
+            "estimator",
+            f"  WIN {sv} step, M = {M}",
+            f"est_win_{sv}_m{M}_s",
+            "µs",
+            *(("<=", bench_estimators.WIN_TARGET_S) if (sv, M) == ("dual", 20) else (None, None)),
+        )
+        for sv in WIN_SOLVERS
+        for M in bench_estimators.WIN_WINDOWS
+    ),
+    *(
+        Row(
+            "estimator",
+            f"  WIN {sv} growth M = 5 → 80",
+            f"est_win_{sv}_growth",
+            "x",
+            "<=",
+            bench_estimators.WIN_GROWTH_TARGET,
+            note="≤ 16: no worse than linear",
+        )
+        for sv in WIN_SOLVERS
+    ),
+    Row("estimator", "  WIN dual / highs, M = 20", "ratio_win_dual_highs_m20", "x"),
     Row("estimator", "KF step", "est_kf_s", "µs"),
     Row(
         "loop", "closed-loop step UBF & InCF (Σ parts)", "loop_ubf_incf_step_s", "ms", "<=", 0.5e-3
@@ -252,6 +277,15 @@ def collect(
         }
         for k, v in r.items():
             figures[f"est_{k}_s"] = v.timing.median_s
+        fill = max(bench_estimators.WIN_WINDOWS) + 20  # time full windows only
+        sc = bench_estimators.run_win_scaling(rec_box[0], reps.win, max(reps.warmup, fill))
+        details["win_scaling"] = sc.as_dict()
+        for sv, per_m in sc.median_s.items():
+            for M, t in per_m.items():
+                figures[f"est_win_{sv}_m{M}_s"] = t
+        for sv, g in sc.growth.items():
+            figures[f"est_win_{sv}_growth"] = g
+        figures["ratio_win_dual_highs_m20"] = sc.dual_over_highs[20]
 
     def closed_loop() -> None:
         r = bench_closed_loop.run()

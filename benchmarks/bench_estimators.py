@@ -7,6 +7,11 @@ MPC used and ``y_{k+1}``, exactly what ``run_experiment`` hands its estimator, w
 one sample in K (K ≈ 1200) includes a reset and the WIN samples include its short growing-window
 phase; the median is insensitive to both.
 
+WIN scaling (:func:`run_win_scaling`): the WIN step for each LP solver (``win_solver``) at the
+window lengths ``WIN_WINDOWS``, on the same replay; per solver the growth factor
+median(M = 80) / median(M = 5) (target ≤ 16 = 80/5: no worse than linear) and per M the ratio
+dual / HiGHS measured in the same run. Target: the dual solver ≤ 1 ms per step at M = 20.
+
 Run: ``.venv/bin/python benchmarks/bench_estimators.py``; :func:`run` returns the timings.
 """
 
@@ -17,6 +22,7 @@ from dataclasses import dataclass, replace
 from bench_harness import Recording, Timing, median_time, record_closed_loop
 from ubfmpc.config import estimator_settings
 from ubfmpc.estimators import make_estimator
+from ubfmpc.estimators.base import WIN_SOLVERS
 
 CASES: dict[str, tuple[str, dict[str, object]]] = {
     "ubf_paper": ("ubf", {"ubf_update": "paper"}),
@@ -24,6 +30,13 @@ CASES: dict[str, tuple[str, dict[str, object]]] = {
     "win_m20": ("win", {"win_window": 20}),
     "kf": ("kf", {}),
 }
+
+
+WIN_WINDOWS = (5, 10, 20, 40, 80)
+WIN_TARGET_S = 1e-3
+"""The dual solver's target at M = 20, seconds per step."""
+WIN_GROWTH_TARGET = WIN_WINDOWS[-1] / WIN_WINDOWS[0]
+"""median(M = 80) / median(M = 5) of a step cost linear in M."""
 
 
 @dataclass(frozen=True)
@@ -69,13 +82,67 @@ def run(
     return out
 
 
+@dataclass(frozen=True)
+class WinScaling:
+    """WIN's median step time and events per solver and window length M (seconds)."""
+
+    median_s: dict[str, dict[int, float]]
+    events: dict[str, dict[int, int]]
+
+    @property
+    def growth(self) -> dict[str, float]:
+        """Per solver: median at the largest M / median at the smallest."""
+        return {sv: per[max(per)] / per[min(per)] for sv, per in self.median_s.items()}
+
+    @property
+    def dual_over_highs(self) -> dict[int, float]:
+        """Per M: the dual solver's median / HiGHS's, measured in the same run."""
+        return {M: t / self.median_s["highs"][M] for M, t in self.median_s["dual"].items()}
+
+    def as_dict(self) -> dict[str, object]:
+        """JSON-ready record."""
+        return {
+            "median_s": self.median_s,
+            "events": self.events,
+            "growth": self.growth,
+            "dual_over_highs": self.dual_over_highs,
+        }
+
+
+def run_win_scaling(
+    rec: Recording, reps: int, warmup: int, windows: tuple[int, ...] = WIN_WINDOWS
+) -> WinScaling:
+    """WIN for every solver of ``WIN_SOLVERS`` at every window length of ``windows``."""
+    med: dict[str, dict[int, float]] = {}
+    events: dict[str, dict[int, int]] = {}
+    for solver in WIN_SOLVERS:
+        med[solver], events[solver] = {}, {}
+        for M in windows:
+            b = time_case(rec, "win", {"win_window": M, "win_solver": solver}, reps, warmup)
+            med[solver][M] = b.timing.median_s
+            events[solver][M] = b.events
+    return WinScaling(med, events)
+
+
 def main() -> None:
-    for name, r in run().items():
+    rec = record_closed_loop()
+    for name, r in run(rec).items():
         tm = r.timing
         print(
             f"{name:<10} median {tm.median_us:9.1f} µs  p90 {tm.p90_s * 1e6:9.1f} µs  "
             f"events {r.events}"
         )
+    sc = run_win_scaling(rec, reps=200, warmup=max(WIN_WINDOWS) + 20)  # past the window fill
+    med, growth, ratio = sc.median_s, sc.growth, sc.dual_over_highs
+    for solver in WIN_SOLVERS:
+        for M, t in med[solver].items():
+            line = f"win {solver:<5} M = {M:<3} median {t * 1e6:9.1f} µs"
+            if solver == "dual":
+                line += f"  dual/highs {ratio[M]:.2f}"
+                line += f"  (target ≤ {WIN_TARGET_S * 1e6:.0f} µs)" if M == 20 else ""
+            print(line)
+        g = growth[solver]
+        print(f"win {solver:<5} growth M = 5 → 80: {g:.1f}× (target ≤ {WIN_GROWTH_TARGET:.0f}×)")
 
 
 if __name__ == "__main__":

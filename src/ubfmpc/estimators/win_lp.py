@@ -37,8 +37,19 @@ and it stops when no row is violated by more than ``FEAS_TOL`` (θ units): z is 
 sides, so a row with μ_j < 0 takes its other side (bound flipping, μ_j → |μ_j|); for the min-θ
 LP, λ = F⁻ᵀc for the unsigned rows is the null vector of the reference rows' g's (Stiefel's
 exchange), and the sides σ_j = ε sign λ_j are dual feasible for either ε — the one with the
-larger θ is taken. So each LP restarts from the basis it ended with one step earlier: the rows
-of the time that left the window are dropped, the n transitions into the new time added.
+larger θ is taken (the *cold* start: the prior or artificial rows of the first block and every
+transition).
+
+Warm start (``DualWindow``): each LP restarts from the basis it ended with one step earlier —
+the rows of the time that left the window dropped, the n transitions into the new time added
+(side +1). Dropping rows only relaxes the LP, so the previous vertex ξ̄ (with the new block
+ξ̄_k = Ãξ̄_{k−1} + b̃ + θ) is primal feasible but for the new rows; if the slide left the basis
+rank-deficient (the leaving time held more than n of its rows), the factorisation fills it
+with artificial rows pinned at ξ̄. *Phase 1* (primal simplex, the rows violated at ξ̄ set
+aside) releases each artificial row along its edge to the first blocking row; the min-θ LP
+then also leaves rows of negative μ until μ ≥ 0 (its optimum without the new rows). *Phase 2*
+is the dual simplex above with the new rows, the new θ_b and (box LPs) the new objective, whose
+sides bound flipping sets.
 
 Linear algebra: the rows of B sorted by time form a band matrix (a row touches at most two
 consecutive blocks of n columns; the θ column is a dense border), factorised by Gaussian
