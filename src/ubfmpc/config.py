@@ -239,6 +239,11 @@ class UBFSpec(_Model):
 
 class WINSpec(_Model):
     window: int = Field(20, ge=1, description="M: the window holds M+1 samples [-]")
+    solver: Literal["highs", "dual"] = Field(
+        "highs",
+        description="LP solver of the window: highs (the reference), or dual (our banded dual "
+        "simplex: exact, slower today)",
+    )
 
 
 class Estimator(_Model):
@@ -611,6 +616,7 @@ def estimator_settings(cfg: Config, C: np.ndarray | None = None) -> EstimatorSet
         ubf_update=est.ubf.update,
         on_empty=est.ubf.on_empty,
         win_window=est.win.window,
+        win_solver=est.win.solver,
     )
 
 
