@@ -1,0 +1,50 @@
+"""The report of an archive (``ubfmpc report``): the paper's Table I, Figs. 2–4 and claims for
+runs of the paper's robot, and the figures of merit per group for any plant.
+
+Modules, one concept each: ``groups`` (which runs belong together), ``stats`` (statistics and
+comparisons), ``claims`` (the paper's claims and their decision rules), ``tables`` (Table I and
+the group tables in md/csv/tex), ``figures`` (Figs. 2–4 and the estimation bands), ``markdown``
+(``report.md``) and ``build`` (:func:`make_report`: read, decide, write).
+"""
+
+from .build import Report, make_report
+from .claims import (
+    CLAIMS,
+    Claim,
+    check_claims,
+    claim_better_stabilisation,
+    claim_comparable_rmse,
+    claim_incf_larger_rmse,
+    claim_smoother_control,
+)
+from .figures import fig3_window
+from .groups import GroupKey, ReportError, classify, group_key, group_metrics, run_label
+from .stats import TOLERANCE, Comparison, Stat, compare
+from .tables import FORMATS, plant_group_rows, table1_grid, table1_rows
+
+__all__ = [
+    "CLAIMS",
+    "FORMATS",
+    "TOLERANCE",
+    "Claim",
+    "Comparison",
+    "GroupKey",
+    "Report",
+    "ReportError",
+    "Stat",
+    "check_claims",
+    "claim_better_stabilisation",
+    "claim_comparable_rmse",
+    "claim_incf_larger_rmse",
+    "claim_smoother_control",
+    "classify",
+    "compare",
+    "fig3_window",
+    "group_key",
+    "group_metrics",
+    "make_report",
+    "plant_group_rows",
+    "run_label",
+    "table1_grid",
+    "table1_rows",
+]

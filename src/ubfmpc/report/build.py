@@ -1,0 +1,287 @@
+"""``make_report``: read an archive, decide the claims, write the tables, figures and ``report.md``
+(and ``/tables/table1`` into the archive).
+
+Into ``out_dir`` it writes
+
+* ``table1.md`` / ``table1.csv`` / ``table1.tex`` — Table I (Experiment I, RMSE_i of eq. 31,
+  × 10⁻³) as mean ± std over seeds, the paper's value beside each, plus extra columns for any
+  other estimator variant in the archive (KF, UBF joint update, …), from the robot's runs;
+* ``fig2-wireframe``, ``fig3-inputs``, ``fig4-outputs``, ``estimation-bands`` — each as PNG and
+  PDF; a figure whose runs are missing is skipped with a note;
+* ``groups.md`` / ``groups.csv`` — the figures of merit per group of any other plant's runs;
+* ``report.md`` — the tables, the four claims with their decision rules, numbers and verdicts,
+  links to the figures, the runs used, the failed runs and the provenance.
+
+A run's experiment comes from its stored config: ``reference.stop_at`` null → Experiment I (the
+whole path), set → Experiment II (stop and hold); see :mod:`ubfmpc.report.groups`.
+
+It never simulates: every number comes from the stored ``metrics/`` of the runs and every curve
+from their stored trajectories. Failed runs (and runs that cannot be read) are listed and
+excluded.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import os
+import uuid
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .. import __version__
+from ..archive import Archive, ArchiveError, StoredRun
+from ..paper import combo_label
+from .claims import Claim, check_claims
+from .figures import _make_figures
+from .groups import (
+    GroupKey,
+    ReportError,
+    _combo,
+    _exp,
+    _sort_key,
+    group_key,
+    group_metrics,
+    is_paper_run,
+)
+from .markdown import render_markdown
+from .tables import (
+    FORMATS,
+    TABLE1_CAPTION,
+    _groups_csv,
+    _groups_markdown,
+    _table1_csv,
+    _table1_markdown,
+    _table1_tex,
+    plant_group_rows,
+    table1_grid,
+    table1_rows,
+)
+
+
+# --------------------------------------------------------------------------- the report
+@dataclass(frozen=True)
+class Report:
+    """What :func:`make_report` made.
+
+    archive, out_dir : the paths read and written.
+    runs : the complete runs used (each a :class:`~ubfmpc.archive.StoredRun` without its
+        trajectories), by group then seed.
+    failed : runs excluded — failed, unreadable, or without a classifiable config.
+    table1_rows : Table I in long form (:func:`table1_rows`; SI units, ``label`` to display),
+        from the runs of the paper's robot only.
+    plant_rows : the figures of merit of the other plants' runs per group
+        (:func:`plant_group_rows`).
+    claims : the four :class:`Claim` (a)–(d) with verdicts and numbers.
+    figures : figure name → written paths (PNG, PDF); skipped figures are absent.
+    notes : figures skipped and why, warnings about the groups.
+    files : every file written into ``out_dir``.
+    provenance : archive path, ubfmpc version of the report and of the runs, git commits.
+    """
+
+    archive: Path
+    out_dir: Path
+    runs: list[StoredRun]
+    failed: list[StoredRun]
+    table1_rows: list[dict[str, Any]]
+    claims: list[Claim]
+    figures: dict[str, list[Path]]
+    notes: list[str]
+    files: list[Path]
+    provenance: dict[str, Any] = field(default_factory=dict)
+    plant_rows: list[dict[str, Any]] = field(default_factory=list)
+
+    def table1_grid(self) -> tuple[list[str], list[list[str]]]:
+        """Header and rows of Table I as strings, laid out as the paper's (see
+        :func:`table1_grid`)."""
+        return table1_grid(self.table1_rows)
+
+
+def _check_out_dir(out_dir: Path) -> None:
+    """Create ``out_dir`` if needed and prove it writable, or raise :class:`ReportError`."""
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ReportError(f"{out_dir}: exists and is not a directory; pass another output dir")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        probe = out_dir / f".ubfmpc-report-probe-{uuid.uuid4().hex[:8]}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise ReportError(
+            f"{out_dir}: cannot write the report there ({exc.strerror or exc}); pass a writable "
+            "output directory"
+        ) from None
+
+
+def _load_all(archive: Archive) -> tuple[list[StoredRun], list[StoredRun]]:
+    """The complete runs to report (their trajectories read once to check them, then dropped)
+    and the runs excluded: failed, unreadable, or stored without a config."""
+    used, excluded = [], []
+    for info in archive.list_runs():
+        try:
+            archive.load_run(info.run_id)
+        except ArchiveError as exc:
+            excluded.append(dataclasses.replace(info, status="unreadable", error=str(exc)))
+            continue
+        if info.status != "complete":
+            excluded.append(info)
+        elif _exp(info) == "?":
+            excluded.append(dataclasses.replace(info, error="no stored config: experiment unknown"))
+        else:
+            used.append(info)
+    key = lambda e: (_exp(e), *_sort_key(_combo(e)), e.seed, e.run_id)  # noqa: E731
+    return sorted(used, key=key), sorted(excluded, key=lambda e: e.run_id)
+
+
+def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
+    out: dict[str, str] = {}
+    for k, v in d.items():
+        if isinstance(v, Mapping):
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = json.dumps(v, sort_keys=True)
+    return out
+
+
+def _group_warnings(entries: Sequence[StoredRun]) -> list[str]:
+    """Groups whose runs differ in more than the seed (or repeat a seed) are pooled; say so."""
+    notes = []
+    by: dict[GroupKey, list[StoredRun]] = {}
+    for e in entries:
+        by.setdefault(group_key(e), []).append(e)
+    for key, runs in by.items():
+        flats = [_flatten(e.config) for e in runs]
+        keys = set().union(*flats)
+        differ = sorted(
+            k for k in keys if k not in ("seed", "name") and len({f.get(k) for f in flats}) > 1
+        )
+        label = f"{combo_label(key.estimator, key.cost)}, Exp. {key.experiment}"
+        if differ:
+            notes.append(
+                f"group {label} pools runs whose configs differ in {', '.join(differ[:6])}"
+                + (" …" if len(differ) > 6 else "")
+            )
+        seeds = [e.seed for e in runs]
+        if len(set(seeds)) < len(seeds):
+            notes.append(f"group {label} has several runs with the same seed; pairs use their mean")
+    return notes
+
+
+def _provenance(archive_path: Path, entries: Sequence[StoredRun]) -> dict[str, Any]:
+    commits = sorted(
+        {e.provenance.git_commit + ("+dirty" if e.provenance.git_dirty else "") for e in entries}
+    )
+    versions = sorted({e.ubfmpc_version for e in entries})
+    return {
+        "archive": str(archive_path),
+        "report_ubfmpc_version": __version__,
+        "runs_ubfmpc_versions": versions,
+        "runs_git_commits": commits,
+    }
+
+
+def make_report(
+    archive: str | os.PathLike[str],
+    out_dir: str | os.PathLike[str],
+    formats: Sequence[str] = FORMATS,
+    *,
+    table_in_archive: bool = True,
+) -> Report:
+    """Table I, Fig. 2–4, estimation bands and the claims (a)–(d) of an archive, into ``out_dir``.
+
+    Parameters
+    ----------
+    archive : a ubfmpc HDF5 archive (one run or a sweep). Read only, except ``/tables/table1``,
+        which is (re)written unless ``table_in_archive=False``.
+    out_dir : created if missing; receives ``report.md``, ``table1.<fmt>`` for each of
+        ``formats`` (``md``, ``csv``, ``tex``) and the figures as PNG and PDF.
+
+    Raises
+    ------
+    ArchiveError : the archive is missing, not a ubfmpc archive or damaged (from :mod:`archive`).
+    ReportError : no complete run; ``out_dir`` or the archive not writable; unknown format.
+        Raised before anything is written.
+    """
+    archive_path, out = Path(archive), Path(out_dir)
+    unknown = [f for f in formats if f not in FORMATS]
+    if unknown:
+        raise ReportError(f"formats: unknown {unknown}; expected some of {list(FORMATS)}")
+    with Archive(archive_path, "r") as arc:
+        entries, excluded = _load_all(arc)
+        if not entries:
+            what = f"{len(excluded)} run(s), none complete" if excluded else "no runs"
+            raise ReportError(
+                f"{archive_path}: nothing to report — the archive holds {what}; run "
+                "`ubfmpc run` or `ubfmpc sweep` first"
+            )
+        if table_in_archive and not os.access(archive_path, os.W_OK):
+            raise ReportError(
+                f"{archive_path}: not writable, so /tables/table1 cannot be stored; make it "
+                "writable or report without the archive table (table_in_archive=False)"
+            )
+        _check_out_dir(out)
+        paper_runs = [e for e in entries if is_paper_run(e)]
+        groups = group_metrics(paper_runs)
+        rows = table1_rows(groups) if paper_runs else []
+        claims = check_claims(groups) if paper_runs else []
+        notes = _group_warnings(paper_runs)
+        figures, fig_notes = _make_figures(arc, paper_runs, out) if paper_runs else ({}, [])
+    notes += fig_notes
+    plant_rows = plant_group_rows([e for e in entries if not is_paper_run(e)])
+    if not paper_runs:
+        table_in_archive = False  # Table I is the paper's robot's
+        notes.append(
+            "no run of the paper's robot (plant.model: pkm4rrr): Table I, the claims and "
+            "Figs. 2–4 are left out; the figures of merit per group are in groups.md"
+        )
+    files = [p for paths in figures.values() for p in paths]
+    writers = {"md": _table1_markdown, "csv": _table1_csv, "tex": _table1_tex}
+    for fmt in formats if rows else ():
+        files.append(_write_text(out / f"table1.{fmt}", writers[fmt](rows)))
+    if plant_rows:
+        files.append(_write_text(out / "groups.md", _groups_markdown(plant_rows)))
+        files.append(_write_text(out / "groups.csv", _groups_csv(plant_rows)))
+    report = Report(
+        archive=archive_path,
+        out_dir=out,
+        runs=entries,
+        failed=excluded,
+        table1_rows=rows,
+        plant_rows=plant_rows,
+        claims=claims,
+        figures=figures,
+        notes=notes,
+        files=files,
+        provenance={**_provenance(archive_path, entries), "table_in_archive": table_in_archive},
+    )
+    files.append(_write_text(out / "report.md", render_markdown(report)))
+    if table_in_archive:
+        with Archive(archive_path, "a") as arc:
+            arc.write_table(
+                "table1",
+                [
+                    {k: r[k] for k in ("estimator", "cost", "output", "mean", "std", "n", "paper")}
+                    for r in rows
+                ],
+                attrs={
+                    "description": TABLE1_CAPTION.replace("× 10⁻³ ", "") + " Values in SI units.",
+                    "std_ddof": 1,
+                    "report_ubfmpc_version": __version__,
+                },
+            )
+    return report
+
+
+def _write_text(path: Path, text: str) -> Path:
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+    return path

@@ -1,0 +1,95 @@
+"""Which runs belong together: the group of a run (experiment, estimator variant, cost), its label,
+and grouped metrics.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any, Literal, NamedTuple
+
+from ..archive import StoredRun
+from ..paper import combo_label, is_paper_plant
+
+Experiment = Literal["I", "II"]
+
+
+_ESTIMATOR_ORDER = {"ubf": 0, "ubf-joint": 1, "win": 2, "kf": 3}
+
+
+_COST_ORDER = {"incf": 0, "stcf": 1}
+
+
+class ReportError(ValueError):
+    """The report cannot be made as asked (no complete run, unwritable output, bad format)."""
+
+
+# --------------------------------------------------------------------------- runs and groups
+class GroupKey(NamedTuple):
+    """Runs that differ only in their seed: ``experiment`` "I"/"II", ``estimator`` variant
+    (``ubf``, ``ubf-joint``, ``win``, ``kf``), ``cost`` (``incf``/``stcf``)."""
+
+    experiment: str
+    estimator: str
+    cost: str
+
+
+def _sort_key(key: tuple[str, str]) -> tuple[int, str, int, str]:
+    est, cost = key
+    return (_ESTIMATOR_ORDER.get(est, 9), est, _COST_ORDER.get(cost, 9), cost)
+
+
+def classify(config: Mapping[str, Any]) -> tuple[str, str, str]:
+    """(experiment, estimator variant, cost) of a resolved config.
+
+    Experiment I iff ``reference.stop_at`` is null; the UBF variant is ``ubf`` for the paper's
+    update and ``ubf-<update>`` otherwise. Raises ``KeyError`` for a config without these keys.
+    """
+    experiment = "I" if config["reference"]["stop_at"] is None else "II"
+    kind = str(config["estimator"]["kind"])
+    if kind == "ubf":
+        update = str(config["estimator"].get("ubf", {}).get("update", "paper"))
+        if update != "paper":
+            kind = f"ubf-{update}"
+    return experiment, kind, str(config["controller"]["cost"])
+
+
+def group_key(run: StoredRun) -> GroupKey:
+    """The group of a run: its experiment, estimator variant and cost (experiment ``"?"`` for
+    a run stored without its config)."""
+    try:
+        return GroupKey(*classify(run.config))
+    except (KeyError, TypeError, AttributeError):
+        return GroupKey("?", run.estimator, run.cost)
+
+
+def _exp(run: StoredRun) -> str:
+    return group_key(run).experiment
+
+
+def _combo(run: StoredRun) -> tuple[str, str]:
+    key = group_key(run)
+    return key.estimator, key.cost
+
+
+def run_label(run: StoredRun) -> str:
+    """``"UBF & InCF"`` etc."""
+    return combo_label(*_combo(run))
+
+
+def is_paper_run(run: StoredRun) -> bool:
+    """A run of the paper's robot (the only ones Table I, the claims and Figs. 2–4 use)."""
+    return is_paper_plant(run.plant.name)
+
+
+#: Per group, the (seed, metrics) of its complete runs — what the rules below consume.
+GroupedMetrics = Mapping[GroupKey, Sequence[tuple[int, Mapping[str, Any]]]]
+
+
+def group_metrics(
+    entries: Iterable[StoredRun],
+) -> dict[GroupKey, list[tuple[int, Mapping[str, Any]]]]:
+    """Complete runs grouped by :class:`GroupKey`, each as (seed, metrics), by seed."""
+    out: dict[GroupKey, list[tuple[int, Mapping[str, Any]]]] = {}
+    for e in entries:
+        out.setdefault(group_key(e), []).append((e.seed, e.metrics))
+    return {k: sorted(v, key=lambda sv: sv[0]) for k, v in out.items()}
