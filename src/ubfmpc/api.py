@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .config import Config, apply_overrides, read_yaml, resolved_dict, validate_config
+from .config import Config, apply_overrides, flatten, read_yaml, resolved_dict, validate_config
 from .loop import RunResult
 from .plants.base import PlantInfo
 
@@ -233,16 +233,6 @@ def load(path: str | os.PathLike[str]) -> list[Run]:
     ]
 
 
-def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        if isinstance(v, Mapping):
-            out.update(_flatten(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = json.dumps(v) if isinstance(v, list) else v
-    return out
-
-
 def metrics_table(runs: Sequence[Run]) -> pandas.DataFrame:
     """One row per run: ``run_id``, ``status``, every config key (dotted; lists as JSON text)
     and every figure of merit (a vector metric as one column per component, named
@@ -252,7 +242,9 @@ def metrics_table(runs: Sequence[Run]) -> pandas.DataFrame:
     rows = []
     for r in runs:
         row: dict[str, Any] = {"run_id": r.run_id, "status": r.status}
-        row.update(_flatten(r.config))
+        row.update(
+            {k: json.dumps(v) if isinstance(v, list) else v for k, v in flatten(r.config).items()}
+        )
         names = _component_names(r)
         for key, value in r.metrics.items():
             arr = np.atleast_1d(np.asarray(value))

@@ -18,7 +18,7 @@ from __future__ import annotations
 import copy
 import math
 import re
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -582,6 +582,17 @@ def load_config(path: str | Path, overrides: Sequence[str] = ()) -> Config:
 def resolved_dict(cfg: Config) -> dict[str, Any]:
     """The fully resolved config as plain data (what archives store and the run id hashes)."""
     return cfg.model_dump(mode="json")
+
+
+def flatten(data: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """A nested config as dotted keys → leaf values (``{"controller.horizon": 10, …}``)."""
+    out: dict[str, Any] = {}
+    for k, v in data.items():
+        if isinstance(v, Mapping):
+            out.update(flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
 
 
 def resolved_yaml(cfg: Config) -> str:

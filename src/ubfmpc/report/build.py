@@ -34,6 +34,7 @@ from typing import Any
 
 from .. import __version__
 from ..archive import Archive, ArchiveError, StoredRun
+from ..config import flatten
 from ..paper import combo_label
 from .claims import Claim, check_claims
 from .figures import _make_figures
@@ -136,14 +137,8 @@ def _load_all(archive: Archive) -> tuple[list[StoredRun], list[StoredRun]]:
     return sorted(used, key=key), sorted(excluded, key=lambda e: e.run_id)
 
 
-def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
-    out: dict[str, str] = {}
-    for k, v in d.items():
-        if isinstance(v, Mapping):
-            out.update(_flatten(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = json.dumps(v, sort_keys=True)
-    return out
+def _flatten(d: Mapping[str, Any]) -> dict[str, str]:
+    return {k: json.dumps(v, sort_keys=True) for k, v in flatten(d).items()}
 
 
 def _group_warnings(entries: Sequence[StoredRun]) -> list[str]:
