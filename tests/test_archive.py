@@ -402,7 +402,7 @@ def test_failed_write_leaves_no_partial_group(tmp_path: Path, monkeypatch: Any) 
     path = tmp_path / "sweep.h5"
     with Archive(path, "a") as a:
         a.add_run(make_result(seed=1), config=make_config(1), metrics={})
-        monkeypatch.setattr(archive, "_commit_status", _raise)
+        monkeypatch.setattr(archive.store, "_commit_status", _raise)
         with pytest.raises(RuntimeError, match="disk full"):
             a.add_run(make_result(seed=2), config=make_config(2), metrics={})
         assert list(a._file["runs"]) == [run_id(canonical_json(make_config(1)))]
@@ -432,13 +432,13 @@ def test_invalid_results_are_rejected_before_writing(tmp_path: Path) -> None:
 def test_single_run_write_is_atomic(tmp_path: Path, monkeypatch: Any) -> None:
     path = tmp_path / "run.h5"
     seen: list[bool] = []
-    original = archive._commit_status
+    original = archive.store._commit_status
 
     def spy(group: Any, status: str) -> None:
         seen.append(path.exists())  # the final name must not exist while the file is written
         original(group, status)
 
-    monkeypatch.setattr(archive, "_commit_status", spy)
+    monkeypatch.setattr(archive.store, "_commit_status", spy)
     write_single_run(path, make_result(), config=make_config(), metrics={})
     assert seen == [False] and sorted(os.listdir(tmp_path)) == ["run.h5"]
 
