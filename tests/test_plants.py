@@ -212,3 +212,35 @@ def test_the_pendulum_example_runs_from_its_own_directory(tmp_path: Path) -> Non
     (run,) = ubfmpc.load(tmp_path / "pendulum-ubf-incf-s0.h5")
     assert run.plant.state_names == ("θ", "ω") and run.status == "complete"
     assert run.metrics["rmse_y"][0] < 0.05
+
+
+def test_two_runs_racing_into_one_file_never_lose_one_silently(tmp_path: Path, monkeypatch) -> None:
+    """Regression: two `ubfmpc run` of one config with different --set into one --out both
+    passed the replace check before either finished, and the second rename silently replaced
+    the first run. The publish is now exclusive: the second is refused, the first run kept."""
+    import ubfmpc.api
+
+    config = _write(tmp_path, _config())
+    runner = CliRunner()
+    first = runner.invoke(app, ["run", str(config), "--out", str(tmp_path), "--no-plot",
+                                "--set", "controller.horizon=5"])  # fmt: skip
+    assert first.exit_code == 0, first.output
+    path = tmp_path / "spring-ubf-incf-s0.h5"
+    (kept,) = ubfmpc.load(path)
+    # the second run's early check ran before the first published: let it pass
+    monkeypatch.setattr(ubfmpc.api, "check_replace", lambda path, cfg: None)
+    second = runner.invoke(app, ["run", str(config), "--out", str(tmp_path), "--no-plot",
+                                 "--set", "controller.horizon=8"])  # fmt: skip
+    assert second.exit_code == 2
+    assert "already holds another run" in second.output and "--force" in second.output
+    (still,) = ubfmpc.load(path)
+    assert still.run_id == kept.run_id and still.config["controller"]["horizon"] == 5
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+    # the same run recomputed replaces itself; --force replaces another
+    again = runner.invoke(app, ["run", str(config), "--out", str(tmp_path), "--no-plot",
+                                "--set", "controller.horizon=5"])  # fmt: skip
+    assert again.exit_code == 0, again.output
+    forced = runner.invoke(app, ["run", str(config), "--out", str(tmp_path), "--no-plot",
+                                 "--set", "controller.horizon=8", "--force"])  # fmt: skip
+    assert forced.exit_code == 0, forced.output
+    assert ubfmpc.load(path)[0].config["controller"]["horizon"] == 8

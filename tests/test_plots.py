@@ -252,7 +252,7 @@ def test_save_leaves_no_temp_file_on_failure(run, tmp_path, monkeypatch, where):
     if where == "drawing":
         monkeypatch.setattr(Figure, "savefig", boom)
     else:  # the encoder fails after it opened the temporary file
-        monkeypatch.setattr(plots.mimage, "imsave", boom)
+        monkeypatch.setattr(plots.files.mimage, "imsave", boom)
     with pytest.raises(RuntimeError, match="disk full"):
         plots.save_run_figures(result, PKM(params), tmp_path, "r1")
     assert list(tmp_path.iterdir()) == []

@@ -778,15 +778,17 @@ def read_only_dir(tmp_path: Path) -> Iterator[Path]:
 
 
 def _enospc_for(suffix: str, monkeypatch: pytest.MonkeyPatch) -> None:
-    """Make ``os.replace`` onto a file ending in ``suffix`` fail as on a full disk."""
-    real = os.replace
+    """Make ``os.replace`` and ``os.link`` onto a file ending in ``suffix`` (the publishing
+    steps of atomic writes) fail as on a full disk."""
+    for name in ("replace", "link"):
+        real = getattr(os, name)
 
-    def replace(src: Any, dst: Any, *args: Any, **kwargs: Any) -> None:
-        if str(dst).endswith(suffix):
-            raise OSError(errno.ENOSPC, "No space left on device", str(dst))
-        real(src, dst, *args, **kwargs)
+        def fail(src: Any, dst: Any, *args: Any, real: Any = real, **kwargs: Any) -> None:
+            if str(dst).endswith(suffix):
+                raise OSError(errno.ENOSPC, "No space left on device", str(dst))
+            real(src, dst, *args, **kwargs)
 
-    monkeypatch.setattr(os, "replace", replace)
+        monkeypatch.setattr(os, name, fail)
 
 
 def _run_args(out: Path) -> list[str]:

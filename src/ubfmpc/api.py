@@ -59,6 +59,36 @@ def config_of(config: ConfigLike, set: Mapping[str, Any] | None = None) -> Confi
     return validate_config(apply_overrides(data, overrides), source, where)
 
 
+class OutputError(ValueError):
+    """Results cannot be written where asked (a missing or unwritable directory)."""
+
+
+def require_output_dir(out_dir: str | os.PathLike[str]) -> Path:
+    """``out_dir`` as a Path, or :class:`OutputError` naming what is wrong and the way out."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"--out {out} is a file, not a directory; pass a directory")
+    if not out.is_dir():
+        raise OutputError(f"output directory {out} does not exist; create it or pass --out DIR")
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise OutputError(f"output directory {out} is not writable; pass --out DIR")
+    return out
+
+
+def archive_path(out_dir: str | os.PathLike[str], cfg: Config) -> Path:
+    """Where `ubfmpc run` writes a run: ``OUT/<name>-<estimator>-<cost>-s<seed>.h5``."""
+    return Path(out_dir) / f"{cfg.name}-{cfg.estimator.kind}-{cfg.controller.cost}-s{cfg.seed}.h5"
+
+
+def check_replace(path: str | os.PathLike[str], cfg: Config) -> None:
+    """Refuse (:class:`~ubfmpc.archive.ArchiveError`) a ``path`` that holds another run than
+    ``cfg``'s: the file name holds name, estimator, cost and seed only, so a run with other
+    settings would replace it. The same run is simply recomputed."""
+    from .archive import single
+
+    single.check_replace(path, _run_id(resolved_dict(cfg)))
+
+
 class Run:
     """One closed-loop run: its arrays, figures of merit, resolved config and plant.
 
@@ -137,12 +167,19 @@ class Run:
     x_lo = property(lambda self: self.result.x_lo, doc="(T, n) lower edge of the estimate's box")
     x_hi = property(lambda self: self.result.x_hi, doc="(T, n) upper edge of the estimate's box")
 
-    def save(self, path: str | os.PathLike[str]) -> Path:
-        """Write the run as a single-run archive (the file `ubfmpc run` writes), atomically."""
+    def save(self, path: str | os.PathLike[str], *, force: bool = True) -> Path:
+        """Write the run as a single-run archive (the file `ubfmpc run` writes), atomically.
+
+        Checks the disk has room first (:class:`OSError` if not). ``force=False`` refuses
+        (:class:`~ubfmpc.archive.ArchiveError`) to replace a file holding another run, even one
+        that another writer published while this run was computed.
+        """
         from .archive import write_single_run
+        from .sweep import require_free_space
 
         target = Path(path)
-        write_single_run(target, self.result, config=self.config, metrics=self.metrics)
+        require_free_space(target.parent, self.result)
+        write_single_run(target, self.result, config=self.config, metrics=self.metrics, force=force)
         return target
 
     def figures(self, out_dir: str | os.PathLike[str], stem: str | None = None) -> list[Path]:

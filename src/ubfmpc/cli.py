@@ -118,35 +118,6 @@ def validate(config: ConfigArg, set_: SetOpt = None) -> None:
     err.print(f"[green]ok:[/] {config} is valid")
 
 
-def _archive_path(out_dir: Path, cfg: Config) -> Path:
-    return out_dir / f"{cfg.name}-{cfg.estimator.kind}-{cfg.controller.cost}-s{cfg.seed}.h5"
-
-
-def _check_out_dir(out_dir: Path) -> None:
-    import os
-
-    if not out_dir.is_dir():
-        _fail([f"output directory {out_dir} does not exist; create it or pass --out DIR"])
-    if not os.access(out_dir, os.W_OK | os.X_OK):
-        _fail([f"output directory {out_dir} is not writable; pass --out DIR"])
-
-
-def _refuse_to_replace_another_run(path: Path, config: dict) -> None:
-    """The file name holds name, estimator, cost and seed only: a run with other settings
-    (`--set`) would silently replace an earlier one. The same run is simply recomputed."""
-    from .archive import ArchiveError, canonical_json, list_runs, run_id
-
-    if not path.exists():
-        return
-    try:
-        held = {r.run_id for r in list_runs(path)}
-    except ArchiveError:
-        held = set()
-    if held != {run_id(canonical_json(config))}:
-        _fail([f"{path} already holds another run (a different config); pass --force to "
-               "replace it, or --out DIR / another `name` to keep both"])  # fmt: skip
-
-
 def _simulate(cfg: Config) -> Run:
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -255,21 +226,23 @@ def run(
     failed run is archived with the step and the reason), 2 on bad input or when the output
     cannot be written, 130 on Ctrl-C and 143 on SIGTERM (nothing written).
     """
+    from .api import OutputError, archive_path, check_replace, require_output_dir
     from .archive import ArchiveError
-    from .config import build_plant, resolved_dict
-    from .sweep import require_free_space
+    from .config import build_plant
 
     overrides = list(set_ or []) + ([f"seed={seed}"] if seed is not None else [])
     cfg = _load(config, overrides)
-    _check_out_dir(out_dir)
-    path = _archive_path(out_dir, cfg)
-    if not force:
-        _refuse_to_replace_another_run(path, resolved_dict(cfg))
-    try:  # the archive is written to a temporary file renamed into place: all or nothing
+    path = archive_path(out_dir, cfg)
+    try:
+        require_output_dir(out_dir)
+        if not force:
+            check_replace(path, cfg)  # before simulating; the publish checks again
+    except (OutputError, ArchiveError) as exc:
+        _fail([str(exc)])
+    try:  # the archive is written to a temporary file published in one step: all or nothing
         done = _simulate(cfg)
         result, metrics = done.result, done.metrics
-        require_free_space(out_dir, result)
-        done.save(path)
+        done.save(path, force=force)
     except KeyboardInterrupt as exc:
         _interrupted(exc, "; nothing was written")
     except (ArchiveError, OSError) as exc:
@@ -393,30 +366,12 @@ def sweep(
     Ctrl-C and 143 on SIGTERM (the finished runs stay archived; rerun to resume).
     """
     from .config import ConfigError
-    from .sweep import (
-        SweepError,
-        SweepInterrupted,
-        SweepSpec,
-        expand,
-        is_sweep_file,
-        load_sweep_file,
-        parse_grid,
-        parse_seeds,
-    )
+    from .sweep import SweepError, SweepInterrupted, build_spec, expand
 
     paths = list(configs or [Path("configs/paper.yaml")])
     try:
-        if len(paths) == 1 and paths[0].is_file() and is_sweep_file(paths[0]):
-            spec = load_sweep_file(paths[0])
-        else:
-            spec = SweepSpec(configs=paths)
-        spec.estimators = _csv(estimators) or spec.estimators
-        spec.costs = _csv(costs) or spec.costs
-        if seeds is not None:
-            spec.seeds = parse_seeds(seeds)
-        spec.grid.update(parse_grid(grid or []))
-        spec.overrides += list(set_ or [])
-        spec.out = out_path or spec.out
+        spec = build_spec(paths, estimators=_csv(estimators), costs=_csv(costs), seeds=seeds,
+                          grid=grid or [], overrides=set_ or [], out=out_path)  # fmt: skip
         tasks = expand(spec)
     except ConfigError as exc:
         _fail(exc.problems)

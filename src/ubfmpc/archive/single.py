@@ -31,19 +31,57 @@ def save_run(
         return archive.add_run(result, config=config, metrics=metrics, replace=replace)
 
 
+def held_run_ids(path: PathLike) -> set[str] | None:
+    """The run ids a file at ``path`` holds; ``None`` when it is not a readable archive."""
+    from .layout import ArchiveError
+    from .store import list_runs
+
+    try:
+        return {r.run_id for r in list_runs(path)}
+    except ArchiveError:
+        return None
+
+
+def another_run_message(path: Path) -> str:
+    """Why ``path`` may not be replaced, and what to do instead."""
+    return (
+        f"{path} already holds another run (a different config); pass --force to replace it, "
+        "or --out DIR / another `name` to keep both"
+    )
+
+
+def check_replace(path: PathLike, run_id: str) -> None:
+    """Refuse (ArchiveError) to replace ``path`` unless it is missing or holds exactly the run
+    ``run_id`` (recomputing the same run replaces it)."""
+    from .layout import ArchiveError
+
+    path = Path(path)
+    if path.is_dir():
+        raise ArchiveError(f"{path} is a directory, not an archive; pass another --out or name")
+    if path.exists() and held_run_ids(path) != {run_id}:
+        raise ArchiveError(another_run_message(path))
+
+
 def write_single_run(
     path: PathLike,
     result: RunResult,
     *,
     config: Mapping[str, Any],
     metrics: Mapping[str, Any],
+    force: bool = True,
 ) -> str:
-    """Write a one-run archive atomically (``ubfmpc run``); replaces ``path``; returns the run_id.
+    """Write a one-run archive atomically (``ubfmpc run``); returns the run_id.
 
-    The archive is written to ``.<name>.tmp-<pid>`` beside ``path``, fsync'ed and renamed over
-    ``path`` with ``os.replace``, so readers see the old file or the whole new one, never half.
-    On any error the temporary file is removed and ``path`` is left untouched.
+    The archive is written to ``.<name>.tmp-<pid>`` beside ``path`` and fsync'ed, then published:
+    with ``force``, renamed over ``path`` (``os.replace``); without, linked to ``path``
+    exclusively (``os.link`` fails if the name exists), and only if ``path`` then holds the same
+    run is it replaced — so two writers that both passed an earlier check cannot silently replace
+    each other's different runs: the second gets :class:`ArchiveError`. Readers see the old file
+    or the whole new one, never half. On any error the temporary file is removed and ``path`` is
+    left untouched.
     """
+    from .layout import ArchiveError
+
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
@@ -51,7 +89,19 @@ def write_single_run(
             rid = archive.add_run(result, config=config, metrics=metrics)
         with tmp.open("rb") as fh:
             os.fsync(fh.fileno())
-        os.replace(tmp, path)
+        if force:
+            os.replace(tmp, path)
+        else:
+            try:
+                os.link(tmp, path)  # exclusive: fails if another writer published first
+                tmp.unlink()
+            except FileExistsError:
+                if held_run_ids(path) != {rid}:
+                    raise ArchiveError(another_run_message(path)) from None
+                os.replace(tmp, path)  # the same run, recomputed
+            except OSError:  # a file system without hard links: check, then rename
+                check_replace(path, rid)
+                os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()

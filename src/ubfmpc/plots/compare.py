@@ -1,0 +1,128 @@
+"""Several runs overlaid: inputs (the paper's Fig. 3) and outputs (the paper's Fig. 4)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+
+from ..loop import RunResult
+from ..metrics import HOLD_SETTLING
+from .layout import (
+    PAPER_COLOURS,
+    TIME_LABEL,
+    _axis_label,
+    _figure,
+    _window_mask,
+    display,
+    paper_colour,
+    pretty,
+)
+
+
+# --------------------------------------------------------------------------- comparisons
+def hold_window(result: RunResult, settle: float = HOLD_SETTLING) -> tuple[float, float]:
+    """The zoom window of paper Fig. 4: from ``settle`` seconds after the reference comes to
+    its final rest (Experiment II: the held turning point) to the end of the run [s].
+
+    Read off ``result.w`` (the last sample at which the reference still moves), so it needs no
+    configuration; ``settle`` defaults to the hold statistics' settling time (docs/archive.md).
+    """
+    moving = np.flatnonzero(np.any(np.diff(result.w, axis=0) != 0.0, axis=1))
+    t_rest = float(result.t[moving[-1] + 1]) if moving.size else float(result.t[0])
+    t_end = float(result.t[-1])
+    return min(t_rest + settle, t_end - (t_end - t_rest) / 2), t_end
+
+
+def _comparison_axes(n: int, window: tuple[float, float] | None) -> tuple[Figure, list[Axes]]:
+    fig = _figure(5.5 * n if n > 1 else 7.0, 4.5)
+    axes = list(np.atleast_1d(fig.subplots(1, n, squeeze=False)[0]))
+    return fig, axes
+
+
+def _run_colour(label: str, j: int) -> str:
+    return paper_colour(label) or f"C{(j + 4) % 10}"
+
+
+def plot_comparison_inputs(
+    results_by_label: Mapping[str, RunResult],
+    inputs: Sequence[int] = (1, 3),
+    window: tuple[float, float] | None = None,
+) -> Figure:
+    """Paper Fig. 3: chosen drive torques of several runs overlaid, side by side.
+
+    results_by_label : label → run; labels of :data:`PAPER_COLOURS` get the paper's colours
+        (WIN & StCF cyan, WIN & InCF blue, UBF & StCF green, UBF & InCF red).
+    inputs : 0-based input indices; the default (1, 3) is the paper's u_2 and u_4.
+    window : (t0, t1) [s] to zoom on, or ``None`` for the whole run.
+    """
+    fig, axes = _comparison_axes(len(inputs), window)
+    for ax, j in zip(axes, inputs, strict=True):
+        first = next(iter(results_by_label.values()))
+        name, unit = first.plant.input_names[j], first.plant.input_units[j]
+        for n, (label, res) in enumerate(results_by_label.items()):
+            mask = _window_mask(res.t, window)
+            ax.plot(res.t[mask], res.u[mask, j], color=_run_colour(label, n), lw=1.0, label=label)
+        ax.set_xlabel(TIME_LABEL)
+        ax.set_ylabel(f"$u_{j + 1}$" + (f" [{display(unit)[0]}]" if unit else ""))
+        ax.set_title(f"input $u_{j + 1}$ = {pretty(name)}")
+        ax.grid(True, alpha=0.3)
+        if window is not None:
+            ax.set_xlim(*window)
+    fig.legend(handles=axes[0].get_lines(), loc="outside lower center", ncols=5, fontsize="small")
+    span = "" if window is None else f", zoom {window[0]:g}–{window[1]:g} s"
+    fig.suptitle(f"Inputs compared{span}")
+    return fig
+
+
+def plot_comparison_outputs(
+    results_by_label: Mapping[str, RunResult],
+    outputs: Sequence[int] = (0, 1),
+    window: tuple[float, float] | None = None,
+    reference: bool = True,
+    measured: bool = False,
+) -> Figure:
+    """Paper Fig. 4: chosen outputs of several runs overlaid, side by side, with the reference
+    (magenta, dashed; taken from the first run).
+
+    outputs : 0-based output indices; the default (0, 1) is the paper's y_1, y_2.
+    window : (t0, t1) [s] to zoom on, or ``None`` for the whole run.
+    measured : plot the measured ``y`` instead of the true ``C x`` (default).
+    """
+    fig, axes = _comparison_axes(len(outputs), window)
+    runs = list(results_by_label.items())
+    for ax, i in zip(axes, outputs, strict=True):
+        info = runs[0][1].plant
+        s = display(info.output_units[i])[1]
+        for n, (label, res) in enumerate(runs):
+            mask = _window_mask(res.t, window)
+            sig = res.y[:, i] if measured else (res.x @ res.plant.C.T)[:, i]
+            ax.plot(res.t[mask], s * sig[mask], color=_run_colour(label, n), lw=1.1, label=label)
+        if reference and runs:
+            res = runs[0][1]
+            mask = _window_mask(res.t, window)
+            ax.plot(
+                res.t[mask],
+                s * res.w[mask, i],
+                color=PAPER_COLOURS["reference"],
+                ls="--",
+                lw=1.3,
+                label="reference w",
+                gid="reference",
+            )
+        ax.set_xlabel(TIME_LABEL)
+        ax.set_ylabel(_axis_label(info.output_names[i], info.output_units[i]))
+        ax.set_title(
+            f"output $y_{i + 1}$ = {pretty(info.output_names[i])}"
+            + (" (measured)" if measured else "")
+        )
+        ax.grid(True, alpha=0.3)
+        if window is not None:
+            ax.set_xlim(*window)
+    fig.legend(handles=axes[0].get_lines(), loc="outside lower center", ncols=5, fontsize="small")
+    span = "" if window is None else f", zoom {window[0]:g}–{window[1]:g} s"
+    what = "measured y" if measured else "true C x"
+    fig.suptitle(f"Outputs compared ({what}){span}")
+    return fig

@@ -1,0 +1,84 @@
+"""PNG files of the one-run figures, each written atomically, the encoding overlapped with drawing
+the next figure.
+"""
+
+from __future__ import annotations
+
+import gc
+import io
+import os
+import uuid
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+from matplotlib import image as mimage
+from matplotlib.figure import Figure
+
+from ..loop import RunResult
+from ..plants.pkm4rrr import PKM
+from .layout import DPI
+from .robot import plot_path, plot_plant
+from .run import plot_estimate, plot_inputs, plot_outputs, plot_tracking_error
+
+
+# --------------------------------------------------------------------------- files
+def _render(fig: Figure) -> memoryview:
+    """Draw ``fig`` with Agg at :data:`DPI`; its pixels, shape (H, W, 4), uint8 RGBA.
+
+    A memoryview of bytes, as the Agg backend hands to ``imsave``, so encoding it needs no
+    colour mapping (no matplotlib state) in the encoder thread.
+    """
+    buf = io.BytesIO()
+    fig.savefig(buf, format="raw", dpi=DPI)
+    width, height = fig.canvas.get_width_height(physical=True)
+    return buf.getbuffer().cast("B", (height, width, 4))
+
+
+def _write_png(rgba: memoryview, path: Path) -> None:
+    """Encode ``rgba`` (H, W, 4) as PNG to ``path`` via a temporary file and ``os.replace``.
+
+    zlib level 3 instead of Pillow's 6: half the encoding time for ≈5 % larger files.
+    """
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+    try:
+        with open(tmp, "xb") as fh:  # the umask's file mode, unlike mkstemp's 0600
+            mimage.imsave(fh, rgba, format="png", dpi=DPI, pil_kwargs={"compress_level": 3})
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def save_run_figures(result: RunResult, plant: Any, out_dir: str | Path, stem: str) -> list[Path]:
+    """Write the one-run figures as ``<stem>-outputs.png``, ``-error``, ``-inputs``,
+    ``-estimate`` and, for a plant that draws itself, ``-path`` (the robot: workspace and path,
+    paper Fig. 2) or ``-plant`` (its ``draw`` at the start and the end) into ``out_dir``
+    (created if missing); returns their paths.
+
+    ``plant`` is the run's plant object (``None``: no drawing).
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    makers: dict[str, Callable[[], Figure]] = {
+        "outputs": lambda: plot_outputs(result),
+        "error": lambda: plot_tracking_error(result),
+        "inputs": lambda: plot_inputs(result),
+        "estimate": lambda: plot_estimate(result),
+    }
+    if isinstance(plant, PKM):
+        makers["path"] = lambda: plot_path(result, plant)
+    elif callable(getattr(plant, "draw", None)):
+        makers["plant"] = lambda: plot_plant(result, plant)
+    paths = [out / f"{stem}-{kind}.png" for kind in makers]
+    # Drawing stays in this thread (matplotlib is not thread-safe); only the PNG encoding,
+    # pure Pillow/zlib that releases the GIL, runs in a worker, overlapping the next figure.
+    with ThreadPoolExecutor(max_workers=1) as encoder:
+        pending = []
+        for make, path in zip(makers.values(), paths, strict=True):
+            pending.append(encoder.submit(_write_png, _render(make()), path))
+            gc.collect()  # a Figure is a web of cycles: free each before drawing the next
+        for done in pending:
+            done.result()  # re-raises an encoding or file error here
+    return paths

@@ -1,0 +1,228 @@
+"""Figures of one run, for any plant: outputs against the reference, tracking error, inputs, and
+the estimate with its box.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+
+from ..loop import RunResult
+from ..metrics import rmse
+from .layout import (
+    _EDGE,
+    _LEGEND_ROW,
+    _TITLE,
+    _TITLE_LINE,
+    _XLABEL,
+    PAPER_COLOURS,
+    TIME_LABEL,
+    _axis_label,
+    _done,
+    _fit_margins,
+    _fixed_figure,
+    _noise_bound,
+    _scales,
+    _stacked,
+    _title,
+    _window_mask,
+    display,
+    pretty,
+)
+
+
+def plot_outputs(result: RunResult) -> Figure:
+    """The outputs vs time: measured ``y`` (thin, light), true ``C x`` (solid) and the
+    reference ``w`` (magenta, dashed as in paper Fig. 4); lengths in mm, angles in mrad.
+
+    Lines carry gids ``measured``, ``true`` and ``reference``.
+    """
+    info = result.plant
+    fig = _fixed_figure(9.0, 1.0 + 2.0 * info.ny)
+    axes = _stacked(fig, info.ny)
+    t = result.t
+    y_true = result.x @ info.C.T
+    scale = _scales(info.output_units)
+    for i, ax in enumerate(axes):
+        s = scale[i]
+        ax.plot(t, s * result.y[:, i], color="0.6", lw=0.6, label="measured y", gid="measured")
+        ax.plot(t, s * y_true[:, i], color="k", lw=1.2, label="true C x", gid="true")
+        ax.plot(
+            t,
+            s * result.w[:, i],
+            color=PAPER_COLOURS["reference"],
+            ls="--",
+            lw=1.2,
+            label="reference w",
+            gid="reference",
+        )
+        ax.set_ylabel(_axis_label(info.output_names[i], info.output_units[i]))
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="best", fontsize="small", ncols=3)
+    axes[-1].set_xlabel(TIME_LABEL)
+    fig.suptitle(_title(result, "Outputs"))
+    _fit_margins(fig, [list(axes)], top=_TITLE, bottom=_XLABEL)
+    return fig
+
+
+def plot_tracking_error(result: RunResult) -> Figure:
+    """Tracking error per output: true ``C x − w`` (solid) and measured ``y − w`` (faint), in
+    mm / mrad, with the measurement-noise band ±r shaded; the legend gives the RMSE of both,
+    the measured one being the paper's eq. (31) (k = 1 … T−1).
+
+    Lines carry gids ``error_true`` and ``error_measured``.
+    """
+    info = result.plant
+    fig = _fixed_figure(9.0, 1.0 + 2.0 * info.ny)
+    axes = _stacked(fig, info.ny)
+    n = _done(result)
+    t = result.t
+    e_true = result.x @ info.C.T - result.w
+    e_meas = result.y - result.w
+    sl = slice(1, n)
+    rmse_true = rmse(e_true[sl]) if n > 1 else np.full(info.ny, np.nan)
+    rmse_meas = rmse(e_meas[sl]) if n > 1 else np.full(info.ny, np.nan)
+    r = _noise_bound(result)
+    for i, ax in enumerate(axes):
+        unit, s = display(info.output_units[i])
+        ax.axhspan(
+            -s * r[i],
+            s * r[i],
+            color="tab:orange",
+            alpha=0.12,
+            lw=0,
+            label=f"noise band ±r = ±{s * r[i]:.3g} {unit}",
+        )
+        ax.plot(
+            t,
+            s * e_meas[:, i],
+            color="0.65",
+            lw=0.5,
+            label=f"measured y − w (RMSE eq. 31 = {s * rmse_meas[i]:.3g} {unit})",
+            gid="error_measured",
+        )
+        ax.plot(
+            t,
+            s * e_true[:, i],
+            color="k",
+            lw=1.1,
+            label=f"true C x − w (RMSE = {s * rmse_true[i]:.3g} {unit})",
+            gid="error_true",
+        )
+        ax.axhline(0.0, color="k", lw=0.5, alpha=0.5)
+        ax.set_ylabel(f"{pretty(info.output_names[i])} error" + (f" [{unit}]" if unit else ""))
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize="x-small")
+    axes[-1].set_xlabel(TIME_LABEL)
+    fig.suptitle(_title(result, "Tracking error"))
+    _fit_margins(fig, [list(axes)], top=_TITLE, bottom=_XLABEL)
+    return fig
+
+
+def plot_inputs(result: RunResult, window: tuple[float, float] | None = None) -> Figure:
+    """The inputs vs time (the robot: drive torques u_1 … u_4 [N·m]), stacked on a shared time
+    axis (as the paper's Fig. 3, which zooms on u_2 and u_4); ``window = (t0, t1)`` zooms on a
+    time span."""
+    info = result.plant
+    fig = _fixed_figure(9.0, 1.5 + 1.5 * info.nu)
+    axes = _stacked(fig, info.nu)
+    mask = _window_mask(result.t, window)
+    t = result.t[mask]
+    scale = _scales(info.input_units)
+    for j, ax in enumerate(axes):
+        ax.plot(t, scale[j] * result.u[mask, j], color="tab:blue", lw=0.9, gid=f"u{j + 1}")
+        ax.set_ylabel(_axis_label(info.input_names[j], info.input_units[j]))
+        ax.grid(True, alpha=0.3)
+    axes[-1].set_xlabel(TIME_LABEL)
+    if window is not None:
+        axes[-1].set_xlim(*window)
+    fig.suptitle(_title(result, "Inputs"))
+    _fit_margins(fig, [list(axes)], top=_TITLE, bottom=_XLABEL)
+    return fig
+
+
+def plot_estimate(result: RunResult) -> Figure:
+    """Estimation error per state, in error form: ``x̂ − x`` (line) and the estimator's box
+    ``[x_lo − x, x_hi − x]`` (shaded; the UBF box, WIN window-end box or KF ±3σ band). The true
+    state is inside the box exactly when the band covers zero; steps where it is outside are
+    marked with red ticks at zero. Error form makes sub-millimetre boxes visible.
+
+    Lines carry gids ``error`` and ``outside``; the band is the PolyCollection with gid ``box``.
+    """
+    info = result.plant
+    cols = 2 if info.n >= 4 else 1
+    rows = math.ceil(info.n / cols)
+    fig = _fixed_figure(11.0 if cols == 2 else 9.0, 1.5 + 2.0 * rows)
+    # filled column by column (the robot: pose left, velocities right); created in state
+    # order, so fig.axes[i] is state i
+    grid = fig.add_gridspec(rows, cols)
+    axes: list[Axes] = []
+    for i in range(info.n):
+        axes.append(fig.add_subplot(grid[i % rows, i // rows], sharex=axes[0] if axes else None))
+        if i % rows != rows - 1 and i != info.n - 1:
+            axes[-1].tick_params(labelbottom=False)
+    scale = _scales(info.state_units)
+    n = _done(result)
+    t = result.t[:n]
+    x = result.x[:n]
+    err = result.x_hat[:n] - x
+    lo = result.x_lo[:n] - x
+    hi = result.x_hi[:n] - x
+    outside = (lo > 0) | (hi < 0)
+    for i, ax in enumerate(axes):
+        s = scale[i]
+        ax.fill_between(
+            t,
+            s * lo[:, i],
+            s * hi[:, i],
+            color="tab:blue",
+            alpha=0.25,
+            lw=0,
+            label="box [x_lo − x, x_hi − x]",
+        )
+        ax.collections[-1].set_gid("box")
+        ax.plot(t, s * err[:, i], color="tab:blue", lw=0.9, label="x̂ − x", gid="error")
+        ax.axhline(0.0, color="k", lw=0.5, alpha=0.6)
+        k_out = np.flatnonzero(outside[:, i])
+        rate = 1.0 - k_out.size / max(n, 1)
+        ax.plot(
+            t[k_out],
+            np.zeros(k_out.size),
+            ls="none",
+            marker="|",
+            ms=9,
+            color="tab:red",
+            label="steps with x outside the box",
+            gid="outside",
+        )
+        ax.text(
+            0.01,
+            0.97,
+            f"enclosed {100 * rate:.1f} % ({k_out.size} steps outside)",
+            transform=ax.transAxes,
+            va="top",
+            fontsize="x-small",
+            color="tab:red" if k_out.size else "0.3",
+        )
+        ax.set_ylabel(_axis_label(info.state_names[i], info.state_units[i]))
+        ax.grid(True, alpha=0.3)
+    columns = [axes[c * rows : (c + 1) * rows] for c in range(cols)]
+    for column in columns:
+        column[-1].set_xlabel(TIME_LABEL)
+    fig.legend(
+        handles=[axes[0].collections[0], axes[0].get_lines()[0], axes[0].get_lines()[-1]],
+        loc="lower center",
+        bbox_to_anchor=(0.5, _EDGE / fig.get_figheight()),
+        ncols=3,
+        fontsize="small",
+    )
+    fig.suptitle(
+        _title(result, "State estimate")
+        + "\nerror form, x̂ − x and the box [x_lo − x, x_hi − x]: the true state is in the box"
+        " where the band covers 0"
+    )
+    _fit_margins(fig, columns, top=_TITLE + _TITLE_LINE, bottom=_XLABEL + _LEGEND_ROW)
+    return fig

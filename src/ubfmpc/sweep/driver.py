@@ -1,0 +1,240 @@
+"""The sweep driver: the archive lock, the free-space check, and :func:`run_sweep`, which resumes,
+computes what is missing and archives each run as it finishes.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import signal
+import threading
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..archive import Archive, ArchiveError
+from ..loop import RunResult
+from .executors import RunOutcome, execute
+from .spec import SweepError, Task
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """A KeyboardInterrupt (Ctrl-C, or SIGTERM turned into one by the CLI) stopped the sweep;
+    the runs archived before it are kept.
+
+    Raised by :func:`run_sweep` after the archive is closed and its lock released; ``summary``
+    says what was done of the ``todo`` runs, ``cause`` is the original interrupt.
+    """
+
+    def __init__(self, summary: SweepSummary, todo: int, cause: KeyboardInterrupt) -> None:
+        self.summary, self.todo, self.cause = summary, todo, cause
+        super().__init__(f"interrupted after {self.done} of {todo} runs")
+
+    @property
+    def done(self) -> int:
+        """Runs computed and archived before the interrupt."""
+        return len(self.summary.completed) + len(self.summary.failed)
+
+
+#: Free space a run needs before it is written: twice its raw bytes (HDF5's chunk indices
+#: and attributes add ≈ 15 % to short runs; compression saves more on long ones) plus this
+#: margin for the file's own metadata flushes. libhdf5 does not fail cleanly when the disk
+#: fills (it reports some write errors only when objects are freed, and can crash), so the
+#: sweep never lets it get there.
+FREE_SPACE_MARGIN = 512 * 1024
+
+
+# ----------------------------------------------------------------------------- the driver
+@contextmanager
+def archive_lock(path: Path) -> Iterator[None]:
+    """An exclusive lock file ``<archive>.lock`` so two sweeps never write one archive.
+
+    The lock is an ``flock`` on the file, held while the sweep runs; the kernel drops it when
+    its process ends, however it ends, so a lock file left by a killed sweep is stale and
+    taken over (no guessing from pid numbers, which the system reuses). The file holds the
+    owner's pid, for the message. It is removed when the sweep ends.
+    """
+    import fcntl
+
+    lock = path.with_name(path.name + ".lock")
+    while True:
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_RDWR, 0o644)
+        except OSError as exc:
+            raise SweepError(
+                f"cannot create the lock file {lock} ({exc.strerror}); is {lock.parent} "
+                "writable? pass another --out"
+            ) from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            try:
+                pid = os.read(fd, 32).decode(errors="replace").strip() or "?"
+            finally:
+                os.close(fd)
+            raise SweepError(
+                f"{path} is being written by another ubfmpc sweep (pid {pid}); wait for it to "
+                "finish, or use another --out"
+            ) from None
+        try:  # the file we locked may have been removed by its last owner meanwhile
+            same = os.fstat(fd).st_ino == os.stat(lock).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    try:
+        os.ftruncate(fd, 0)
+        os.write(fd, str(os.getpid()).encode())
+        yield
+    finally:
+        lock.unlink(missing_ok=True)
+        os.close(fd)
+
+
+@contextmanager
+def _signals_held(deliver: bool = True) -> Iterator[None]:
+    """Hold SIGINT and SIGTERM while the block runs (one run being written into the archive,
+    or the cleanup after an interrupt), then deliver them (``deliver=False``: drop them).
+
+    A no-op outside the main thread, where Python cannot change signal handlers.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous: dict[int, Any] = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        handler = signal.getsignal(sig)
+        if handler is None or handler == signal.SIG_IGN:  # set outside Python, or ignored
+            continue
+        previous[sig] = signal.signal(sig, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        for held, handler in previous.items():
+            signal.signal(held, handler)
+        if deliver:
+            for signum in dict.fromkeys(caught):
+                signal.raise_signal(signum)
+
+
+def _raw_bytes(result: RunResult) -> int:
+    arrays = [result.t, result.w, result.x, result.y, result.x_hat, result.x_lo, result.x_hi,
+              result.u, result.A, result.B, result.cost_J, result.events_empty,
+              *result.timing.values(), *result.extras.values()]  # fmt: skip
+    return sum(np.asarray(a).nbytes for a in arrays) + len(result.config_yaml.encode())
+
+
+def require_free_space(directory: Path, result: RunResult) -> None:
+    """Raise ``OSError(ENOSPC)`` unless ``directory`` has room to archive ``result``.
+
+    Needs ``2 × raw bytes + FREE_SPACE_MARGIN`` free (see :data:`FREE_SPACE_MARGIN`).
+    """
+    needed = 2 * _raw_bytes(result) + FREE_SPACE_MARGIN
+    try:
+        st = os.statvfs(directory)
+    except (OSError, AttributeError):  # no statvfs: let the write itself fail
+        return
+    free = st.f_bavail * st.f_frsize
+    if free < needed:
+        raise OSError(
+            errno.ENOSPC,
+            f"No space left on device: {free / 1024:.0f} KiB free in {directory}, writing a run "
+            f"needs {needed / 1024:.0f} KiB",
+        )
+
+
+@dataclass
+class SweepSummary:
+    """What a sweep did: totals, the skipped (already finished) and the failed runs."""
+
+    total: int
+    skipped: int
+    completed: list[str] = field(default_factory=list)
+    failed: list[tuple[Task, str]] = field(default_factory=list)
+    stopped_early: bool = False
+
+
+def run_sweep(
+    tasks: Sequence[Task],
+    out: Path,
+    *,
+    jobs: int = 1,
+    dask: str | None = None,
+    fail_fast: bool = False,
+    retry_failed: bool = False,
+    on_start: Callable[[int, int], None] | None = None,
+    on_done: Callable[[RunOutcome], None] | None = None,
+) -> SweepSummary:
+    """Run the tasks missing from archive ``out`` and append each run as it completes.
+
+    ``on_start(total, to_run)`` is called once before computing, ``on_done(outcome)`` after each
+    run is archived. Failed runs are archived with status "failed" and their error; the sweep
+    goes on unless ``fail_fast``. ``retry_failed`` recomputes runs archived as failed.
+
+    Nothing stops it without leaving the archive closed, readable, holding every run finished
+    before, and the lock released: a run is written with SIGINT and SIGTERM held; an interrupt
+    (``KeyboardInterrupt``, or SIGTERM turned into one) discards the runs in flight, stops the
+    workers and raises :class:`SweepInterrupted`; an archive that cannot be written (disk full,
+    I/O error; checked with :func:`require_free_space` before each run) stops the sweep with a
+    :class:`SweepError`. A rerun computes only what is missing.
+    """
+    if not out.parent.is_dir():
+        raise SweepError(f"output directory {out.parent} does not exist; create it or pass --out")
+    if out.is_dir():
+        raise SweepError(f"{out} is a directory; --out expects the path of an .h5 archive")
+    interrupted: KeyboardInterrupt | None = None
+    write_error: str | None = None
+    with archive_lock(out):
+        try:
+            archive = Archive(out, "a")
+        except ArchiveError as exc:
+            raise SweepError(str(exc)) from None
+        with archive:
+            finished = archive.completed_ids(include_failed=not retry_failed)
+            todo = [t for t in tasks if t.run_id not in finished]
+            summary = SweepSummary(total=len(tasks), skipped=len(tasks) - len(todo))
+            if on_start is not None:
+                on_start(len(tasks), len(todo))
+            outcomes = execute(todo, jobs=jobs, dask=dask)
+            try:
+                for outcome in outcomes:
+                    with _signals_held():
+                        try:
+                            require_free_space(out.parent, outcome.result)
+                            archive.add_run(outcome.result, config=outcome.task.config,
+                                            metrics=outcome.metrics, replace=True)  # fmt: skip
+                        except (OSError, RuntimeError, ArchiveError) as exc:
+                            write_error = f"{outcome.task.label}: {exc}"
+                            break
+                        if outcome.result.status == "complete":
+                            summary.completed.append(outcome.task.run_id)
+                        else:
+                            summary.failed.append((outcome.task, outcome.result.error))
+                        if on_done is not None:
+                            on_done(outcome)
+                    if fail_fast and summary.failed:
+                        summary.stopped_early = True
+                        break
+            except KeyboardInterrupt as exc:
+                interrupted = exc
+            finally:
+                with _signals_held(deliver=interrupted is None):
+                    close = getattr(outcomes, "close", None)
+                    if close is not None:
+                        close()
+    if interrupted is not None:
+        raise SweepInterrupted(summary, len(todo), interrupted) from None
+    if write_error is not None:
+        done = len(summary.completed) + len(summary.failed)
+        raise SweepError(
+            f"could not write to {out}: {write_error}; the sweep stopped after {done} of "
+            f"{len(todo)} runs, and the archive keeps every run finished before — free space "
+            "(or fix the disk) and rerun the same command to resume"
+        )
+    return summary

@@ -1,0 +1,191 @@
+"""Where runs are computed: serially, on worker processes or on a Dask cluster; a worker never
+raises, a crash becomes a failed run.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+import traceback
+from collections.abc import Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..config import (
+    reference_of,
+    validate_config,
+)
+from ..experiment import run_experiment
+from ..loop import TIMING_PARTS, RunResult
+from ..metrics import compute_metrics
+from .spec import SweepError, Task
+
+
+@dataclass
+class RunOutcome:
+    """What a worker returns: the run and its figures of merit (or the failure)."""
+
+    task: Task
+    result: RunResult
+    metrics: dict[str, Any]
+
+
+# ----------------------------------------------------------------------------- workers
+def failed_result(task: Task, error: str) -> RunResult:
+    """A failed run that produced no trajectory (the worker itself failed): zero-length arrays
+    with the plant's sizes (none when even the plant could not be built)."""
+    import yaml
+
+    from ..plants import PlantInfo, make_plant
+
+    cfg = task.config
+    try:
+        info = make_plant(cfg["plant"]["model"], cfg["plant"]["params"])[1]
+    except Exception:  # the worker could not even build the plant: record no sizes
+        info = PlantInfo(str(cfg["plant"]["model"]), (), (), (), (), (), (), np.zeros((0, 0)))
+    n, nu, ny = info.n, info.nu, info.ny
+    e = np.zeros((0,))
+    return RunResult(
+        name=cfg["name"], estimator=cfg["estimator"]["kind"], cost=cfg["controller"]["cost"],
+        seed=cfg["seed"], config_yaml=yaml.safe_dump(cfg, sort_keys=False), plant=info, t=e,
+        w=np.zeros((0, ny)), x=np.zeros((0, n)), y=np.zeros((0, ny)), x_hat=np.zeros((0, n)),
+        x_lo=np.zeros((0, n)), x_hi=np.zeros((0, n)), u=np.zeros((0, nu)),
+        A=np.zeros((0, n, n)), B=np.zeros((0, n, nu)), cost_J=e,
+        timing={p: e for p in TIMING_PARTS}, events_empty=np.zeros(0, dtype=np.int64),
+        status="failed", error=error, steps=0,
+    )  # fmt: skip
+
+
+def run_task(task: Task) -> RunOutcome:
+    """Simulate one task (in any process): never raises; a crash becomes a failed outcome."""
+    try:
+        cfg = validate_config(task.config, task.label, task.search_path)
+        result = run_experiment(cfg)
+        metrics = compute_metrics(result, cfg.sampling_period, reference_of(cfg).hold_start)
+    except Exception as exc:  # a bug or a resource problem: archive it as a failed run
+        detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
+        return RunOutcome(task, failed_result(task, f"worker error: {detail}"), {})
+    return RunOutcome(task, result, metrics)
+
+
+def _serial(tasks: Sequence[Task]) -> Iterator[RunOutcome]:
+    for task in tasks:
+        yield run_task(task)
+
+
+def _ignore_interrupts() -> None:
+    """Pool initializer: Ctrl-C is the driver's business (it stops the workers itself), so a
+    worker never prints a KeyboardInterrupt traceback of its own."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@contextmanager
+def _spawning_without_sigint() -> Iterator[None]:
+    """Ignore SIGINT while worker processes are started: a spawned interpreter inherits the
+    ignored disposition (CPython installs its KeyboardInterrupt handler only where SIGINT is
+    at its default), which covers a worker's start-up before its initializer runs. Only the
+    few milliseconds of ``fork``/``exec`` are covered, so no Ctrl-C of the user is lost."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Cancel what has not started and kill the workers now (the runs in flight are discarded:
+    a rerun redoes them), so that Ctrl-C or --fail-fast does not wait for long runs."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in processes:
+        if proc.is_alive():
+            proc.terminate()
+    for proc in processes:
+        proc.join(timeout=5)
+
+
+def _processes(tasks: Sequence[Task], jobs: int) -> Iterator[RunOutcome]:
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("spawn")  # no fork of the driver's threads and locks
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_ignore_interrupts)
+    pending: dict[Future[RunOutcome], Task] = {}
+    queue = list(tasks)
+    try:
+        while queue or pending:
+            while queue and len(pending) < 2 * jobs:
+                task = queue.pop(0)
+                with _spawning_without_sigint():  # submit() starts the workers on demand
+                    pending[pool.submit(run_task, task)] = task
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                task = pending.pop(fut)
+                try:
+                    outcome = fut.result()
+                except Exception as exc:  # the worker process died
+                    outcome = RunOutcome(task, failed_result(task, f"worker died: {exc}"), {})
+                yield outcome
+    finally:
+        if pending or queue:  # stopped early: interrupted, --fail-fast or an archive error
+            _stop_workers(pool)
+        else:
+            pool.shutdown(wait=True)
+
+
+@contextmanager
+def _dask_client(address: str, jobs: int) -> Iterator[Any]:
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        raise SweepError(
+            "--dask needs the optional Dask extra: pip install 'ubfmpc[dask]'"
+        ) from None
+    if address == "local":
+        cluster = LocalCluster(
+            n_workers=jobs, threads_per_worker=1, processes=True, host="127.0.0.1",
+            dashboard_address=None,
+        )  # fmt: skip
+        with cluster, Client(cluster) as client:
+            yield client
+    else:
+        try:
+            client = Client(address, timeout="10s")
+        except (OSError, TimeoutError) as exc:
+            raise SweepError(f"--dask {address}: cannot reach the scheduler ({exc})") from None
+        with client:
+            yield client
+
+
+def _dask(tasks: Sequence[Task], address: str, jobs: int) -> Iterator[RunOutcome]:
+    from dask.distributed import as_completed
+
+    with _dask_client(address, jobs) as client:
+        futures = {
+            client.submit(run_task, t, key=f"ubfmpc-{t.run_id}", pure=False): t for t in tasks
+        }
+        try:
+            for fut in as_completed(futures):
+                task = futures[fut]
+                try:
+                    yield fut.result()
+                except Exception as exc:
+                    yield RunOutcome(task, failed_result(task, f"dask worker failed: {exc}"), {})
+        finally:
+            for fut in futures:
+                fut.cancel()
+
+
+def execute(tasks: Sequence[Task], jobs: int = 1, dask: str | None = None) -> Iterator[RunOutcome]:
+    """Run ``tasks`` and yield each outcome as it completes (order depends on the executor)."""
+    if dask is not None:
+        return _dask(tasks, dask, jobs)
+    if jobs > 1 and len(tasks) > 1:
+        return _processes(tasks, jobs)
+    return _serial(tasks)

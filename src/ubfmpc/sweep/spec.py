@@ -1,0 +1,238 @@
+"""A sweep as the user describes it (command line or sweep file) and its expansion into validated
+tasks, one resolved config each.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..archive import canonical_json, run_id
+from ..config import (
+    ConfigError,
+    apply_overrides,
+    read_yaml,
+    resolved_dict,
+    validate_config,
+)
+
+#: The paper's grid (Sec. IV-B): both estimators × both cost functions.
+PAPER_ESTIMATORS = ("ubf", "win")
+
+
+PAPER_COSTS = ("stcf", "incf")
+
+
+DEFAULT_SEEDS = "0:5"
+
+
+class SweepError(ValueError):
+    """A sweep cannot start or go on: bad grid, bad sweep file, the archive is in use or cannot
+    be written (its message says what to do)."""
+
+
+@dataclass(frozen=True)
+class Task:
+    """One run of a sweep: its resolved config (plain data), id and a short label.
+
+    ``search_path``: the directory of the config file, where a ``module:attr`` plant is looked
+    for (every worker puts it on ``sys.path`` before it builds the plant)."""
+
+    run_id: str
+    config: dict[str, Any]
+    label: str
+    search_path: tuple[str, ...] = ()
+
+
+@dataclass
+class SweepSpec:
+    """A sweep as the user describes it (command line or a sweep file such as configs/paper.yaml).
+
+    configs : experiment config files; estimators, costs : grid axes;
+    seeds : ``"a:b"`` (b exclusive), ``"a,b,c"`` or a list; grid : config key → values (extra
+    axes); overrides : ``key=value`` applied to every run; out : the archive.
+    """
+
+    configs: list[Path]
+    estimators: list[str] = field(default_factory=lambda: list(PAPER_ESTIMATORS))
+    costs: list[str] = field(default_factory=lambda: list(PAPER_COSTS))
+    seeds: list[int] = field(default_factory=lambda: parse_seeds(DEFAULT_SEEDS))
+    grid: dict[str, list[Any]] = field(default_factory=dict)
+    overrides: list[str] = field(default_factory=list)
+    out: Path = Path("results/sweep.h5")
+
+
+def parse_seeds(text: str | Sequence[int]) -> list[int]:
+    """``"0:10"`` → 0 … 9, ``"1,4,7"`` → [1, 4, 7], ``"3"`` → [3]; lists pass through."""
+    if not isinstance(text, str):
+        return [int(s) for s in text]
+    try:
+        if ":" in text:
+            a, b = text.split(":", 1)
+            seeds = list(range(int(a), int(b)))
+        else:
+            seeds = [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise SweepError(
+            f"--seeds {text!r}: expected a:b (b exclusive), a,b,c or one seed"
+        ) from None
+    if not seeds or min(seeds) < 0:
+        raise SweepError(f"--seeds {text!r}: expected at least one seed ≥ 0")
+    return seeds
+
+
+def parse_grid(items: Sequence[str]) -> dict[str, list[Any]]:
+    """``["controller.horizon=5,10,20"]`` → {"controller.horizon": [5, 10, 20]} (YAML values)."""
+    import yaml
+
+    grid: dict[str, list[Any]] = {}
+    for item in items:
+        key, sep, values = item.partition("=")
+        if not sep or not key.strip() or not values.strip():
+            raise SweepError(f"--grid {item!r}: expected key.path=v1,v2,…")
+        try:
+            parsed = yaml.safe_load(f"[{values}]")
+        except yaml.YAMLError:
+            raise SweepError(f"--grid {item!r}: the values are not valid YAML") from None
+        grid[key.strip()] = list(parsed)
+    return grid
+
+
+def _yaml_value(value: Any) -> str:
+    return canonical_json(value)  # JSON is YAML: an unambiguous override value
+
+
+def _str_list(path: Path, key: str, value: Any) -> list[str]:
+    if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+        raise SweepError(f"{path}: {key}: expected a non-empty list of names, got {value!r}")
+    return list(value)
+
+
+def load_sweep_file(path: Path) -> SweepSpec:
+    """A sweep file: ``configs`` (paths relative to the file), ``estimators``, ``costs``,
+    ``seeds``, ``grid`` (key → list), ``set`` (list of key=value) and ``out``.
+
+    Every malformed key is a :class:`SweepError` naming the file and the key.
+    """
+    data = read_yaml(path)
+    known = {"configs", "estimators", "costs", "seeds", "grid", "set", "out"}
+    unknown = sorted(str(k) for k in set(data) - known)
+    if unknown:
+        raise SweepError(
+            f"{path}: unknown sweep key(s) {', '.join(unknown)}; known: {sorted(known)}"
+        )
+    configs = data.get("configs")
+    if not isinstance(configs, list) or not configs or not all(isinstance(c, str) for c in configs):
+        raise SweepError(f"{path}: configs: expected a list of config files")
+    grid = data.get("grid") or {}
+    if not isinstance(grid, dict) or not all(
+        isinstance(k, str) and isinstance(v, list) and v for k, v in grid.items()
+    ):
+        raise SweepError(f"{path}: grid: expected a mapping of config keys to lists of values")
+    spec = SweepSpec(configs=[path.parent / c for c in configs], grid=grid)
+    if "estimators" in data:
+        spec.estimators = _str_list(path, "estimators", data["estimators"])
+    if "costs" in data:
+        spec.costs = _str_list(path, "costs", data["costs"])
+    if "seeds" in data:
+        seeds = data["seeds"]
+        if isinstance(seeds, list) and not all(
+            isinstance(v, int) and not isinstance(v, bool) for v in seeds
+        ):
+            raise SweepError(f"{path}: seeds: expected integers ≥ 0, got {seeds!r}")
+        if not isinstance(seeds, list | str | int) or isinstance(seeds, bool):
+            raise SweepError(f"{path}: seeds: expected a:b, a,b,c, one seed or a list")
+        spec.seeds = parse_seeds(seeds if isinstance(seeds, list) else str(seeds))
+    overrides = data.get("set") or []
+    if not isinstance(overrides, list) or not all(isinstance(o, str) for o in overrides):
+        raise SweepError(f"{path}: set: expected a list of key.path=value strings")
+    spec.overrides = list(overrides)
+    if "out" in data:
+        if not isinstance(data["out"], str) or not data["out"]:
+            raise SweepError(f"{path}: out: expected the path of the archive, got {data['out']!r}")
+        spec.out = Path(data["out"])
+    return spec
+
+
+def is_sweep_file(path: Path) -> bool:
+    """True for a YAML mapping with a ``configs`` key (a sweep file, not an experiment)."""
+    try:
+        return "configs" in read_yaml(path)
+    except ConfigError:
+        return False
+
+
+def expand(spec: SweepSpec) -> list[Task]:
+    """The Cartesian product of the spec, validated up front; duplicates collapse by run id.
+
+    Every problem of every grid point is collected into one :class:`ConfigError`. The keys the
+    grid itself sets (estimator, cost, seed) cannot also be set by ``--set``/``--grid``, where
+    they would be silently overridden.
+    """
+    owned = {"estimator.kind": "--estimators", "controller.cost": "--costs", "seed": "--seeds"}
+    for key in [item.partition("=")[0].strip() for item in spec.overrides] + list(spec.grid):
+        if key in owned:
+            raise SweepError(f"{key} is a sweep axis: set it with {owned[key]}, not --set/--grid")
+    tasks: dict[str, Task] = {}
+    problems: list[str] = []
+    axes = list(spec.grid.items())
+    for path in spec.configs:
+        try:
+            base = read_yaml(path)
+        except ConfigError as exc:
+            problems.extend(exc.problems)
+            continue
+        for est, cost, values in itertools.product(
+            spec.estimators, spec.costs, itertools.product(*(v for _, v in axes))
+        ):
+            grid_items = [f"{k}={_yaml_value(v)}" for (k, _), v in zip(axes, values, strict=True)]
+            for seed in spec.seeds:
+                overrides = [*spec.overrides, f"estimator.kind={est}", f"controller.cost={cost}",
+                             *grid_items, f"seed={seed}"]  # fmt: skip
+                try:
+                    cfg = validate_config(
+                        apply_overrides(base, overrides), f"{path} (sweep)", [path.parent]
+                    )
+                except ConfigError as exc:
+                    problems.extend(p for p in exc.problems if p not in problems)
+                    continue
+                resolved = resolved_dict(cfg)
+                rid = run_id(canonical_json(resolved))
+                extra = " ".join(grid_items)
+                label = f"{cfg.name} {est}&{cost}{' ' + extra if extra else ''} seed {seed}"
+                tasks.setdefault(rid, Task(rid, resolved, label, (str(path.parent.resolve()),)))
+    if problems:
+        raise ConfigError(problems)
+    return list(tasks.values())
+
+
+def build_spec(
+    paths: Sequence[Path],
+    *,
+    estimators: Sequence[str] | None = None,
+    costs: Sequence[str] | None = None,
+    seeds: str | None = None,
+    grid: Sequence[str] = (),
+    overrides: Sequence[str] = (),
+    out: Path | None = None,
+) -> SweepSpec:
+    """The sweep the command line describes: one sweep file (a YAML with ``configs:``) or
+    experiment configs, then the options on top — ``estimators`` and ``costs`` (names; empty
+    or None keeps the file's or the default), ``seeds`` (``a:b``, ``a,b,c``), ``grid`` items
+    ``key=v1,v2``, ``overrides`` ``key=value`` and the archive ``out``. Raises
+    :class:`SweepError` or ``ConfigError``."""
+    if len(paths) == 1 and paths[0].is_file() and is_sweep_file(paths[0]):
+        spec = load_sweep_file(paths[0])
+    else:
+        spec = SweepSpec(configs=list(paths))
+    spec.estimators = list(estimators or spec.estimators)
+    spec.costs = list(costs or spec.costs)
+    if seeds is not None:
+        spec.seeds = parse_seeds(seeds)
+    spec.grid.update(parse_grid(grid))
+    spec.overrides += list(overrides)
+    spec.out = out or spec.out
+    return spec
