@@ -62,3 +62,10 @@ def signal_group(proc: subprocess.Popen[bytes], signum: int) -> None:
     """Send ``signum`` to the process group of ``proc`` (all of a sweep's processes)."""
     with contextlib.suppress(ProcessLookupError):
         os.killpg(proc.pid, signum)
+
+
+def only_archive(directory: Path) -> Path:
+    """The one archive ``ubfmpc run`` wrote into ``directory`` (its name carries a run-id
+    suffix when the run had ``--set`` overrides)."""
+    (path,) = [p for p in directory.glob("*.h5") if not p.name.startswith(".")]
+    return path

@@ -9,6 +9,7 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
+from helpers import only_archive
 from ubfmpc.archive import list_runs, load_run
 from ubfmpc.cli import app
 
@@ -48,14 +49,15 @@ def test_run_writes_archive_and_figures_and_prints_the_table(tmp_path: Path) -> 
         app, ["run", "configs/exp2.yaml", "--out", str(tmp_path), "--seed", "2", *SHORT]
     )
     assert result.exit_code == 0, result.output
-    archive = tmp_path / "exp2-ubf-incf-s2.h5"
+    archive = only_archive(tmp_path)
+    assert archive.name.startswith("exp2-ubf-incf-s2-") and len(archive.stem) == 25  # + 8 hex
     (info,) = list_runs(archive)
     assert info.status == "complete" and info.seed == 2
     stored = load_run(archive, info.run_id)
     assert stored.config["reference"]["hold"] == 0.3
     pngs = sorted(p.name for p in tmp_path.glob("*.png"))
     assert pngs == sorted(
-        f"exp2-ubf-incf-s2-{k}.png" for k in ("outputs", "error", "inputs", "estimate", "path")
+        f"{archive.stem}-{k}.png" for k in ("outputs", "error", "inputs", "estimate", "path")
     )
     assert "rmse_y" in result.stdout and "real-time factor" in result.stdout
     assert not list(tmp_path.glob(".*tmp*"))
@@ -86,13 +88,13 @@ def test_failed_run_exits_one_and_is_archived_as_failed(tmp_path: Path) -> None:
     )
     assert result.exit_code == 1
     assert "failed" in result.output
-    (info,) = list_runs(tmp_path / "exp2-ubf-incf-s0.h5")
+    (info,) = list_runs(only_archive(tmp_path))
     assert info.failed and info.error.startswith("step ")
 
 
 def test_show_lists_runs(tmp_path: Path) -> None:
     runner.invoke(app, ["run", "configs/exp2.yaml", "--out", str(tmp_path), "--no-plot", *SHORT])
-    result = runner.invoke(app, ["show", str(tmp_path / "exp2-ubf-incf-s0.h5")])
+    result = runner.invoke(app, ["show", str(only_archive(tmp_path))])
     assert result.exit_code == 0, result.output
     assert (
         "1 run(s)" in result.stdout
@@ -119,7 +121,7 @@ def test_help_teaches_every_command() -> None:
     assert result.exit_code == 0
     listed = {line.split()[1] for line in result.stdout.splitlines() if line.startswith("│ ")}
     registered = {c.name or c.callback.__name__ for c in app.registered_commands}  # type: ignore[union-attr]
-    assert registered == {"run", "sweep", "report", "validate", "show"}
+    assert registered == {"run", "sweep", "report", "validate", "show", "compare"}
     assert registered <= listed, listed
     run_help = runner.invoke(app, ["run", "--help"]).stdout
     for flag in ("--set", "--seed", "--out", "--plot", "--force"):
@@ -127,13 +129,23 @@ def test_help_teaches_every_command() -> None:
 
 
 def test_report_renders_table_and_claims_from_a_sweep(tmp_path: Path) -> None:
+    """A shortened Exp. II is not at the paper's settings: --paper-config names it as such."""
     archive = tmp_path / "sweep.h5"
-    sweep = ["sweep", "configs/exp2.yaml", "--seeds", "0", "--out", str(archive),
-             "--set", "reference.hold=1.3", "--set", "reference.segment_time=1.0"]  # fmt: skip
+    short = tmp_path / "exp2-short.yaml"
+    text = Path("configs/exp2.yaml").read_text()
+    text = text.replace("hold: 4.0", "hold: 1.3").replace("segment_time: 2.0", "segment_time: 1.0")
+    short.write_text(text)
+    sweep = ["sweep", str(short), "--seeds", "0", "--out", str(archive)]
     assert runner.invoke(app, sweep).exit_code == 0
+    plain = runner.invoke(app, ["report", str(archive), "--out", str(tmp_path / "plain")])
+    assert plain.exit_code == 0 and "no run at the paper's settings" in plain.stderr
+    assert not (tmp_path / "plain" / "table1.md").exists()
+    assert (tmp_path / "plain" / "study.csv").is_file()
     result = runner.invoke(
-        app, ["report", str(archive), "--out", str(tmp_path / "rep"), "-f", "md"]
-    )
+        app,
+        ["report", str(archive), "--out", str(tmp_path / "rep"), "-f", "md",
+         "--paper-config", str(short)],
+    )  # fmt: skip
     assert result.exit_code == 0, result.output
     assert "Table I" in result.stdout and "(d)" in result.stdout
     assert (tmp_path / "rep" / "report.md").is_file() and (tmp_path / "rep" / "table1.md").is_file()
@@ -143,14 +155,23 @@ def test_report_renders_table_and_claims_from_a_sweep(tmp_path: Path) -> None:
 
 
 def test_run_refuses_to_replace_a_different_run_without_force(tmp_path: Path) -> None:
-    base = ["run", "configs/exp2.yaml", "--out", str(tmp_path), "--no-plot", *SHORT]
+    """Two config files with one `name` make one archive name: the second run is refused
+    unless --force (with --set the names differ by the run id and never collide)."""
+    text = Path("configs/exp2.yaml").read_text().replace("hold: 4.0", "hold: 0.3")
+    (tmp_path / "a.yaml").write_text(text)
+    (tmp_path / "b.yaml").write_text(text.replace("q_dy: 3.0", "q_dy: 7.0"))
+    out = tmp_path / "out"
+    out.mkdir()
+    base = ["run", str(tmp_path / "a.yaml"), "--out", str(out), "--no-plot"]
     assert runner.invoke(app, base).exit_code == 0
     assert runner.invoke(app, base).exit_code == 0  # the same run is recomputed
-    (first,) = list_runs(tmp_path / "exp2-ubf-incf-s0.h5")
-    other = [*base, "--set", "controller.q_dy=7"]
+    (first,) = list_runs(out / "exp2-ubf-incf-s0.h5")
+    other = ["run", str(tmp_path / "b.yaml"), "--out", str(out), "--no-plot"]
     refused = runner.invoke(app, other)
     assert refused.exit_code == 2 and "--force" in refused.output
-    assert [r.run_id for r in list_runs(tmp_path / "exp2-ubf-incf-s0.h5")] == [first.run_id]
+    assert [r.run_id for r in list_runs(out / "exp2-ubf-incf-s0.h5")] == [first.run_id]
     assert runner.invoke(app, [*other, "--force"]).exit_code == 0
-    (replaced,) = list_runs(tmp_path / "exp2-ubf-incf-s0.h5")
+    (replaced,) = list_runs(out / "exp2-ubf-incf-s0.h5")
     assert replaced.run_id != first.run_id
+    with_set = runner.invoke(app, [*base, "--set", "controller.q_dy=5"])
+    assert with_set.exit_code == 0 and len(list(out.glob("*.h5"))) == 2  # no collision

@@ -14,6 +14,7 @@ import yaml
 from typer.testing import CliRunner
 
 import ubfmpc
+from helpers import only_archive
 from ubfmpc.cli import app
 from ubfmpc.config import ConfigError, load_config, resolved_dict
 from ubfmpc.plants import LTI, PlantInfo, contract_problems
@@ -102,12 +103,13 @@ def test_a_plant_of_a_test_file_goes_through_run_show_sweep_and_report(tmp_path:
     assert res.exit_code == 0, res.output
     res = runner.invoke(app, ["report", str(sweep), "--out", str(tmp_path / "rep")])
     assert res.exit_code == 0, res.output
-    text = (tmp_path / "rep" / "groups.csv").read_text()
+    text = (tmp_path / "rep" / "study.csv").read_text()
     runs = ubfmpc.load(sweep)
     assert len(runs) == 4
     mean = np.mean([r.metrics["rmse_y"][0] for r in runs if r.estimator == "ubf"])
-    row = next(line for line in text.splitlines() if ",ubf,incf,rmse_y,pos," in line)
-    assert float(row.split(",")[6]) == pytest.approx(mean, rel=1e-12)
+    assert text.splitlines()[0] == "estimator.kind,metric,component,mean,std,ci95,n"
+    row = next(line for line in text.splitlines() if line.startswith("ubf,rmse_y,pos,"))
+    assert float(row.split(",")[3]) == pytest.approx(mean, rel=1e-12)
 
 
 @pytest.mark.parametrize(
@@ -208,39 +210,41 @@ def test_the_pendulum_example_runs_from_its_own_directory(tmp_path: Path) -> Non
          "--set", "reference.points=[[0.1], [0.4]]", "--set", "reference.tail=0.1"],
     )  # fmt: skip
     assert res.exit_code == 0, res.output
-    assert (tmp_path / "pendulum-ubf-incf-s0-plant.png").is_file()
-    (run,) = ubfmpc.load(tmp_path / "pendulum-ubf-incf-s0.h5")
+    archive = only_archive(tmp_path)
+    assert (tmp_path / f"{archive.stem}-plant.png").is_file()
+    (run,) = ubfmpc.load(archive)
     assert run.plant.state_names == ("θ", "ω") and run.status == "complete"
     assert run.metrics["rmse_y"][0] < 0.05
 
 
 def test_two_runs_racing_into_one_file_never_lose_one_silently(tmp_path: Path, monkeypatch) -> None:
-    """Regression: two `ubfmpc run` of one config with different --set into one --out both
-    passed the replace check before either finished, and the second rename silently replaced
-    the first run. The publish is now exclusive: the second is refused, the first run kept."""
+    """Regression: two `ubfmpc run` of one config name with different settings into one --out
+    both passed the replace check before either finished, and the second rename silently
+    replaced the first run. The publish is now exclusive: the second is refused, the first
+    kept. (With --set their names differ by the run id; here two config files share a name.)"""
     import ubfmpc.api
 
-    config = _write(tmp_path, _config())
+    first_cfg = _write(tmp_path, _config())
+    second_cfg = tmp_path / "other.yaml"
+    second_cfg.write_text(yaml.safe_dump(_config(controller={"q_u": 1e-3, "horizon": 8})))
     runner = CliRunner()
-    first = runner.invoke(app, ["run", str(config), "--out", str(tmp_path), "--no-plot",
-                                "--set", "controller.horizon=5"])  # fmt: skip
+    first = runner.invoke(app, ["run", str(first_cfg), "--out", str(tmp_path), "--no-plot"])
     assert first.exit_code == 0, first.output
     path = tmp_path / "spring-ubf-incf-s0.h5"
     (kept,) = ubfmpc.load(path)
     # the second run's early check ran before the first published: let it pass
     monkeypatch.setattr(ubfmpc.api, "check_replace", lambda path, cfg: None)
-    second = runner.invoke(app, ["run", str(config), "--out", str(tmp_path), "--no-plot",
-                                 "--set", "controller.horizon=8"])  # fmt: skip
+    second = runner.invoke(app, ["run", str(second_cfg), "--out", str(tmp_path), "--no-plot"])
     assert second.exit_code == 2
     assert "already holds another run" in second.output and "--force" in second.output
     (still,) = ubfmpc.load(path)
-    assert still.run_id == kept.run_id and still.config["controller"]["horizon"] == 5
+    assert still.run_id == kept.run_id and still.config["controller"]["horizon"] == 10
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
     # the same run recomputed replaces itself; --force replaces another
-    again = runner.invoke(app, ["run", str(config), "--out", str(tmp_path), "--no-plot",
-                                "--set", "controller.horizon=5"])  # fmt: skip
+    again = runner.invoke(app, ["run", str(first_cfg), "--out", str(tmp_path), "--no-plot"])
     assert again.exit_code == 0, again.output
-    forced = runner.invoke(app, ["run", str(config), "--out", str(tmp_path), "--no-plot",
-                                 "--set", "controller.horizon=8", "--force"])  # fmt: skip
+    forced = runner.invoke(
+        app, ["run", str(second_cfg), "--out", str(tmp_path), "--no-plot", "--force"]
+    )
     assert forced.exit_code == 0, forced.output
     assert ubfmpc.load(path)[0].config["controller"]["horizon"] == 8

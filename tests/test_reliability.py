@@ -31,6 +31,7 @@ from helpers import (
     EXP2,
     SHORT,
     finished_while_writing,
+    only_archive,
     sets,
     signal_group,
     start,
@@ -507,7 +508,7 @@ def test_cli_run_of_a_faulty_config_archives_the_failure(tmp_path: Path) -> None
     result = runner.invoke(app, ["run", str(EXP2), "--out", str(tmp_path), *sets(SHORT), *bad])
     assert result.exit_code == 1, result.output
     assert "the run failed at step" in result.stderr and "the plant" in result.stderr
-    (info,) = list_runs(tmp_path / "exp2-ubf-incf-s0.h5")
+    (info,) = list_runs(only_archive(tmp_path))
     assert info.failed and re.match(r"step \d+: the plant: KinematicsError", info.error)
     assert len(list(tmp_path.glob("*.png"))) == 5  # figures of a failed run show what happened
 
@@ -838,10 +839,11 @@ def test_run_with_a_full_disk_for_the_figures_keeps_the_archive(
     result = runner.invoke(app, _run_args(tmp_path))
     assert result.exit_code == 2, result.output
     assert "could not write the figures" in result.stderr and "is complete" in result.stderr
-    (info,) = list_runs(tmp_path / "exp2-ubf-incf-s0.h5")
+    archive = only_archive(tmp_path)
+    (info,) = list_runs(archive)
     assert info.status == "complete"
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary files
-    assert not (tmp_path / "exp2-ubf-incf-s0-estimate.png").exists()
+    assert not (tmp_path / f"{archive.stem}-estimate.png").exists()
 
 
 def test_run_on_a_really_full_disk_writes_nothing(tmp_path: Path) -> None:

@@ -30,6 +30,18 @@ EXP1 = ["reference.points=[[0,0,0],[0.08,0.05,0.1]]", "reference.segment_time=1.
 EXP2 = ["reference.hold=1.5", "reference.segment_time=1.0", "reference.lead_in=0.2"]
 FAST = ["estimator.win.window=10"]
 SEEDS = (0, 1)
+#: The fixture's shortened experiments play the paper's settings (the defaults would exclude
+#: them: their turning points and timing are not configs/exp1.yaml's).
+PAPER = [
+    resolved_dict(load_config(CONFIGS / "exp1.yaml", [*EXP1, *FAST])),
+    resolved_dict(load_config(CONFIGS / "exp2.yaml", [*EXP2, *FAST])),
+]
+
+
+def make_report(*args, **kwargs):
+    return rp.make_report(*args, paper_configs=PAPER, **kwargs)
+
+
 STEMS = ("fig2-wireframe", "fig3-inputs", "fig4-outputs", "estimation-bands")
 
 
@@ -73,7 +85,7 @@ def made(archive) -> tuple[rp.Report, Path, Path]:
     out = archive["base"] / "out"
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(ubfmpc.experiment, "run_experiment", _no_simulation)
-        report = rp.make_report(path, out)
+        report = make_report(path, out)
     return report, path, out
 
 
@@ -184,8 +196,8 @@ def test_runs_are_classified_by_their_stored_config(made, archive):
 
 def test_every_figure_is_written_as_png_and_pdf(made):
     report, _, out = made
-    assert set(report.figures) == set(STEMS)
-    for stem in STEMS:
+    assert {f for f in report.figures if not f.startswith("study-")} == set(STEMS)
+    for stem in report.figures:
         png, pdf = out / f"{stem}.png", out / f"{stem}.pdf"
         assert report.figures[stem] == [png, pdf]
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -391,8 +403,9 @@ def test_figures_and_claims_skip_when_runs_are_missing(archive, tmp_path):
             and s.result.estimator == "ubf"
         ),
     )
-    report = rp.make_report(path, tmp_path / "out", formats=("csv",))
-    assert set(report.figures) == {"fig2-wireframe", "fig3-inputs", "estimation-bands"}
+    report = make_report(path, tmp_path / "out", formats=("csv",))
+    paper_figures = {f for f in report.figures if not f.startswith("study-")}
+    assert paper_figures == {"fig2-wireframe", "fig3-inputs", "estimation-bands"}
     assert any(n.startswith("fig4-outputs skipped") for n in report.notes)
     assert any("Fig. 3 lacks WIN & StCF, WIN & InCF" in n for n in report.notes)
     verdicts = {c.key: c.verdict for c in report.claims}
@@ -403,7 +416,7 @@ def test_figures_and_claims_skip_when_runs_are_missing(archive, tmp_path):
     written = sorted(
         p.name for p in (tmp_path / "out").iterdir() if p.suffix in (".md", ".csv", ".tex")
     )
-    assert written == ["report.md", "table1.csv"]  # formats=("csv",)
+    assert written == ["report.md", "study.csv", "study.md", "table1.csv"]  # formats=("csv",)
     assert "fig4-outputs skipped" in (tmp_path / "out" / "report.md").read_text(encoding="utf-8")
 
 
@@ -414,7 +427,7 @@ def test_extra_variants_get_their_own_columns(archive, tmp_path):
     )
     _run(path, "exp1", [*EXP1, "estimator.ubf.update=joint", "seed=0"])
     _run(path, "exp1", [*EXP1, "estimator.kind=kf", "controller.cost=stcf", "seed=0"])
-    report = rp.make_report(path, tmp_path / "out", formats=())
+    report = make_report(path, tmp_path / "out", formats=())
     header, body = report.table1_grid()
     assert header[5:] == ["UBF joint & InCF", "KF & StCF"]
     assert body[3][5:] == ["1", "1"]
@@ -442,7 +455,7 @@ def test_archive_without_complete_runs_is_a_report_error(archive, tmp_path):
         stored = src.load_run(archive["failed"])
         out.add_run(stored.result, config=stored.config, metrics=stored.metrics)
     with pytest.raises(rp.ReportError, match="none complete"):
-        rp.make_report(path, tmp_path / "out")
+        make_report(path, tmp_path / "out")
     empty = tmp_path / "empty.h5"
     Archive(empty, "w").close()
     with pytest.raises(rp.ReportError, match="no runs"):
@@ -457,12 +470,12 @@ def test_unwritable_out_dir_fails_before_writing_anything(archive, tmp_path):
     blocker.write_text("not a directory")
     for out in (blocker, blocker / "sub"):
         with pytest.raises(rp.ReportError, match="a-file"):
-            rp.make_report(path, out)
+            make_report(path, out)
     with h5py.File(path, "r") as f:
         assert "tables" not in f  # the archive was not touched either
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a-file", "copy.h5"]
     with pytest.raises(rp.ReportError, match="formats"):
-        rp.make_report(path, tmp_path / "out", formats=("html",))
+        make_report(path, tmp_path / "out", formats=("html",))
 
 
 def test_fig3_window_centres_on_the_largest_input_activity(archive):
@@ -479,7 +492,9 @@ def test_fig3_window_centres_on_the_largest_input_activity(archive):
     assert t0 <= result.t[k] <= t1
 
 
-def test_groups_pooling_different_configs_are_flagged(archive, tmp_path):
+def test_runs_off_the_papers_settings_are_never_pooled_into_table_1(archive, tmp_path):
+    """A UBF & InCF run at another horizon is not one of Table I's replicates: it stays out of
+    Table I (n = the seeds at the paper's settings) and forms its own group of the study."""
     path = tmp_path / "pooled.h5"
     _subset(
         archive["path"],
@@ -487,11 +502,11 @@ def test_groups_pooling_different_configs_are_flagged(archive, tmp_path):
         lambda s: s.result.name == "exp1" and s.result.status == "complete",
     )
     _run(path, "exp1", [*EXP1, "controller.horizon=5", "seed=5"])  # UBF & InCF, another N
-    report = rp.make_report(path, tmp_path / "out", formats=(), table_in_archive=False)
-    assert any(
-        "UBF & InCF, Exp. I pools runs whose configs differ in controller.horizon" in n
-        for n in report.notes
-    )
-    assert report.table1_rows[0]["n"] == len(SEEDS) + 1
+    report = make_report(path, tmp_path / "out", formats=(), table_in_archive=False)
+    assert report.table1_rows[0]["n"] == len(SEEDS)
+    assert "controller.horizon" in report.study.axes
+    by_n = [r for r in report.study_rows if r["metric"] == "rmse_y" and r["component"] == "x_TCP"]
+    assert {r["controller.horizon"] for r in by_n} == {5, 10}
+    assert sum(r["n"] for r in by_n if r["controller.horizon"] == 5) == 1
     with h5py.File(path, "r") as f:
         assert "tables" not in f  # table_in_archive=False: the archive is only read

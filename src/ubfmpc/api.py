@@ -75,9 +75,14 @@ def require_output_dir(out_dir: str | os.PathLike[str]) -> Path:
     return out
 
 
-def archive_path(out_dir: str | os.PathLike[str], cfg: Config) -> Path:
-    """Where `ubfmpc run` writes a run: ``OUT/<name>-<estimator>-<cost>-s<seed>.h5``."""
-    return Path(out_dir) / f"{cfg.name}-{cfg.estimator.kind}-{cfg.controller.cost}-s{cfg.seed}.h5"
+def archive_path(out_dir: str | os.PathLike[str], cfg: Config, *, with_id: bool = False) -> Path:
+    """Where `ubfmpc run` writes a run: ``OUT/<name>-<estimator>-<cost>-s<seed>.h5``; with
+    ``with_id`` (a run with ``--set`` overrides) also the first 8 hex digits of its run id,
+    ``…-s<seed>-<id>.h5``, so that runs of one config with other settings never collide."""
+    stem = f"{cfg.name}-{cfg.estimator.kind}-{cfg.controller.cost}-s{cfg.seed}"
+    if with_id:
+        stem += f"-{_run_id(resolved_dict(cfg))[:8]}"
+    return Path(out_dir) / f"{stem}.h5"
 
 
 def check_replace(path: str | os.PathLike[str], cfg: Config) -> None:
@@ -155,7 +160,12 @@ class Run:
 
     @property
     def plant(self) -> PlantInfo:
-        return self.result.plant
+        return self._info.plant if self._info is not None else self.result.plant
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """What the data say against the run's assumptions (:mod:`ubfmpc.health`)."""
+        return self._info.warnings if self._info is not None else self.result.warnings
 
     # trajectories
     t = property(lambda self: self.result.t, doc="(T,) time [s]")
@@ -243,15 +253,17 @@ def run(
     """
     from .config import reference_of
     from .experiment import run_experiment
+    from .health import with_warnings
     from .metrics import compute_metrics
 
     values = dict(set or {})
     if seed is not None:
         values["seed"] = seed
     cfg = config_of(config, values)
-    result = run_experiment(cfg, progress)
+    config = resolved_dict(cfg)
+    result = with_warnings(run_experiment(cfg, progress), config)
     metrics = compute_metrics(result, cfg.sampling_period, reference_of(cfg).hold_start)
-    return Run(resolved_dict(cfg), metrics, result=result)
+    return Run(config, metrics, result=result)
 
 
 def load(path: str | os.PathLike[str]) -> list[Run]:

@@ -7,6 +7,7 @@ Bad input (a config, an override, an archive) exits with status 2 and one line p
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import sys
@@ -111,11 +112,18 @@ def validate(config: ConfigArg, set_: SetOpt = None) -> None:
     """
     from rich.syntax import Syntax
 
-    from .config import resolved_yaml
+    from .config import build_plant, resolved_dict, resolved_yaml
+    from .health import declared_mismatch
 
     cfg = _load(config, set_ or [])
     out.print(Syntax(resolved_yaml(cfg), "yaml", theme="ansi_dark", background_color="default"))
+    _warn(declared_mismatch(resolved_dict(cfg), build_plant(cfg)[1].output_names))
     err.print(f"[green]ok:[/] {config} is valid")
+
+
+def _warn(lines: Sequence[str], where: str = "") -> None:
+    for line in lines:
+        err.print(f"[yellow]warning:[/] {where}{line}", highlight=False, soft_wrap=True)
 
 
 def _simulate(cfg: Config) -> Run:
@@ -220,11 +228,14 @@ def run(
 ) -> None:
     """Run one closed-loop experiment: simulate, archive (HDF5) and plot.
 
-    Writes `OUT/<name>-<estimator>-<cost>-s<seed>.h5` and, with `--plot`, PNG figures beside it
-    (outputs vs reference, tracking error, inputs, estimate with its box, XY path), then prints
-    the figures of merit beside the paper's Table I. Exits 1 if the run failed numerically (the
-    failed run is archived with the step and the reason), 2 on bad input or when the output
-    cannot be written, 130 on Ctrl-C and 143 on SIGTERM (nothing written).
+    Writes `OUT/<name>-<estimator>-<cost>-s<seed>.h5` — with `--set`, the name also carries the
+    first 8 hex digits of the run id (`…-s0-1a2b3c4d.h5`), so runs with other settings never
+    collide — and, with `--plot`, PNG figures beside it (outputs vs reference, tracking error,
+    inputs, estimate with its box, and the plant's drawing: the robot's XY path), then prints
+    the figures of merit (beside the paper's Table I for the robot) and any warnings. Exits 1
+    if the run failed numerically (the failed run is archived with the step and the reason), 2
+    on bad input or when the output cannot be written, 130 on Ctrl-C and 143 on SIGTERM
+    (nothing written).
     """
     from .api import OutputError, archive_path, check_replace, require_output_dir
     from .archive import ArchiveError
@@ -232,7 +243,7 @@ def run(
 
     overrides = list(set_ or []) + ([f"seed={seed}"] if seed is not None else [])
     cfg = _load(config, overrides)
-    path = archive_path(out_dir, cfg)
+    path = archive_path(out_dir, cfg, with_id=bool(set_))
     try:
         require_output_dir(out_dir)
         if not force:
@@ -264,6 +275,7 @@ def run(
             f"[green]figures:[/] {out_dir}/{path.stem}-{{{names}}}", highlight=False, soft_wrap=True
         )
     _summary_table(cfg, result, metrics)
+    _warn(result.warnings)
     if result.status != "complete":
         _fail([f"the run failed at {result.error}"], code=1)
 
@@ -278,6 +290,7 @@ def show(
     from rich.table import Table
 
     from .archive import ArchiveError, list_runs
+    from .config import varying_keys
 
     try:
         runs = list_runs(archive)
@@ -295,10 +308,22 @@ def show(
         rmse = r.metrics.get("rmse_y")
         rmse_s = "—" if rmse is None else " ".join(f"{v * 1e3:.3f}" for v in np.ravel(rmse))
         status = "complete" if not r.failed else f"[red]failed[/]: {r.error}"
+        if r.warnings:
+            status += f" [yellow]({len(r.warnings)} warning{'s' if len(r.warnings) > 1 else ''})[/]"
         t.add_row(
             r.run_id, r.name, f"{r.estimator} & {r.cost}", str(r.seed), str(r.steps), rmse_s, status
         )
     out.print(t)
+    differ = varying_keys([r.config for r in runs], ignore=("seed", "name"))
+    if differ:
+        d = Table(title="config keys that differ between the runs", box=box.SIMPLE_HEAD)
+        d.add_column("key")
+        d.add_column("values")
+        for key, values in differ.items():
+            d.add_row(key, ", ".join(json.dumps(v) for v in values))
+        out.print(d)
+    for r in runs:
+        _warn(r.warnings, f"{r.run_id}: ")
 
 
 def _csv(text: str | None) -> list[str] | None:
@@ -333,6 +358,16 @@ def sweep(
             show_default=False,
         ),
     ] = None,
+    zip_: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--zip",
+            help="Axes that advance together, `key.path=v1,v2,…`, repeatable; every --zip axis "
+            "needs the same number of values, e.g. `--zip sensor.noise_bound=[1e-3,1e-3,1e-3],"
+            "[2e-3,2e-3,2e-3] --zip estimator.r=[1e-3,1e-3,1e-3],[2e-3,2e-3,2e-3]`.",
+            show_default=False,
+        ),
+    ] = None,
     jobs: Annotated[
         int, typer.Option("--jobs", "-j", min=1, help="Parallel worker processes.")
     ] = 1,
@@ -357,7 +392,12 @@ def sweep(
         bool, typer.Option(help="Recompute runs the archive holds as failed.")
     ] = False,
 ) -> None:
-    """Run the grid configs × estimators × costs × grid axes × seeds into one archive.
+    """Run the grid configs × estimators × costs × grid axes × zipped axes × seeds into one
+    archive.
+
+    `--grid` axes multiply (every combination); `--zip` axes advance together (the i-th value of
+    each). Then `ubfmpc report` finds the study's axes — the keys whose values differ — and
+    tabulates and plots every figure of merit against them.
 
     Resumable: runs already finished in the archive are skipped, so rerunning an interrupted
     sweep computes only what is missing (a run is identified by the hash of its resolved
@@ -371,7 +411,8 @@ def sweep(
     paths = list(configs or [Path("configs/paper.yaml")])
     try:
         spec = build_spec(paths, estimators=_csv(estimators), costs=_csv(costs), seeds=seeds,
-                          grid=grid or [], overrides=set_ or [], out=out_path)  # fmt: skip
+                          grid=grid or [], zip_axes=zip_ or [], overrides=set_ or [],
+                          out=out_path)  # fmt: skip
         tasks = expand(spec)
     except ConfigError as exc:
         _fail(exc.problems)
@@ -404,6 +445,11 @@ def sweep(
     )
     for task, error in summary.failed:
         err.print(f"[red]failed:[/] {task.run_id} {task.label}: {error}", highlight=False)
+    if summary.warned:
+        err.print(f"[yellow]{len(summary.warned)} run(s) with warnings[/] (`ubfmpc show` lists "
+                  "them all):", highlight=False)  # fmt: skip
+        for task, warnings in summary.warned[:10]:
+            _warn(warnings[:1], f"{task.run_id} {task.label}: ")
     if summary.failed:
         raise typer.Exit(1)
 
@@ -474,18 +520,33 @@ def report(
     formats: Annotated[
         str, typer.Option("--format", "-f", help="Comma-separated table formats: md, csv, tex.")
     ] = "md,csv,tex",
+    paper_config: Annotated[
+        list[Path] | None,
+        typer.Option(
+            "--paper-config",
+            help="A config that defines the paper's settings (repeatable; e.g. your own variant "
+            "of configs/exp1.yaml). [default: configs/exp1.yaml and configs/exp2.yaml]",
+            show_default=False,
+        ),
+    ] = None,
 ) -> None:
-    """Regenerate the paper's Table I, Figs. 2–4 and check its claims (a)–(d), from an archive.
+    """Report an archive: its study (every figure of merit per group of the keys that vary,
+    with figures against each numeric axis) and, from the runs at the paper's settings, the
+    paper's Table I, Figs. 2–4 and claims (a)–(d).
 
-    Never re-simulates: everything comes from the archived runs. Writes `report.md`,
-    `table1.{md,csv,tex}`, the figures as PNG and PDF, and `/tables/table1` into the archive.
-    Runs are grouped by experiment (I: the whole path, II: stop and hold), estimator and cost;
-    seeds are replicates (mean ± std).
+    Never re-simulates: everything comes from the archived runs. Writes `report.md` (it opens
+    with what was swept), `study.{csv,md}`, `study-<key>.png`, `table1.{md,csv,tex}`, the
+    paper's figures as PNG and PDF, and `/tables/study`, `/tables/table1` into the archive.
+    The study's axes are the config keys whose values differ between the runs (seed and name
+    aside); runs are grouped by all of them, seeds are replicates (mean ± std, ci95). Table I
+    and the claims use only the runs whose resolved config equals configs/exp1.yaml or
+    configs/exp2.yaml (or the --paper-config files) apart from seed, name, estimator and cost.
     """
     from rich import box
     from rich.table import Table
 
     from .archive import ArchiveError
+    from .config import resolved_dict
     from .report import FORMATS, ReportError, make_report
 
     chosen = _csv(formats) or []
@@ -493,8 +554,9 @@ def report(
     if unknown:
         _fail([f"--format: unknown {', '.join(unknown)}; expected some of {', '.join(FORMATS)}"])
     target = out_dir or archive.parent
+    papers = [resolved_dict(_load(p, [])) for p in paper_config or []]
     try:
-        rep = make_report(archive, target, chosen)
+        rep = make_report(archive, target, chosen, paper_configs=papers or None)
     except (ArchiveError, ReportError) as exc:
         _fail([str(exc)])
     except OSError as exc:
@@ -510,15 +572,16 @@ def report(
         for row in rows:
             t.add_row(*row)
         out.print(t)
-    if rep.plant_rows:
-        t = Table(title="RMSE of the outputs (eq. 31) per group: mean ± std (n seeds)",
+    if not rep.table1_rows and rep.study_rows:
+        axes = list(rep.study.axes) if rep.study is not None else []
+        t = Table(title="RMSE of the outputs (eq. 31) per group: mean ± ci95 (n seeds)",
                   box=box.SIMPLE_HEAD)  # fmt: skip
-        for head in ("plant", "name", "estimator & cost", "output", "rmse_y"):
+        for head in (*axes, "output", "rmse_y"):
             t.add_column(head)
-        for r in (r for r in rep.plant_rows if r["metric"] == "rmse_y"):
-            combo = f"{r['estimator']} & {r['cost']}"
-            stat = f"{r['mean']:.4g} ± {r['std']:.2g} ({r['n']})"
-            t.add_row(r["plant"], r["name"], combo, r["component"], stat)
+        for r in (r for r in rep.study_rows if r["metric"] == "rmse_y"):
+            stat = f"{r['mean']:.4g} ± {r['ci95']:.2g} ({r['n']})"
+            t.add_row(*(json.dumps(r[a]) if not isinstance(r[a], str) else r[a] for a in axes),
+                      r["component"], stat)  # fmt: skip
         out.print(t)
     colour = {"holds": "green", "does not hold": "red", "cannot be checked": "yellow"}
     for claim in rep.claims:
@@ -529,6 +592,79 @@ def report(
     if rep.failed:
         err.print(f"[red]{len(rep.failed)} run(s) failed or unreadable — listed in report.md[/]")
     err.print(f"[green]report:[/] {target / 'report.md'} ({len(rep.files)} files)")
+
+
+@app.command()
+def compare(
+    runs: Annotated[
+        list[str],
+        typer.Argument(
+            help="Two or more archives (all their complete runs, seeds as replicates) or runs "
+            "of them, `path.h5:RUN_ID` (`ubfmpc show` lists the ids).",
+            show_default=False,
+        ),
+    ],
+    plot: Annotated[
+        Path | None,
+        typer.Option(
+            help="Write a PNG overlaying the runs' outputs, errors and inputs.", show_default=False
+        ),
+    ] = None,
+) -> None:
+    """Compare runs: the config keys that differ, side by side, and every figure of merit of
+    each side with its difference to the first; where the sides share seeds, the paired mean
+    difference (other − first) and its 95 % confidence interval.
+
+    Exits 2 if an archive or a run id cannot be read.
+    """
+    from rich import box
+    from rich.table import Table
+
+    from .archive import ArchiveError
+    from .compare import config_differences, metric_rows, resolve
+
+    if len(runs) < 2:
+        _fail(["compare needs at least two archives or runs, e.g. `ubfmpc compare a.h5 b.h5`"])
+    try:
+        sides = [resolve(arg) for arg in runs]
+    except ArchiveError as exc:
+        _fail([str(exc)])
+    heads = [f"{chr(65 + i)}: {s.label} ({len(s.runs)} run{'s' if len(s.runs) > 1 else ''})"
+             for i, s in enumerate(sides)]  # fmt: skip
+    differ = config_differences(sides)
+    t = Table(title="config keys that differ (… : varies within a side)", box=box.SIMPLE_HEAD)
+    t.add_column("key")
+    for head in heads:
+        t.add_column(head)
+    for key, values in differ.items():
+        t.add_row(key, *values)
+    out.print(t if differ else "the configs are the same (apart from name)")
+    m = Table(title="figures of merit: mean over each side's runs (SI units)",
+              box=box.SIMPLE_HEAD)  # fmt: skip
+    m.add_column("metric")
+    for head in heads:
+        m.add_column(head.split(":")[0], justify="right")
+    for i in range(1, len(sides)):
+        m.add_column(f"{chr(65 + i)} − A", justify="right")
+        m.add_column(f"paired {chr(65 + i)} − A ± ci95 (n)", justify="right")
+    for row in metric_rows(sides):
+        name = row["metric"] + (f"[{row['component']}]" if row["component"] else "")
+        cells = [f"{v:.4g}" for v in row["means"]]
+        for d, p in zip(row["diffs"], row["paired"], strict=True):
+            cells.append(f"{d:+.3g}")
+            cells.append("—" if p is None else f"{p[0]:+.3g} ± {p[1]:.2g} ({p[2]})")
+        m.add_row(name, *cells)
+    out.print(m)
+    if plot is not None:
+        from .plots import plot_overlay
+
+        labelled = {f"{chr(65 + i)} seed {r.seed}": r.result for i, s in enumerate(sides)
+                    for r in s.runs[:3]}  # fmt: skip
+        try:
+            plot_overlay(labelled).savefig(plot, dpi=120)
+        except OSError as exc:
+            _fail([f"could not write {plot}: {exc}"])
+        err.print(f"[green]figure:[/] {plot}")
 
 
 def main() -> None:

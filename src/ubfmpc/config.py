@@ -16,6 +16,7 @@ was found, collected in a :class:`ConfigError`.
 from __future__ import annotations
 
 import copy
+import functools
 import math
 import re
 from collections.abc import Callable, Mapping, Sequence
@@ -592,6 +593,36 @@ def flatten(data: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
             out.update(flatten(v, f"{prefix}{k}."))
         else:
             out[f"{prefix}{k}"] = v
+    return out
+
+
+@functools.cache
+def schema_order() -> dict[str, int]:
+    """Every dotted key of the default config → its place in the schema (the order of
+    ``ubfmpc validate``), for listing keys as a reader expects them."""
+    return {key: i for i, key in enumerate(flatten(resolved_dict(Config())))}
+
+
+def varying_keys(
+    configs: Sequence[Mapping[str, Any]], ignore: Sequence[str] = ()
+) -> dict[str, list[Any]]:
+    """The dotted keys whose values differ between ``configs`` (other than ``ignore``), each
+    with its distinct values in order of first appearance; keys in schema order."""
+    flat = [flatten(c) for c in configs]
+    keys: list[str] = []
+    for f in flat:
+        keys += [k for k in f if k not in keys]
+    out: dict[str, list[Any]] = {}
+    for key in keys:
+        if key in ignore:
+            continue
+        values: list[Any] = []
+        for f in flat:
+            v = f.get(key)
+            if v not in values:
+                values.append(v)
+        if len(values) > 1:
+            out[key] = values
     return out
 
 

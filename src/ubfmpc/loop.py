@@ -55,6 +55,8 @@ class RunResult:
         failed at step k (its rows 0 … k hold x, y and x̂; later rows are NaN except x_{k+1},
         y_{k+1} when the estimator failed on them), T for a complete run.
     mpc_solver : the MPC solver that ran (``"qr"`` or ``"riccati"``; ``""`` if unknown).
+    warnings : what the data say against the run's assumptions (:mod:`ubfmpc.health`), one
+        line each; set after the run (:func:`ubfmpc.health.with_warnings`).
     started_utc, finished_utc : ISO 8601 strings; wall_s : float, wall-clock seconds.
     """
 
@@ -82,6 +84,7 @@ class RunResult:
     error: str = ""
     steps: int = 0
     mpc_solver: str = ""
+    warnings: tuple[str, ...] = ()
     started_utc: str = ""
     finished_utc: str = ""
     wall_s: float = 0.0

@@ -134,7 +134,8 @@ class StoredRun:
     :class:`RunResult` (bit-identical arrays). Metrics stored as 0-d datasets come back as
     Python scalars, others as arrays. ``config`` is the resolved config (``{}`` for a run
     written without ``config_json``); ``plant`` the run's plant (the robot for runs written
-    before runs recorded it).
+    before runs recorded it); ``warnings`` what the data say against the run's assumptions
+    (:mod:`ubfmpc.health`; empty for runs written before 0.2).
     """
 
     run_id: str
@@ -153,6 +154,7 @@ class StoredRun:
     config: dict[str, Any]
     plant: PlantInfo
     provenance: Provenance
+    warnings: tuple[str, ...] = ()
     result: RunResult | None = None
 
     @property
@@ -314,6 +316,7 @@ def _prepare(result: RunResult, config: Mapping[str, Any], metrics: Mapping[str,
         "wall_s": np.float64(result.wall_s),
         "steps": _int64("result.steps", result.steps),
         "mpc_solver": _check_text("result.mpc_solver", result.mpc_solver),
+        "warnings": json.dumps([_check_text("result.warnings", w) for w in result.warnings]),
         **_plant_attrs(info),
     }
     return _Payload(digest[:16], result.status, attrs, arrays, stored_metrics)

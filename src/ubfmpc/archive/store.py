@@ -310,6 +310,7 @@ class Archive:
             config=json.loads(_str(a["config_json"])) if "config_json" in a else {},
             plant=result.plant if result is not None else _read_plant(a),
             provenance=prov,
+            warnings=tuple(json.loads(_str(a["warnings"]))) if "warnings" in a else (),
             result=result,
         )
 
@@ -358,6 +359,7 @@ class Archive:
             error=_str(a["error"]),
             steps=int(a.get("steps", 0)),
             mpc_solver=_str(a.get("mpc_solver", "")),
+            warnings=tuple(json.loads(_str(a["warnings"]))) if "warnings" in a else (),
             started_utc=_str(a["started_utc"]),
             finished_utc=_str(a["finished_utc"]),
             wall_s=float(a["wall_s"]),

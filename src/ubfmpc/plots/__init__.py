@@ -20,7 +20,7 @@ Modules: ``layout`` (colours, units, labels, margins), ``run`` (one run, any pla
 (PNGs written atomically).
 """
 
-from .compare import hold_window, plot_comparison_inputs, plot_comparison_outputs
+from .compare import hold_window, plot_comparison_inputs, plot_comparison_outputs, plot_overlay
 from .files import save_run_figures
 from .layout import DISPLAY_UNITS, DPI, PAPER_COLOURS, display, paper_colour, pretty
 from .robot import plot_path, plot_plant, plot_robot
@@ -38,6 +38,7 @@ __all__ = [
     "plot_estimate",
     "plot_inputs",
     "plot_outputs",
+    "plot_overlay",
     "plot_path",
     "plot_plant",
     "plot_robot",

@@ -126,3 +126,44 @@ def plot_comparison_outputs(
     what = "measured y" if measured else "true C x"
     fig.suptitle(f"Outputs compared ({what}){span}")
     return fig
+
+
+def plot_overlay(results_by_label: Mapping[str, RunResult]) -> Figure:
+    """Several runs overlaid (``ubfmpc compare --plot``): their true outputs against the
+    reference (top row), their tracking errors ``C x − w`` (middle) and their inputs (bottom),
+    one column per output or input, in the display units of the first run's plant."""
+    runs = list(results_by_label.items())
+    info = runs[0][1].plant
+    cols = max(info.ny, info.nu)
+    fig = _figure(3.6 * cols, 8.2)
+    axes = fig.subplots(3, cols, squeeze=False, sharex=True)
+    for j, (label, res) in enumerate(runs):
+        colour = _run_colour(label, j)
+        y_true = res.x @ res.plant.C.T
+        for i in range(info.ny):
+            shown, s = display(info.output_units[i])
+            axes[0, i].plot(res.t, s * y_true[:, i], color=colour, lw=1.0, label=label)
+            axes[1, i].plot(res.t, s * (y_true[:, i] - res.w[:, i]), color=colour, lw=0.9)
+            if j == 0:
+                axes[0, i].plot(res.t, s * res.w[:, i], color=PAPER_COLOURS["reference"],
+                                ls="--", lw=1.0, label="reference w")  # fmt: skip
+                axes[0, i].set_ylabel(_axis_label(info.output_names[i], info.output_units[i]))
+                axes[1, i].set_ylabel(f"{pretty(info.output_names[i])} − w"
+                                      + (f" [{shown}]" if shown else ""))  # fmt: skip
+        for k in range(info.nu):
+            shown, s = display(info.input_units[k])
+            axes[2, k].plot(res.t, s * res.u[:, k], color=colour, lw=0.9)
+            if j == 0:
+                axes[2, k].set_ylabel(_axis_label(info.input_names[k], info.input_units[k]))
+    for row in range(3):
+        used = info.ny if row < 2 else info.nu
+        for c in range(cols):
+            ax = axes[row, c]
+            ax.set_visible(c < used)
+            ax.grid(True, alpha=0.3)
+            if row == 2:
+                ax.set_xlabel(TIME_LABEL)
+    fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside lower center",
+               ncols=min(5, len(runs) + 1), fontsize="small")  # fmt: skip
+    fig.suptitle("Runs compared: outputs (top), tracking errors C x − w (middle), inputs (bottom)")
+    return fig

@@ -18,9 +18,18 @@ from .claims import (
     claim_smoother_control,
 )
 from .figures import fig3_window
-from .groups import GroupKey, ReportError, classify, group_key, group_metrics, run_label
+from .groups import (
+    GroupKey,
+    ReportError,
+    classify,
+    group_key,
+    group_metrics,
+    is_paper_setting,
+    run_label,
+)
 from .stats import TOLERANCE, Comparison, Stat, compare
-from .tables import FORMATS, plant_group_rows, table1_grid, table1_rows
+from .study import Study, ci95, find_study, study_rows
+from .tables import FORMATS, table1_grid, table1_rows
 
 __all__ = [
     "CLAIMS",
@@ -32,7 +41,9 @@ __all__ = [
     "Report",
     "ReportError",
     "Stat",
+    "Study",
     "check_claims",
+    "ci95",
     "claim_better_stabilisation",
     "claim_comparable_rmse",
     "claim_incf_larger_rmse",
@@ -40,11 +51,13 @@ __all__ = [
     "classify",
     "compare",
     "fig3_window",
+    "find_study",
     "group_key",
     "group_metrics",
+    "is_paper_setting",
     "make_report",
-    "plant_group_rows",
     "run_label",
+    "study_rows",
     "table1_grid",
     "table1_rows",
 ]

@@ -8,11 +8,17 @@ Into ``out_dir`` it writes
   other estimator variant in the archive (KF, UBF joint update, …), from the robot's runs;
 * ``fig2-wireframe``, ``fig3-inputs``, ``fig4-outputs``, ``estimation-bands`` — each as PNG and
   PDF; a figure whose runs are missing is skipped with a note;
-* ``groups.md`` / ``groups.csv`` — the figures of merit per group of any other plant's runs;
+* ``study.csv`` / ``study.md`` — every figure of merit per group of the study's axes (the keys
+  whose values differ between the runs; :mod:`ubfmpc.report.study`), and
+  ``study-<key>.png``/``.pdf`` — the main figures of merit against each numeric axis (a heatmap
+  ``study-heatmap-<key>-<key>`` for two numeric axes; :mod:`ubfmpc.report.trends`);
 * ``report.md`` — the tables, the four claims with their decision rules, numbers and verdicts,
   links to the figures, the runs used, the failed runs and the provenance.
 
-A run's experiment comes from its stored config: ``reference.stop_at`` null → Experiment I (the
+Table I, the claims and Figs. 2–4 use only the runs at the paper's settings: the paper's robot
+with a resolved config equal to ``configs/exp1.yaml`` or ``configs/exp2.yaml`` apart from seed,
+name, estimator and cost (:func:`~ubfmpc.report.groups.is_paper_setting`). A run's experiment
+comes from its stored config: ``reference.stop_at`` null → Experiment I (the
 whole path), set → Experiment II (stop and hold); see :mod:`ubfmpc.report.groups`.
 
 It never simulates: every number comes from the stored ``metrics/`` of the runs and every curve
@@ -35,32 +41,21 @@ from typing import Any
 from .. import __version__
 from ..archive import Archive, ArchiveError, StoredRun
 from ..config import flatten
-from ..paper import combo_label
 from .claims import Claim, check_claims
-from .figures import _make_figures
-from .groups import (
-    GroupKey,
-    ReportError,
-    _combo,
-    _exp,
-    _sort_key,
-    group_key,
-    group_metrics,
-    is_paper_run,
-)
+from .figures import _make_figures, _save_figure
+from .groups import ReportError, _combo, _exp, _sort_key, group_metrics, is_paper_setting
 from .markdown import render_markdown
+from .study import Study, archive_rows, find_study, study_csv, study_markdown, study_rows
 from .tables import (
     FORMATS,
     TABLE1_CAPTION,
-    _groups_csv,
-    _groups_markdown,
     _table1_csv,
     _table1_markdown,
     _table1_tex,
-    plant_group_rows,
     table1_grid,
     table1_rows,
 )
+from .trends import heatmap_figure, numeric_axes, trend_figure
 
 
 # --------------------------------------------------------------------------- the report
@@ -74,8 +69,8 @@ class Report:
     failed : runs excluded — failed, unreadable, or without a classifiable config.
     table1_rows : Table I in long form (:func:`table1_rows`; SI units, ``label`` to display),
         from the runs of the paper's robot only.
-    plant_rows : the figures of merit of the other plants' runs per group
-        (:func:`plant_group_rows`).
+    study : the study's axes and groups (:class:`~ubfmpc.report.study.Study`);
+    study_rows : its tidy table (:func:`~ubfmpc.report.study.study_rows`).
     claims : the four :class:`Claim` (a)–(d) with verdicts and numbers.
     figures : figure name → written paths (PNG, PDF); skipped figures are absent.
     notes : figures skipped and why, warnings about the groups.
@@ -93,7 +88,8 @@ class Report:
     notes: list[str]
     files: list[Path]
     provenance: dict[str, Any] = field(default_factory=dict)
-    plant_rows: list[dict[str, Any]] = field(default_factory=list)
+    study: Study | None = None
+    study_rows: list[dict[str, Any]] = field(default_factory=list)
 
     def table1_grid(self) -> tuple[list[str], list[list[str]]]:
         """Header and rows of Table I as strings, laid out as the paper's (see
@@ -141,30 +137,6 @@ def _flatten(d: Mapping[str, Any]) -> dict[str, str]:
     return {k: json.dumps(v, sort_keys=True) for k, v in flatten(d).items()}
 
 
-def _group_warnings(entries: Sequence[StoredRun]) -> list[str]:
-    """Groups whose runs differ in more than the seed (or repeat a seed) are pooled; say so."""
-    notes = []
-    by: dict[GroupKey, list[StoredRun]] = {}
-    for e in entries:
-        by.setdefault(group_key(e), []).append(e)
-    for key, runs in by.items():
-        flats = [_flatten(e.config) for e in runs]
-        keys = set().union(*flats)
-        differ = sorted(
-            k for k in keys if k not in ("seed", "name") and len({f.get(k) for f in flats}) > 1
-        )
-        label = f"{combo_label(key.estimator, key.cost)}, Exp. {key.experiment}"
-        if differ:
-            notes.append(
-                f"group {label} pools runs whose configs differ in {', '.join(differ[:6])}"
-                + (" …" if len(differ) > 6 else "")
-            )
-        seeds = [e.seed for e in runs]
-        if len(set(seeds)) < len(seeds):
-            notes.append(f"group {label} has several runs with the same seed; pairs use their mean")
-    return notes
-
-
 def _provenance(archive_path: Path, entries: Sequence[StoredRun]) -> dict[str, Any]:
     commits = sorted(
         {e.provenance.git_commit + ("+dirty" if e.provenance.git_dirty else "") for e in entries}
@@ -184,6 +156,7 @@ def make_report(
     formats: Sequence[str] = FORMATS,
     *,
     table_in_archive: bool = True,
+    paper_configs: Sequence[Mapping[str, Any]] | None = None,
 ) -> Report:
     """Table I, Fig. 2–4, estimation bands and the claims (a)–(d) of an archive, into ``out_dir``.
 
@@ -191,6 +164,8 @@ def make_report(
     ----------
     archive : a ubfmpc HDF5 archive (one run or a sweep). Read only, except ``/tables/table1``,
         which is (re)written unless ``table_in_archive=False``.
+    paper_configs : the resolved configs that define the paper's settings, whose runs alone
+        make Table I, the claims and Figs. 2–4 (default: configs/exp1.yaml and exp2.yaml).
     out_dir : created if missing; receives ``report.md``, ``table1.<fmt>`` for each of
         ``formats`` (``md``, ``csv``, ``tex``) and the figures as PNG and PDF.
 
@@ -218,34 +193,40 @@ def make_report(
                 "writable or report without the archive table (table_in_archive=False)"
             )
         _check_out_dir(out)
-        paper_runs = [e for e in entries if is_paper_run(e)]
+        study = find_study(entries)
+        paper_runs = [e for e in entries if is_paper_setting(e, paper_configs)]
         groups = group_metrics(paper_runs)
         rows = table1_rows(groups) if paper_runs else []
         claims = check_claims(groups) if paper_runs else []
-        notes = _group_warnings(paper_runs)
-        figures, fig_notes = _make_figures(arc, paper_runs, out) if paper_runs else ({}, [])
-    notes += fig_notes
-    plant_rows = plant_group_rows([e for e in entries if not is_paper_run(e)])
+        figures, notes = _make_figures(arc, paper_runs, out) if paper_runs else ({}, [])
     if not paper_runs:
-        table_in_archive = False  # Table I is the paper's robot's
         notes.append(
-            "no run of the paper's robot (plant.model: pkm4rrr): Table I, the claims and "
-            "Figs. 2–4 are left out; the figures of merit per group are in groups.md"
+            "no run at the paper's settings (the paper's robot with "
+            + ("the --paper-config files" if paper_configs else "configs/exp1.yaml or exp2.yaml")
+            + " apart from seed, name, estimator and cost): Table I, the claims and Figs. 2–4 "
+            "are left out; the study table has every group"
         )
+    elif len(paper_runs) < len(entries):
+        notes.append(
+            f"Table I, the claims and Figs. 2–4 use the {len(paper_runs)} run(s) at the paper's "
+            f"settings only; the other {len(entries) - len(paper_runs)} are in the study table"
+        )
+    study_table = study_rows(study)
+    figures.update(_study_figures(study, out))
     files = [p for paths in figures.values() for p in paths]
     writers = {"md": _table1_markdown, "csv": _table1_csv, "tex": _table1_tex}
     for fmt in formats if rows else ():
         files.append(_write_text(out / f"table1.{fmt}", writers[fmt](rows)))
-    if plant_rows:
-        files.append(_write_text(out / "groups.md", _groups_markdown(plant_rows)))
-        files.append(_write_text(out / "groups.csv", _groups_csv(plant_rows)))
+    files.append(_write_text(out / "study.csv", study_csv(study_table, list(study.axes))))
+    files.append(_write_text(out / "study.md", study_markdown(study_table, list(study.axes))))
     report = Report(
         archive=archive_path,
         out_dir=out,
         runs=entries,
         failed=excluded,
         table1_rows=rows,
-        plant_rows=plant_rows,
+        study=study,
+        study_rows=study_table,
         claims=claims,
         figures=figures,
         notes=notes,
@@ -256,17 +237,27 @@ def make_report(
     if table_in_archive:
         with Archive(archive_path, "a") as arc:
             arc.write_table(
-                "table1",
-                [
-                    {k: r[k] for k in ("estimator", "cost", "output", "mean", "std", "n", "paper")}
-                    for r in rows
-                ],
+                "study",
+                archive_rows(study_table, list(study.axes)),
                 attrs={
-                    "description": TABLE1_CAPTION.replace("× 10⁻³ ", "") + " Values in SI units.",
-                    "std_ddof": 1,
+                    "description": "Every figure of merit per group of the study's axes: mean, "
+                    "sample std (ddof 1), ci95 (half-width, Student's t over seeds), n. SI units.",
+                    "axes": json.dumps(list(study.axes)),
                     "report_ubfmpc_version": __version__,
                 },
             )
+        if rows:
+            with Archive(archive_path, "a") as arc:
+                arc.write_table(
+                    "table1",
+                    [{k: r[k] for k in TABLE1_FIELDS} for r in rows],
+                    attrs={
+                        "description": TABLE1_CAPTION.replace("× 10⁻³ ", "")
+                        + " Values in SI units.",
+                        "std_ddof": 1,
+                        "report_ubfmpc_version": __version__,
+                    },
+                )
     return report
 
 
@@ -280,3 +271,20 @@ def _write_text(path: Path, text: str) -> Path:
             tmp.unlink()
         raise
     return path
+
+
+#: The fields of ``/tables/table1`` (docs/archive.md).
+TABLE1_FIELDS = ("estimator", "cost", "output", "mean", "std", "n", "paper")
+
+
+def _study_figures(study: Study, out_dir: Path) -> dict[str, list[Path]]:
+    """``study-<key>`` for each numeric axis, and a heatmap of the first two."""
+    figures: dict[str, list[Path]] = {}
+    numeric = numeric_axes(study)
+    for axis in numeric:
+        stem = f"study-{axis}"
+        figures[stem] = _save_figure(trend_figure(study, axis), out_dir, stem)
+    if len(numeric) >= 2:
+        stem = f"study-heatmap-{numeric[0]}-{numeric[1]}"
+        figures[stem] = _save_figure(heatmap_figure(study, numeric[0], numeric[1]), out_dir, stem)
+    return figures

@@ -4,6 +4,7 @@ and grouped metrics.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any, Literal, NamedTuple
 
@@ -93,3 +94,33 @@ def group_metrics(
     for e in entries:
         out.setdefault(group_key(e), []).append((e.seed, e.metrics))
     return {k: sorted(v, key=lambda sv: sv[0]) for k, v in out.items()}
+
+
+#: Keys in which a run may differ from the paper's settings and still be one of the paper's runs.
+PAPER_FREE_KEYS = ("seed", "name", "estimator.kind", "estimator.ubf.update", "controller.cost")
+
+
+@functools.cache
+def paper_settings() -> tuple[dict[str, Any], ...]:
+    """The resolved configs of the paper's two experiments: the schema's defaults (what
+    configs/exp1.yaml spells out) and, for Experiment II, ``reference.stop_at = 1``
+    (configs/exp2.yaml)."""
+    from ..config import Config, resolved_dict
+
+    exp1 = resolved_dict(Config())
+    exp2 = {**exp1, "reference": {**exp1["reference"], "stop_at": 1}}
+    return exp1, exp2
+
+
+def _free(config: Mapping[str, Any]) -> dict[str, Any]:
+    from ..config import flatten
+
+    return {k: v for k, v in flatten(config).items() if k not in PAPER_FREE_KEYS}
+
+
+def is_paper_setting(run: StoredRun, settings: Sequence[Mapping[str, Any]] | None = None) -> bool:
+    """A run at the paper's settings: its resolved config equals one of ``settings`` (default
+    :func:`paper_settings`: configs/exp1.yaml or configs/exp2.yaml) apart from
+    :data:`PAPER_FREE_KEYS` — so it is the paper's robot too."""
+    flat = _free(run.config)
+    return any(flat == _free(ref) for ref in (settings or paper_settings()))

@@ -6,7 +6,8 @@ from typing import TYPE_CHECKING
 
 from .groups import _exp, run_label
 from .stats import TOLERANCE, Comparison, Stat
-from .tables import TABLE1_CAPTION, _groups_markdown, _table1_markdown
+from .study import axis_text
+from .tables import TABLE1_CAPTION, _table1_markdown
 
 if TYPE_CHECKING:
     from .build import Report
@@ -65,13 +66,14 @@ def render_markdown(report: Report) -> str:
         "re-simulated). Our robot's parameters are our own, so numbers agree with the paper in "
         "magnitude, not digit by digit (docs/model.md).",
         "",
+        *_swept(report),
         "## Table I",
         "",
         TABLE1_CAPTION,
         "",
         _table1_markdown(report.table1_rows)
         if report.table1_rows
-        else "No run of the paper's robot (`plant.model: pkm4rrr`): no Table I.",
+        else "No run at the paper's settings (see *What was swept*): no Table I.",
         _table1_links(report) if report.table1_rows else "",
         "",
         "## Claims (docs/model.md)",
@@ -104,15 +106,7 @@ def render_markdown(report: Report) -> str:
         lines += ["", f"Relation tested: {'; '.join(rels)}."]
         lines += [f"- {n}" for n in c.notes]
         lines.append("")
-    if report.plant_rows:
-        lines += [
-            "## Other plants: figures of merit per group",
-            "",
-            "Mean, sample std and number of seeds per plant, experiment name, estimator and "
-            "cost, in SI units ([groups.csv](groups.csv)).",
-            "",
-            _groups_markdown(report.plant_rows),
-        ]
+    lines += _study_section(report)
     lines += ["## Figures", ""]
     captions = {
         "fig2-wireframe": "Fig. 2 — robot wireframe and the testing trajectory",
@@ -153,3 +147,52 @@ def render_markdown(report: Report) -> str:
     else:
         lines.append("None.")
     return "\n".join(lines) + "\n"
+
+
+def _swept(report: Report) -> list[str]:
+    """The opening section: the study's axes and values, seeds, run counts and failures."""
+    study = report.study
+    seeds = sorted({r.seed for r in report.runs})
+    lines = ["## What was swept", ""]
+    if study is not None and study.axes:
+        lines += ["| axis (config key) | values |", "|---|---|"]
+        lines += [f"| `{a}` | {', '.join(axis_text(v) for v in vals)} |"
+                  for a, vals in study.axes.items()]  # fmt: skip
+        lines.append("")
+    else:
+        lines += ["One configuration (no config key differs between the runs).", ""]
+    groups = len(study.groups) if study is not None else 0
+    lines += [
+        f"{len(report.runs)} complete run(s) in {groups} group(s), seeds "
+        f"{', '.join(map(str, seeds))}; {len(report.failed)} failed or unreadable (listed at the "
+        "end). Every figure of merit per group: [study.csv](study.csv), [study.md](study.md).",
+        "",
+    ]
+    warned = [r for r in report.runs if r.warnings]
+    if warned:
+        lines += [f"**{len(warned)} run(s) with warnings** (the data contradict the estimator's "
+                  "assumptions; listed under *Warnings*).", ""]  # fmt: skip
+    return lines
+
+
+def _study_section(report: Report) -> list[str]:
+    """The study's figures against its numeric axes, and the runs with warnings."""
+    lines = []
+    trends = [stem for stem in report.figures if stem.startswith("study-")]
+    if trends:
+        lines += ["## The study against its numeric axes", ""]
+        for stem in trends:
+            png, pdf = report.figures[stem]
+            lines += [f"**{stem}** ([PDF]({pdf.name}))", "", f"![{stem}]({png.name})", ""]
+    warned = [r for r in report.runs if r.warnings]
+    if warned:
+        lines += [
+            "## Warnings",
+            "",
+            "| run_id | combination | seed | warning |",
+            "|---|---|---:|---|",
+        ]
+        lines += [f"| `{r.run_id}` | {run_label(r)} | {r.seed} | {w} |" for r in warned
+                  for w in r.warnings]  # fmt: skip
+        lines.append("")
+    return lines

@@ -12,76 +12,14 @@ from typing import Any
 
 import numpy as np
 
-from ..archive import StoredRun
 from ..paper import TABLE1, TABLE1_ORDER, combo_label
 from .claims import _OUTPUT_UNITS
-from .groups import GroupedMetrics, GroupKey, _combo, _sort_key
+from .groups import GroupedMetrics, GroupKey, _sort_key
 from .stats import Stat, _metric
 
 FORMATS = ("md", "csv", "tex")
 
 
-#: The figures of merit tabulated per group for plants other than the paper's robot, with the
-#: plant's names their components are labelled by.
-GROUP_METRICS: dict[str, str] = {
-    "rmse_y": "output_names",
-    "rmse_y_true": "output_names",
-    "rmse_x_hat": "state_names",
-    "du_rms": "input_names",
-    "enclosure_rate": "state_names",
-    "empty_events": "",
-    "step_median": "",
-}
-
-
-def plant_group_rows(entries: Sequence[StoredRun]) -> list[dict[str, Any]]:
-    """Long-form table of :data:`GROUP_METRICS` per group — runs with the same plant, name,
-    estimator and cost, seeds as replicates: one row per group × metric × component with the
-    mean, the sample std (ddof 1; NaN for one run) and n. SI units."""
-    groups: dict[tuple[str, str, str, str], list[StoredRun]] = {}
-    for e in entries:
-        groups.setdefault((e.plant.name, e.name, *_combo(e)), []).append(e)
-    rows: list[dict[str, Any]] = []
-    for (plant, name, est, cost), runs in sorted(groups.items()):
-        info = runs[0].plant
-        for metric, names_attr in GROUP_METRICS.items():
-            names = getattr(info, names_attr) if names_attr else ("",)
-            for i, component in enumerate(names):
-                values = [
-                    float(np.ravel(e.metrics[metric])[i]) for e in runs if metric in e.metrics
-                ]
-                st = Stat.of(values)
-                rows.append({"plant": plant, "name": name, "estimator": est, "cost": cost,
-                             "metric": metric, "component": component, "mean": st.mean,
-                             "std": st.std, "n": st.n})  # fmt: skip
-    return rows
-
-
-_GROUP_COLUMNS = ("plant", "name", "estimator", "cost", "metric", "component", "mean", "std", "n")
-
-
-def _groups_csv(rows: Sequence[Mapping[str, Any]]) -> str:
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=list(_GROUP_COLUMNS), lineterminator="\n")
-    writer.writeheader()
-    writer.writerows({k: r[k] for k in _GROUP_COLUMNS} for r in rows)
-    return buf.getvalue()
-
-
-def _groups_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
-    lines = [
-        "| plant | name | combination | metric | component | mean | std | n |",
-        "|---|---|---|---|---|---:|---:|---:|",
-    ]
-    lines += [
-        f"| {r['plant']} | {r['name']} | {combo_label(r['estimator'], r['cost'])} | "
-        f"{r['metric']} | {r['component']} | {r['mean']:.4g} | {r['std']:.3g} | {r['n']} |"
-        for r in rows
-    ]
-    return "\n".join(lines) + "\n"
-
-
-# --------------------------------------------------------------------------- Table I
 def table1_rows(groups: GroupedMetrics) -> list[dict[str, Any]]:
     """Table I in long form: one row per (estimator variant, cost, output) on Experiment I.
 

@@ -151,12 +151,14 @@ def require_free_space(directory: Path, result: RunResult) -> None:
 
 @dataclass
 class SweepSummary:
-    """What a sweep did: totals, the skipped (already finished) and the failed runs."""
+    """What a sweep did: totals, the skipped (already finished), the failed runs and the runs
+    computed with warnings (:mod:`ubfmpc.health`)."""
 
     total: int
     skipped: int
     completed: list[str] = field(default_factory=list)
     failed: list[tuple[Task, str]] = field(default_factory=list)
+    warned: list[tuple[Task, tuple[str, ...]]] = field(default_factory=list)
     stopped_early: bool = False
 
 
@@ -212,6 +214,8 @@ def run_sweep(
                         except (OSError, RuntimeError, ArchiveError) as exc:
                             write_error = f"{outcome.task.label}: {exc}"
                             break
+                        if outcome.result.warnings:
+                            summary.warned.append((outcome.task, outcome.result.warnings))
                         if outcome.result.status == "complete":
                             summary.completed.append(outcome.task.run_id)
                         else:

@@ -16,12 +16,9 @@ from typing import Any
 import numpy as np
 
 from ..config import (
-    reference_of,
     validate_config,
 )
-from ..experiment import run_experiment
 from ..loop import TIMING_PARTS, RunResult
-from ..metrics import compute_metrics
 from .spec import SweepError, Task
 
 
@@ -62,14 +59,14 @@ def failed_result(task: Task, error: str) -> RunResult:
 
 def run_task(task: Task) -> RunOutcome:
     """Simulate one task (in any process): never raises; a crash becomes a failed outcome."""
+    from ..api import run
+
     try:
-        cfg = validate_config(task.config, task.label, task.search_path)
-        result = run_experiment(cfg)
-        metrics = compute_metrics(result, cfg.sampling_period, reference_of(cfg).hold_start)
+        done = run(validate_config(task.config, task.label, task.search_path))
     except Exception as exc:  # a bug or a resource problem: archive it as a failed run
         detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
         return RunOutcome(task, failed_result(task, f"worker error: {detail}"), {})
-    return RunOutcome(task, result, metrics)
+    return RunOutcome(task, done.result, done.metrics)
 
 
 def _serial(tasks: Sequence[Task]) -> Iterator[RunOutcome]:

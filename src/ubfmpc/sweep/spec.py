@@ -53,7 +53,9 @@ class SweepSpec:
 
     configs : experiment config files; estimators, costs : grid axes;
     seeds : ``"a:b"`` (b exclusive), ``"a,b,c"`` or a list; grid : config key → values (extra
-    axes); overrides : ``key=value`` applied to every run; out : the archive.
+    Cartesian axes); zip : config key → values, axes that advance together (all of one
+    length; e.g. ``sensor.noise_bound`` with ``estimator.r``), one more Cartesian factor;
+    overrides : ``key=value`` applied to every run; out : the archive.
     """
 
     configs: list[Path]
@@ -61,8 +63,18 @@ class SweepSpec:
     costs: list[str] = field(default_factory=lambda: list(PAPER_COSTS))
     seeds: list[int] = field(default_factory=lambda: parse_seeds(DEFAULT_SEEDS))
     grid: dict[str, list[Any]] = field(default_factory=dict)
+    zip: dict[str, list[Any]] = field(default_factory=dict)
     overrides: list[str] = field(default_factory=list)
     out: Path = Path("results/sweep.h5")
+
+    def zipped(self) -> list[tuple[Any, ...]]:
+        """The points of the zipped axes, one tuple per point (one empty tuple without any);
+        :class:`SweepError` when their lengths differ."""
+        lengths = {key: len(values) for key, values in self.zip.items()}
+        if len(set(lengths.values())) > 1:
+            detail = ", ".join(f"{k} has {n}" for k, n in lengths.items())
+            raise SweepError(f"--zip: the zipped axes need the same number of values ({detail})")
+        return list(zip(*self.zip.values(), strict=True)) if self.zip else [()]
 
 
 def parse_seeds(text: str | Sequence[int]) -> list[int]:
@@ -84,19 +96,20 @@ def parse_seeds(text: str | Sequence[int]) -> list[int]:
     return seeds
 
 
-def parse_grid(items: Sequence[str]) -> dict[str, list[Any]]:
-    """``["controller.horizon=5,10,20"]`` → {"controller.horizon": [5, 10, 20]} (YAML values)."""
+def parse_grid(items: Sequence[str], option: str = "--grid") -> dict[str, list[Any]]:
+    """``["controller.horizon=5,10,20"]`` → {"controller.horizon": [5, 10, 20]} (YAML values;
+    lists too: ``noise=[1,1],[2,2]``). ``option`` names the option in messages."""
     import yaml
 
     grid: dict[str, list[Any]] = {}
     for item in items:
         key, sep, values = item.partition("=")
         if not sep or not key.strip() or not values.strip():
-            raise SweepError(f"--grid {item!r}: expected key.path=v1,v2,…")
+            raise SweepError(f"{option} {item!r}: expected key.path=v1,v2,…")
         try:
             parsed = yaml.safe_load(f"[{values}]")
         except yaml.YAMLError:
-            raise SweepError(f"--grid {item!r}: the values are not valid YAML") from None
+            raise SweepError(f"{option} {item!r}: the values are not valid YAML") from None
         grid[key.strip()] = list(parsed)
     return grid
 
@@ -113,12 +126,13 @@ def _str_list(path: Path, key: str, value: Any) -> list[str]:
 
 def load_sweep_file(path: Path) -> SweepSpec:
     """A sweep file: ``configs`` (paths relative to the file), ``estimators``, ``costs``,
-    ``seeds``, ``grid`` (key → list), ``set`` (list of key=value) and ``out``.
+    ``seeds``, ``grid`` (key → list), ``zip`` (key → list, all of one length), ``set`` (list of
+    key=value) and ``out``.
 
     Every malformed key is a :class:`SweepError` naming the file and the key.
     """
     data = read_yaml(path)
-    known = {"configs", "estimators", "costs", "seeds", "grid", "set", "out"}
+    known = {"configs", "estimators", "costs", "seeds", "grid", "zip", "set", "out"}
     unknown = sorted(str(k) for k in set(data) - known)
     if unknown:
         raise SweepError(
@@ -127,12 +141,17 @@ def load_sweep_file(path: Path) -> SweepSpec:
     configs = data.get("configs")
     if not isinstance(configs, list) or not configs or not all(isinstance(c, str) for c in configs):
         raise SweepError(f"{path}: configs: expected a list of config files")
-    grid = data.get("grid") or {}
-    if not isinstance(grid, dict) or not all(
-        isinstance(k, str) and isinstance(v, list) and v for k, v in grid.items()
-    ):
-        raise SweepError(f"{path}: grid: expected a mapping of config keys to lists of values")
-    spec = SweepSpec(configs=[path.parent / c for c in configs], grid=grid)
+    axes = {}
+    for name in ("grid", "zip"):
+        axes[name] = data.get(name) or {}
+        if not isinstance(axes[name], dict) or not all(
+            isinstance(k, str) and isinstance(v, list) and v for k, v in axes[name].items()
+        ):
+            raise SweepError(
+                f"{path}: {name}: expected a mapping of config keys to lists of values"
+            )
+    spec = SweepSpec(configs=[path.parent / c for c in configs], grid=axes["grid"],
+                     zip=axes["zip"])  # fmt: skip
     if "estimators" in data:
         spec.estimators = _str_list(path, "estimators", data["estimators"])
     if "costs" in data:
@@ -166,29 +185,38 @@ def is_sweep_file(path: Path) -> bool:
 
 
 def expand(spec: SweepSpec) -> list[Task]:
-    """The Cartesian product of the spec, validated up front; duplicates collapse by run id.
+    """The product of the spec — configs × estimators × costs × grid axes × the zipped points ×
+    seeds — validated up front; duplicates collapse by run id.
 
     Every problem of every grid point is collected into one :class:`ConfigError`. The keys the
     grid itself sets (estimator, cost, seed) cannot also be set by ``--set``/``--grid``, where
     they would be silently overridden.
     """
     owned = {"estimator.kind": "--estimators", "controller.cost": "--costs", "seed": "--seeds"}
-    for key in [item.partition("=")[0].strip() for item in spec.overrides] + list(spec.grid):
+    keys = [item.partition("=")[0].strip() for item in spec.overrides]
+    for key in [*keys, *spec.grid, *spec.zip]:
         if key in owned:
-            raise SweepError(f"{key} is a sweep axis: set it with {owned[key]}, not --set/--grid")
+            raise SweepError(
+                f"{key} is a sweep axis: set it with {owned[key]}, not --set/--grid/--zip"
+            )
+    both = sorted(set(spec.grid) & set(spec.zip))
+    if both:
+        raise SweepError(f"{', '.join(both)}: an axis of both --grid and --zip; keep one")
     tasks: dict[str, Task] = {}
     problems: list[str] = []
     axes = list(spec.grid.items())
+    zipped = spec.zipped()
     for path in spec.configs:
         try:
             base = read_yaml(path)
         except ConfigError as exc:
             problems.extend(exc.problems)
             continue
-        for est, cost, values in itertools.product(
-            spec.estimators, spec.costs, itertools.product(*(v for _, v in axes))
+        for est, cost, values, together in itertools.product(
+            spec.estimators, spec.costs, itertools.product(*(v for _, v in axes)), zipped
         ):
             grid_items = [f"{k}={_yaml_value(v)}" for (k, _), v in zip(axes, values, strict=True)]
+            grid_items += [f"{k}={_yaml_value(v)}" for k, v in zip(spec.zip, together, strict=True)]
             for seed in spec.seeds:
                 overrides = [*spec.overrides, f"estimator.kind={est}", f"controller.cost={cost}",
                              *grid_items, f"seed={seed}"]  # fmt: skip
@@ -216,14 +244,15 @@ def build_spec(
     costs: Sequence[str] | None = None,
     seeds: str | None = None,
     grid: Sequence[str] = (),
+    zip_axes: Sequence[str] = (),
     overrides: Sequence[str] = (),
     out: Path | None = None,
 ) -> SweepSpec:
     """The sweep the command line describes: one sweep file (a YAML with ``configs:``) or
     experiment configs, then the options on top — ``estimators`` and ``costs`` (names; empty
     or None keeps the file's or the default), ``seeds`` (``a:b``, ``a,b,c``), ``grid`` items
-    ``key=v1,v2``, ``overrides`` ``key=value`` and the archive ``out``. Raises
-    :class:`SweepError` or ``ConfigError``."""
+    ``key=v1,v2``, ``zip_axes`` items likewise (advancing together), ``overrides``
+    ``key=value`` and the archive ``out``. Raises :class:`SweepError` or ``ConfigError``."""
     if len(paths) == 1 and paths[0].is_file() and is_sweep_file(paths[0]):
         spec = load_sweep_file(paths[0])
     else:
@@ -233,6 +262,7 @@ def build_spec(
     if seeds is not None:
         spec.seeds = parse_seeds(seeds)
     spec.grid.update(parse_grid(grid))
+    spec.zip.update(parse_grid(zip_axes, "--zip"))
     spec.overrides += list(overrides)
     spec.out = out or spec.out
     return spec

@@ -1,0 +1,107 @@
+"""Comparing runs (``ubfmpc compare``): what differs in their configs, and how their figures of
+merit differ.
+
+Each side of a comparison is an archive (all its complete runs, seeds as replicates) or one run
+of it (``path.h5:RUN_ID``). For every figure of merit and component the comparison gives each
+side's mean over its runs and the difference to the first side; where two sides share seeds,
+the runs pair up by seed and it also gives the paired mean difference (other − first) with the
+half-width of its 95 % confidence interval (Student's t over the pairs; NaN for one pair).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .api import Run, load
+from .archive import ArchiveError
+from .config import flatten, varying_keys
+from .report.study import COMPONENTS, ci95
+
+
+@dataclass(frozen=True)
+class Side:
+    """One side of a comparison: a label (the argument as given) and its complete runs."""
+
+    label: str
+    runs: list[Run]
+
+
+def resolve(arg: str) -> Side:
+    """``path.h5`` (its complete runs) or ``path.h5:RUN_ID`` (that run) as a :class:`Side`;
+    :class:`~ubfmpc.archive.ArchiveError` naming what is missing."""
+    path, _, rid = arg.rpartition(":") if ":" in Path(arg).name else (arg, "", "")
+    runs = [r for r in load(path) if r.status == "complete"]
+    if rid:
+        runs = [r for r in runs if r.run_id == rid]
+        if not runs:
+            raise ArchiveError(
+                f"{path}: no complete run {rid!r}; `ubfmpc show {path}` lists its runs"
+            )
+    elif not runs:
+        raise ArchiveError(f"{path}: no complete run to compare")
+    return Side(arg, runs)
+
+
+def config_differences(sides: Sequence[Side]) -> dict[str, list[str]]:
+    """The config keys that differ between the sides (``name`` aside), each with every side's
+    value — or ``"…"`` (varies) when a side's runs disagree — as text."""
+    import json
+
+    per_side = [varying_keys([r.config for r in s.runs]) for s in sides]
+    values = [[flatten(r.config) for r in s.runs] for s in sides]
+    keys = varying_keys([r.config for s in sides for r in s.runs], ignore=("name",))
+    out: dict[str, list[str]] = {}
+    for key in keys:
+        row = ["…" if key in inner else json.dumps(flat[0].get(key))
+               for inner, flat in zip(per_side, values, strict=True)]  # fmt: skip
+        if len(set(row)) > 1 or "…" in row:
+            out[key] = row
+    return out
+
+
+def _values(run: Run, metric: str) -> tuple[np.ndarray, list[str]]:
+    arr = np.ravel(np.asarray(run.metrics[metric], dtype=float))
+    names_attr = COMPONENTS.get(metric)
+    names = list(getattr(run.plant, names_attr)) if names_attr else []
+    return arr, names if len(names) == arr.size else [
+        str(i) for i in range(arr.size)
+    ] if arr.size > 1 else [""]
+
+
+def _mean(values: Sequence[float]) -> float:
+    finite = [v for v in values if math.isfinite(v)]
+    return float(np.mean(finite)) if finite else math.nan
+
+
+def metric_rows(sides: Sequence[Side]) -> list[dict[str, Any]]:
+    """One row per figure of merit × component shared by every side: ``metric``,
+    ``component``, ``means`` (one per side), ``diffs`` (each side − the first) and ``paired``
+    (per other side: (mean of the per-seed differences, ci95, pairs) or None without shared
+    seeds)."""
+    metrics = [
+        m for m in sides[0].runs[0].metrics if all(m in r.metrics for s in sides for r in s.runs)
+    ]
+    rows = []
+    first = {r.seed: r for r in sides[0].runs}
+    for metric in metrics:
+        arrays = [[_values(r, metric)[0] for r in s.runs] for s in sides]
+        names = _values(sides[0].runs[0], metric)[1]
+        if any(a.shape != arrays[0][0].shape for side in arrays for a in side):
+            continue  # different plants: nothing to compare component by component
+        for i, component in enumerate(names):
+            means = [_mean([a[i] for a in side]) for side in arrays]
+            paired: list[tuple[float, float, int] | None] = []
+            for s in sides[1:]:
+                d = [_values(r, metric)[0][i] - _values(first[r.seed], metric)[0][i]
+                     for r in s.runs if r.seed in first]  # fmt: skip
+                d = [x for x in d if math.isfinite(x)]
+                paired.append((float(np.mean(d)), ci95(d), len(d)) if d else None)
+            rows.append({"metric": metric, "component": component, "means": means,
+                         "diffs": [m - means[0] for m in means[1:]], "paired": paired})  # fmt: skip
+    return rows

@@ -1,0 +1,162 @@
+"""A study: the axes a sweep varied, its runs grouped by them, and the tidy table of every figure
+of merit per group.
+
+The axes are the config keys whose values differ between the complete runs, other than ``seed``
+and ``name`` (the estimator and the cost among them when they vary). Runs are grouped by the
+values of all axes at once — nothing is pooled — and seeds are replicates. Statistics per group:
+mean, sample std (ddof 1) and the half-width of the 95 % confidence interval of the mean,
+``ci95 = t_{0.975, n−1} · std / √n`` (Student's t over the seeds; NaN for one seed).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..archive import StoredRun
+from ..config import flatten, schema_order, varying_keys
+
+#: Keys that never make an axis: replicates and labels.
+NOT_AXES = ("seed", "name")
+
+#: Vector figures of merit and the plant names their components are labelled by.
+COMPONENTS = {
+    "rmse_y": "output_names",
+    "rmse_y_true": "output_names",
+    "hold_p2p": "output_names",
+    "hold_std": "output_names",
+    "rmse_x_hat": "state_names",
+    "enclosure_rate": "state_names",
+    "du_rms": "input_names",
+}
+
+
+def ci95(values: Sequence[float]) -> float:
+    """Half-width of the 95 % confidence interval of the mean (Student's t, n − 1 dof)."""
+    from scipy.stats import t
+
+    x = np.asarray([v for v in values if np.isfinite(v)], dtype=float)
+    if x.size < 2:
+        return math.nan
+    return float(t.ppf(0.975, x.size - 1) * np.std(x, ddof=1) / math.sqrt(x.size))
+
+
+def axis_text(value: Any) -> str:
+    """An axis value as a label: numbers and strings as they are, lists and null as JSON."""
+    return value if isinstance(value, str) else json.dumps(value)
+
+
+@dataclass(frozen=True)
+class Study:
+    """The axes (key → distinct values, in order of appearance) and the groups: for each point
+    of the axes present in the archive (a tuple of values, one per axis), its runs by seed."""
+
+    axes: dict[str, list[Any]]
+    groups: dict[tuple[str, ...], list[StoredRun]]
+
+    def point(self, key: tuple[str, ...]) -> dict[str, Any]:
+        """The axis values of a group, decoded from its key."""
+        return {axis: json.loads(k) for axis, k in zip(self.axes, key, strict=True)}
+
+
+def _sorted(values: list[Any]) -> list[Any]:
+    """Numbers ascending, lists of numbers by their first entry, anything else as it came."""
+    if all(_is_number(v) for v in values):
+        return sorted(values)
+    if all(isinstance(v, list) and v and _is_number(v[0]) for v in values):
+        return sorted(values, key=lambda v: v[0])
+    return values
+
+
+def find_study(runs: Sequence[StoredRun]) -> Study:
+    """The axes of ``runs`` and the runs grouped by all of them (sorted by seed)."""
+    axes = varying_keys([r.config for r in runs], ignore=NOT_AXES)
+    order = schema_order()
+    axes = {
+        k: _sorted(v)
+        for k, v in sorted(axes.items(), key=lambda kv: (order.get(kv[0], len(order)), kv[0]))
+    }
+    groups: dict[tuple[str, ...], list[StoredRun]] = {}
+    for r in runs:
+        flat = flatten(r.config)
+        key = tuple(json.dumps(flat.get(a), sort_keys=True) for a in axes)
+        groups.setdefault(key, []).append(r)
+    rank = {a: [json.dumps(v, sort_keys=True) for v in vals] for a, vals in axes.items()}
+    ordered = sorted(groups, key=lambda k: [rank[a].index(v) for a, v in zip(axes, k, strict=True)])
+    return Study(axes, {k: sorted(groups[k], key=lambda r: r.seed) for k in ordered})
+
+
+def _components(run: StoredRun, metric: str, size: int) -> list[str]:
+    names_attr = COMPONENTS.get(metric)
+    names = list(getattr(run.plant, names_attr)) if names_attr else []
+    return names if len(names) == size else [str(i) for i in range(size)] if size > 1 else [""]
+
+
+def study_rows(study: Study) -> list[dict[str, Any]]:
+    """The tidy table: one row per group × metric × component with one column per axis (its
+    dotted key), ``metric``, ``component`` (a state/output/input name, empty for a scalar),
+    ``mean``, ``std``, ``ci95`` and ``n`` (the runs with a finite value). SI units."""
+    rows: list[dict[str, Any]] = []
+    for key, runs in study.groups.items():
+        point = study.point(key)
+        metrics = [m for m in runs[0].metrics if all(m in r.metrics for r in runs)]
+        for metric in metrics:
+            values = np.array([np.ravel(np.asarray(r.metrics[metric], dtype=float)) for r in runs])
+            for i, component in enumerate(_components(runs[0], metric, values.shape[1])):
+                col = values[:, i]
+                finite = col[np.isfinite(col)]
+                rows.append({
+                    **point,
+                    "metric": metric,
+                    "component": component,
+                    "mean": float(np.mean(finite)) if finite.size else math.nan,
+                    "std": float(np.std(finite, ddof=1)) if finite.size > 1 else math.nan,
+                    "ci95": ci95(finite),
+                    "n": int(finite.size),
+                })  # fmt: skip
+    return rows
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def archive_rows(rows: Sequence[Mapping[str, Any]], axes: Sequence[str]) -> list[dict[str, Any]]:
+    """``rows`` for ``/tables/study``: an axis whose values are all numbers stays numeric; any
+    other axis is text (strings as they are, lists, booleans and null as JSON text), so each
+    column has one type."""
+    textual = [a for a in axes if not all(_is_number(r[a]) for r in rows)]
+    return [{**r, **{a: axis_text(r[a]) for a in textual}} for r in rows]
+
+
+STUDY_COLUMNS = ("metric", "component", "mean", "std", "ci95", "n")
+
+
+def study_csv(rows: Sequence[Mapping[str, Any]], axes: Sequence[str]) -> str:
+    """The tidy table as CSV: the axis columns, then :data:`STUDY_COLUMNS`."""
+    import csv
+    import io
+
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow([*axes, *STUDY_COLUMNS])
+    for r in archive_rows(rows, axes):
+        writer.writerow([r[c] for c in (*axes, *STUDY_COLUMNS)])
+    return buf.getvalue()
+
+
+def study_markdown(rows: Sequence[Mapping[str, Any]], axes: Sequence[str]) -> str:
+    """The tidy table as Markdown (4 significant digits)."""
+    head = [*axes, *STUDY_COLUMNS]
+    lines = ["| " + " | ".join(f"`{h}`" if h in axes else h for h in head) + " |",
+             "|" + "---|" * len(axes) + "---|---|---:|---:|---:|---:|"]  # fmt: skip
+    for r in rows:
+        cells = [axis_text(r[a]) for a in axes] + [r["metric"], r["component"]]
+        cells += [f"{r[c]:.4g}" for c in ("mean", "std", "ci95")] + [str(r["n"])]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
