@@ -570,3 +570,37 @@ def test_reader_errors_name_file_problem_and_way_out(tmp_path: Path) -> None:
 
     with Archive(good) as a, pytest.raises(ArchiveError, match="read-only"):
         a.add_run(make_result(), config=make_config(), metrics={})
+
+
+def test_a_table_write_is_all_or_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Regression: a disk that filled while `report` wrote /tables/table1 left a torn table
+    (and, with libhdf5's own failure, an archive nobody could report). A table is now written
+    under a staging name and renamed over the old one: a failure leaves the previous table,
+    and no write starts without room for it."""
+    path = tmp_path / "t.h5"
+    rows = [{"estimator": "ubf", "cost": "incf", "output": 1, "mean": 1.0, "std": 0.1, "n": 2,
+             "paper": 1.01}]  # fmt: skip
+    with Archive(path, "a") as a:
+        a.write_table("table1", rows)
+    real = h5py.Group.create_dataset
+
+    def failing(self, name, *args, **kwargs):
+        if name.startswith(".table1"):
+            raise OSError(28, "No space left on device")
+        return real(self, name, *args, **kwargs)
+
+    monkeypatch.setattr(h5py.Group, "create_dataset", failing)
+    with Archive(path, "a") as a, pytest.raises(OSError, match="No space"):
+        a.write_table("table1", [{**rows[0], "mean": 2.0}])
+    monkeypatch.undo()
+    assert archive.read_table(path).rows[0]["mean"] == 1.0  # the previous table, whole
+    from ubfmpc.archive import store
+
+    nearly_full = os.statvfs_result((4096, 4096, 100, 10, 10, 0, 0, 0, 0, 255))  # 40 KiB free
+    monkeypatch.setattr(store.os, "statvfs", lambda d: nearly_full)
+    with Archive(path, "a") as a, pytest.raises(OSError, match="KiB free"):
+        a.write_table("table1", [{**rows[0], "mean": 3.0}])
+    monkeypatch.undo()
+    assert archive.read_table(path).rows[0]["mean"] == 1.0
+    with h5py.File(path) as f:
+        assert list(f["tables"]) == ["table1"]  # no staging dataset left behind

@@ -190,3 +190,26 @@ def test_cli_sweep_reports_bad_input_with_status_two(tmp_path: Path) -> None:
 def test_grid_axes_cannot_be_overridden_by_set(tmp_path: Path, key: str) -> None:
     with pytest.raises(SweepError, match="is a sweep axis"):
         expand(_spec(tmp_path, overrides=[*SHORT, key]))
+
+
+def test_the_lock_follows_the_real_file_not_the_name(tmp_path: Path, monkeypatch) -> None:
+    """Regression: with HDF5_USE_FILE_LOCKING=FALSE two sweeps reaching one archive through a
+    symlink both ran and destroyed its index. The sweep lock is named from the resolved path, so
+    a second writer is refused however it names the file (symlinked file or directory)."""
+    monkeypatch.setenv("HDF5_USE_FILE_LOCKING", "FALSE")
+    real_dir = tmp_path / "real"
+    real_dir.mkdir()
+    archive = real_dir / "sweep.h5"
+    archive.write_bytes(b"")
+    (tmp_path / "link.h5").symlink_to(archive)
+    (tmp_path / "linkdir").symlink_to(real_dir)
+    with archive_lock(archive):
+        for other in (tmp_path / "link.h5", tmp_path / "linkdir" / "sweep.h5",
+                      Path(os.path.relpath(archive))):  # fmt: skip
+            with (
+                pytest.raises(SweepError, match="being written by another ubfmpc sweep"),
+                archive_lock(other),
+            ):
+                pass
+    with archive_lock(tmp_path / "link.h5"):  # released: the symlink takes it now
+        assert (real_dir / "sweep.h5.lock").exists()

@@ -5,6 +5,7 @@ module-level readers.
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import math
 import os
@@ -443,21 +444,32 @@ class Archive:
     ) -> None:
         """Write ``/tables/<name>`` as one compound dataset, replacing a previous one.
 
-        Columns are the rows' keys (all rows alike). ``table1`` uses :data:`TABLE1_DTYPE`;
+        All or nothing: the disk must hold twice the table and a margin
+        (:func:`require_space`, else ``OSError(ENOSPC)`` before anything is written); the new
+        table is written under a staging name, flushed, and only then renamed over the old one,
+        so a failure leaves the previous table. Columns are the rows' keys (all rows alike).
+        ``table1`` uses :data:`TABLE1_DTYPE`;
         other tables get str → UTF-8 bytes ``S<n>``, int → int64, float → float64,
         bool → bool. ``attrs`` (str/number values) annotate the dataset, e.g. units.
         """
         file = self._writable()
         _check_name("table name", name)
         table = _table_array(name, rows)
+        require_space(self.path.parent, 2 * table.nbytes, f"writing /tables/{name}")
         tables = file.require_group("tables")
-        if name in tables:
-            del tables[name]
-        dset = tables.create_dataset(name, data=table)
-        dset.attrs["created_utc"] = utc_now()
-        for key, value in (attrs or {}).items():
-            dset.attrs[key] = value
-        file.flush()
+        staged = f".{name}.new"
+        with _no_evictions(file):
+            if staged in tables:  # left by a writer that failed half-way
+                del tables[staged]
+            dset = tables.create_dataset(staged, data=table)
+            dset.attrs["created_utc"] = utc_now()
+            for key, value in (attrs or {}).items():
+                dset.attrs[key] = value
+            file.flush()  # the new table is complete before the old one goes
+            if name in tables:
+                del tables[name]
+            tables.move(staged, name)
+            file.flush()
 
     def read_table(self, name: str) -> Table:
         """``/tables/<name>`` as rows of Python values (bytes decoded)."""
@@ -602,3 +614,26 @@ def read_table(source: PathLike | Archive, name: str = "table1") -> Table:
     """A table of ``/tables`` (default ``table1``)."""
     with _reading(source) as archive:
         return archive.read_table(name)
+
+
+#: Free space kept beyond a write's own bytes, for the file's metadata flushes. libhdf5 does not
+#: fail cleanly when the disk fills (it reports some write errors only when objects are freed,
+#: and can crash), so ubfmpc never lets it get there.
+FREE_SPACE_MARGIN = 512 * 1024
+
+
+def require_space(directory: Path, nbytes: int, what: str) -> None:
+    """Raise ``OSError(ENOSPC)`` unless ``directory`` has ``nbytes`` + :data:`FREE_SPACE_MARGIN`
+    free; ``what`` names the write in the message."""
+    needed = int(nbytes) + FREE_SPACE_MARGIN
+    try:
+        st = os.statvfs(directory)
+    except (OSError, AttributeError):  # no statvfs: let the write itself fail
+        return
+    free = st.f_bavail * st.f_frsize
+    if free < needed:
+        raise OSError(
+            errno.ENOSPC,
+            f"No space left on device: {free / 1024:.0f} KiB free in {directory}, {what} "
+            f"needs {needed / 1024:.0f} KiB",
+        )

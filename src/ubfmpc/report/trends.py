@@ -67,7 +67,9 @@ def numeric_axes(study: Study) -> list[str]:
 
 
 def _log(xs: Sequence[float]) -> bool:
-    return min(xs) > 0 and max(xs) / min(xs) >= 10
+    """A log axis for positive values that span a factor of 4 or more (evenly spaced ticks
+    for doubling and decade steps)."""
+    return min(xs) > 0 and max(xs) / min(xs) >= 4
 
 
 def trend_figure(study: Study, axis: str) -> Figure:
@@ -87,6 +89,7 @@ def trend_figure(study: Study, axis: str) -> Figure:
         others = ", ".join(f"{a} = {axis_text(point[a])}" for a in names if a != axis) or "all runs"
         lines.setdefault(others, []).append((xs_of[axis_text(point[axis])], runs))
     log_x = _log(list(xs_of.values()))
+    list_axis = isinstance(study.axes[axis][0], list)
     for (title, unit, factor, value), ax in zip(panels, axes, strict=False):
         for j, (label, pts) in enumerate(lines.items()):
             pts = sorted(pts, key=lambda p: p[0])
@@ -102,7 +105,7 @@ def trend_figure(study: Study, axis: str) -> Figure:
             ax.fill_between(x, lo, hi, color=colour, alpha=0.2, lw=0)
         ax.set_title(title, fontsize="medium")
         ax.set_ylabel(unit)
-        ax.set_xlabel(axis)
+        ax.set_xlabel(axis if not list_axis else f"{axis} (first entry; all scale together)")
         if log_x:
             ax.set_xscale("log")
         if len(xs_of) <= 8:

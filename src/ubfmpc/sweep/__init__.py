@@ -16,8 +16,8 @@ Modules: ``spec`` (the sweep as described, its expansion into tasks), ``executor
 processes, Dask) and ``driver`` (the lock, the free-space check, :func:`run_sweep`).
 """
 
+from ..archive.store import FREE_SPACE_MARGIN
 from .driver import (
-    FREE_SPACE_MARGIN,
     SweepInterrupted,
     SweepSummary,
     archive_lock,

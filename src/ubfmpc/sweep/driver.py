@@ -4,7 +4,6 @@ computes what is missing and archives each run as it finishes.
 
 from __future__ import annotations
 
-import errno
 import os
 import signal
 import threading
@@ -17,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..archive import Archive, ArchiveError
+from ..archive.store import require_space
 from ..loop import RunResult
 from .executors import RunOutcome, execute
 from .spec import SweepError, Task
@@ -40,12 +40,6 @@ class SweepInterrupted(KeyboardInterrupt):
         return len(self.summary.completed) + len(self.summary.failed)
 
 
-#: Free space a run needs before it is written: twice its raw bytes (HDF5's chunk indices
-#: and attributes add ≈ 15 % to short runs; compression saves more on long ones) plus this
-#: margin for the file's own metadata flushes. libhdf5 does not fail cleanly when the disk
-#: fills (it reports some write errors only when objects are freed, and can crash), so the
-#: sweep never lets it get there.
-FREE_SPACE_MARGIN = 512 * 1024
 
 
 # ----------------------------------------------------------------------------- the driver
@@ -53,14 +47,20 @@ FREE_SPACE_MARGIN = 512 * 1024
 def archive_lock(path: Path) -> Iterator[None]:
     """An exclusive lock file ``<archive>.lock`` so two sweeps never write one archive.
 
-    The lock is an ``flock`` on the file, held while the sweep runs; the kernel drops it when
+    The lock file is named from the archive's *resolved* path (symlinks followed, in the file
+    name and its directories), so two sweeps that reach one archive by different names — a
+    symlink, a relative and an absolute path — take the same lock. It is a sidecar file, not
+    libhdf5's own lock on the archive, which cluster file systems often switch off
+    (``HDF5_USE_FILE_LOCKING=FALSE``). The lock is an ``flock`` on the file, held while the
+    sweep runs; the kernel drops it when
     its process ends, however it ends, so a lock file left by a killed sweep is stale and
     taken over (no guessing from pid numbers, which the system reuses). The file holds the
     owner's pid, for the message. It is removed when the sweep ends.
     """
     import fcntl
 
-    lock = path.with_name(path.name + ".lock")
+    real = Path(os.path.realpath(path))
+    lock = real.with_name(real.name + ".lock")
     while True:
         try:
             fd = os.open(lock, os.O_CREAT | os.O_RDWR, 0o644)
@@ -131,22 +131,11 @@ def _raw_bytes(result: RunResult) -> int:
 
 
 def require_free_space(directory: Path, result: RunResult) -> None:
-    """Raise ``OSError(ENOSPC)`` unless ``directory`` has room to archive ``result``.
-
-    Needs ``2 × raw bytes + FREE_SPACE_MARGIN`` free (see :data:`FREE_SPACE_MARGIN`).
-    """
-    needed = 2 * _raw_bytes(result) + FREE_SPACE_MARGIN
-    try:
-        st = os.statvfs(directory)
-    except (OSError, AttributeError):  # no statvfs: let the write itself fail
-        return
-    free = st.f_bavail * st.f_frsize
-    if free < needed:
-        raise OSError(
-            errno.ENOSPC,
-            f"No space left on device: {free / 1024:.0f} KiB free in {directory}, writing a run "
-            f"needs {needed / 1024:.0f} KiB",
-        )
+    """Raise ``OSError(ENOSPC)`` unless ``directory`` has room to archive ``result``: twice its
+    raw bytes (HDF5's chunk indices and attributes add ≈ 15 % to short runs; compression saves
+    more on long ones) and :data:`~ubfmpc.archive.store.FREE_SPACE_MARGIN`
+    (:func:`ubfmpc.archive.store.require_space`)."""
+    require_space(directory, 2 * _raw_bytes(result), "writing a run")
 
 
 @dataclass
