@@ -40,8 +40,6 @@ class SweepInterrupted(KeyboardInterrupt):
         return len(self.summary.completed) + len(self.summary.failed)
 
 
-
-
 # ----------------------------------------------------------------------------- the driver
 @contextmanager
 def archive_lock(path: Path) -> Iterator[None]:
