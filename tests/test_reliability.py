@@ -15,6 +15,7 @@ import shutil
 import signal
 import subprocess
 import tempfile
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -962,3 +963,59 @@ def test_the_sweep_command_is_bit_identical_across_executors(tmp_path: Path) -> 
             assert arrays.keys() == other[rid].keys()
             for key, arr in arrays.items():
                 assert np.array_equal(arr, other[rid][key], equal_nan=True), (name, rid, key)
+
+
+def _children(pid: int) -> set[int]:
+    """The live processes whose parent is ``pid`` (read from /proc)."""
+    out = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z":
+            out.add(int(stat.parent.name))
+    return out
+
+
+def _is_worker(pid: int) -> bool:
+    try:
+        return b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return False
+
+
+def _alive(pid: int) -> bool:
+    """``pid`` exists and is not a zombie."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc (Linux)")
+def test_workers_die_with_a_killed_parallel_sweep(tmp_path: Path) -> None:
+    """Regression: a SIGKILL of a `--jobs 2` sweep left its workers alive for good (parent pid
+    1, blocked on a pipe, ≈220 MB each). They now die with the driver (a parent-death signal)."""
+    cmd = ubfmpc("sweep", str(EXP2), "--seeds", "0:20", "--jobs", "2",
+                 "--out", str(tmp_path / "s.h5"), *sets(SHORT))  # fmt: skip
+    proc = start(cmd, tmp_path / "err.txt")
+    try:
+        deadline = time.monotonic() + 120
+        workers: set[int] = set()
+        while time.monotonic() < deadline and len(workers) < 2:
+            time.sleep(0.2)
+            workers = {c for c in _children(proc.pid) if _is_worker(c)}
+        assert len(workers) >= 2, "the workers never started"
+        time.sleep(1.0)  # let them get to work
+        proc.kill()
+        proc.wait(timeout=30)
+        deadline = time.monotonic() + 15
+        while time.monotonic() < deadline and any(_alive(w) for w in workers):
+            time.sleep(0.2)
+        alive = [w for w in workers if _alive(w)]
+        assert alive == [], f"workers {alive} outlived their killed sweep"
+    finally:
+        if proc.poll() is None:
+            proc.kill()

@@ -420,6 +420,10 @@ def sweep(
         _fail([str(exc)])
     except KeyboardInterrupt as exc:
         _interrupted(exc, "; nothing was written")
+    cores = os.cpu_count() or 1
+    if jobs > cores and dask is None:
+        _warn([f"--jobs {jobs} is more than the {cores} cores of this machine: the workers "
+               "will share them, so the sweep will not finish sooner"])  # fmt: skip
     try:
         summary = _run_sweep_with_progress(tasks, spec.out, jobs, dask, fail_fast, retry_failed)
     except SweepError as exc:

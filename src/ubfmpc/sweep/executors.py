@@ -4,7 +4,9 @@ raises, a crash becomes a failed run.
 
 from __future__ import annotations
 
+import os
 import signal
+import sys
 import threading
 import traceback
 from collections.abc import Iterator, Sequence
@@ -74,9 +76,31 @@ def _serial(tasks: Sequence[Task]) -> Iterator[RunOutcome]:
         yield run_task(task)
 
 
-def _ignore_interrupts() -> None:
-    """Pool initializer: Ctrl-C is the driver's business (it stops the workers itself), so a
-    worker never prints a KeyboardInterrupt traceback of its own."""
+#: ``prctl(PR_SET_PDEATHSIG, …)``: Linux's request for a signal when the parent dies.
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent(parent: int) -> None:
+    """Ask the kernel to kill this worker when the driver dies, however it dies (SIGKILL
+    included: otherwise an orphaned worker waits on its pipe forever, holding memory and the
+    caller's stdout). Linux only (prctl); elsewhere the worker notices the broken pipe when it
+    next reports. If the driver is already gone, exit now."""
+    import ctypes
+    import ctypes.util
+
+    name = ctypes.util.find_library("c")
+    if name is not None and sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(name, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    if os.getppid() != parent:  # the driver died before the request took effect
+        os._exit(1)
+
+
+def _init_worker(parent: int) -> None:
+    """Pool initializer: die with the driver (:func:`_die_with_parent`), and leave Ctrl-C to
+    the driver (it stops the workers itself), so a worker never prints a KeyboardInterrupt
+    traceback of its own."""
+    _die_with_parent(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
@@ -112,7 +136,10 @@ def _processes(tasks: Sequence[Task], jobs: int) -> Iterator[RunOutcome]:
     import multiprocessing
 
     ctx = multiprocessing.get_context("spawn")  # no fork of the driver's threads and locks
-    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_ignore_interrupts)
+    jobs = max(1, min(jobs, len(tasks)))  # a worker without a task only costs start-up
+    pool = ProcessPoolExecutor(
+        max_workers=jobs, mp_context=ctx, initializer=_init_worker, initargs=(os.getpid(),)
+    )
     pending: dict[Future[RunOutcome], Task] = {}
     queue = list(tasks)
     try:
