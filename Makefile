@@ -8,9 +8,14 @@ JOBS   ?= 2
 .PHONY: run test check lint type bench paper clean
 
 $(STAMP): pyproject.toml
+	@echo "ubfmpc setup: creating the virtual environment $(VENV) (about 2 minutes the first time)"
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	@echo "ubfmpc setup: upgrading pip"
 	$(PY) -m pip install --quiet --upgrade pip
+	@echo "ubfmpc setup: installing ubfmpc and its dependencies (numpy, scipy, numba, highspy, h5py, matplotlib, pandas, xarray, dask, the test tools)"
 	$(PY) -m pip install --quiet -e '.[dev,dask]'
+	@echo "ubfmpc setup: compiling the numerical kernels once, so that no first run waits"
+	$(PY) -m ubfmpc.kernels
 	touch $(STAMP)
 
 run: $(STAMP)  ## Experiment I with the defaults: archive + figures under results/

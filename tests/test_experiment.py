@@ -208,3 +208,21 @@ def test_a_run_limits_blas_to_one_thread_unless_the_user_set_it(monkeypatch) -> 
     monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")
     with experiment.single_threaded_blas():
         assert blas_threads() == before
+
+
+def test_a_cold_kernel_cache_is_detected_and_said(tmp_path, monkeypatch) -> None:
+    """The first run on a machine compiles the kernels (≈ 20 s): the command line says so
+    instead of sitting silently at step 0; a warm cache says nothing."""
+    from typer.testing import CliRunner
+
+    from ubfmpc import kernels
+    from ubfmpc.cli import app
+
+    kernels.warm()  # whatever the state before: compiled and cached now
+    assert kernels.cache_is_warm()
+    monkeypatch.setattr(kernels, "_index_file", lambda kernel: tmp_path / "missing.nbi")
+    assert not kernels.cache_is_warm()
+    args = ["run", "configs/exp2.yaml", "--out", str(tmp_path), "--no-plot", *(
+        a for s in SHORT for a in ("--set", s))]  # fmt: skip
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 0 and kernels.COLD_CACHE_NOTE in res.stderr

@@ -121,6 +121,14 @@ def validate(config: ConfigArg, set_: SetOpt = None) -> None:
     err.print(f"[green]ok:[/] {config} is valid")
 
 
+def _note_cold_cache() -> None:
+    """Say so when the first run on this machine will compile the numba kernels (≈ 20 s)."""
+    from .kernels import COLD_CACHE_NOTE, cache_is_warm
+
+    if not cache_is_warm():
+        err.print(f"[cyan]note:[/] {COLD_CACHE_NOTE} …", highlight=False)
+
+
 def _warn(lines: Sequence[str], where: str = "") -> None:
     for line in lines:
         err.print(f"[yellow]warning:[/] {where}{line}", highlight=False, soft_wrap=True)
@@ -140,6 +148,7 @@ def _simulate(cfg: Config) -> Run:
         TimeRemainingColumn(),
     )
     label = f"{cfg.name} {cfg.estimator.kind}&{cfg.controller.cost} seed {cfg.seed}"
+    _note_cold_cache()
     if not err.is_terminal:  # no live bar in a log: say that the run has started
         err.print(f"running {label}: {total} steps", highlight=False)
     with Progress(*columns, console=err, transient=True) as bar:
@@ -420,6 +429,7 @@ def sweep(
         _fail([str(exc)])
     except KeyboardInterrupt as exc:
         _interrupted(exc, "; nothing was written")
+    _note_cold_cache()
     cores = os.cpu_count() or 1
     if jobs > cores and dask is None:
         _warn([f"--jobs {jobs} is more than the {cores} cores of this machine: the workers "
