@@ -36,9 +36,10 @@ check: lint type test  ## ruff, mypy, tests
 bench: $(STAMP)  ## speed and memory against the targets → results/bench.json, docs/benchmarks.md
 	$(PY) benchmarks/bench.py
 
-paper: $(STAMP)  ## the paper sweep (Exp. I and II × UBF/WIN × StCF/InCF × 10 seeds) and its report
+paper: $(STAMP)  ## the paper sweep (Exp. I and II × UBF/WIN × StCF/InCF × 10 seeds), the misspecified-bound study for claim (f), and the report
 	mkdir -p results/paper
 	$(VENV)/bin/ubfmpc sweep configs/paper.yaml --jobs $(JOBS)
+	$(VENV)/bin/ubfmpc sweep configs/studies/misspecified.yaml --out results/paper/sweep.h5 --jobs $(JOBS)
 	$(VENV)/bin/ubfmpc report results/paper/sweep.h5 --out results/paper
 
 clean:

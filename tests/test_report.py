@@ -222,9 +222,12 @@ def test_report_md_holds_table_claims_figures_and_provenance(made, archive):
 # --------------------------------------------------------------------------- claims on the runs
 def test_claims_are_checked_and_follow_their_rule(made):
     report, _, _ = made
-    assert [c.key for c in report.claims] == ["a", "b", "c", "d"]
+    assert [c.key for c in report.claims] == ["a", "b", "c", "d", "e", "f"]
+    # (f) needs the misspecified-bound study, which the fixture does not hold
+    f = report.claims[-1]
+    assert f.verdict == "cannot be checked" and "misspecified.yaml" in f.notes[0]
     rows = {(r["estimator"], r["cost"], r["output"]): r for r in report.table1_rows}
-    for claim in report.claims:
+    for claim in report.claims[:-1]:
         assert claim.verdict != "cannot be checked", claim
         deciding = [c for c in claim.comparisons if c.decides]
         assert all(c.holds is not None for c in deciding)
@@ -299,7 +302,8 @@ def test_claim_a_smoother_control():
     # only StCF present: decided on StCF, InCF named as not checked
     stcf_only = {k: v for k, v in both.items() if k[2] == "stcf"}
     partial = rp.claim_smoother_control(_groups(stcf_only))
-    assert partial.verdict == "holds" and len(partial.notes) == 1 and "InCF" in partial.notes[0]
+    assert partial.verdict == "holds (partial: 1 of 2 comparisons could be made)"
+    assert len(partial.notes) == 1 and "InCF" in partial.notes[0]
     # no WIN at all, or only Exp. II runs: cannot be checked
     no_win = {k: v for k, v in both.items() if k[1] == "ubf"}
     assert rp.claim_smoother_control(_groups(no_win)).verdict == "cannot be checked"
@@ -348,7 +352,8 @@ def test_claim_c_incf_larger_on_outputs_1_and_2_only():
     )
     only_ubf = {k: v for k, v in groups([1, 1, 1], [0.5, 0.5, 0.5]).items() if k.estimator == "ubf"}
     partial = rp.claim_incf_larger_rmse(only_ubf)
-    assert partial.verdict == "holds" and len(partial.notes) == 2  # WIN y1, y2 not checked
+    assert partial.verdict == "holds (partial: 2 of 4 comparisons could be made)"
+    assert len(partial.notes) == 2  # WIN y1, y2 not checked
 
 
 def test_claim_d_decided_by_hold_std_with_p2p_supporting():
@@ -510,3 +515,34 @@ def test_runs_off_the_papers_settings_are_never_pooled_into_table_1(archive, tmp
     assert sum(r["n"] for r in by_n if r["controller.horizon"] == 5) == 1
     with h5py.File(path, "r") as f:
         assert "tables" not in f  # table_in_archive=False: the archive is only read
+
+
+def test_claim_e_increment_penalty_within_the_band():
+    def groups(incf_du, incf_rmse) -> dict:
+        base = _m(du_rms=[1.0] * 4, rmse_y=[1.0, 1.0, 1.0])
+        other = _m(du_rms=[incf_du] * 4, rmse_y=incf_rmse)
+        return _groups(
+            {("I", e, "stcf"): {0: base} for e in ("ubf", "win")}
+            | {("I", e, "incf"): {0: other} for e in ("ubf", "win")}
+        )
+
+    assert rp.claim_incf_no_influence(groups(1.1, [1.2, 0.9, 1.0])).verdict == "holds"
+    # the paper's own Table I: InCF 46 % above StCF on x — outside the ≈ band
+    claim = rp.claim_incf_no_influence(groups(1.0, [1.46, 1.3, 1.0]))
+    assert claim.verdict == "does not hold" and "Table I" in claim.notes[-1]
+
+
+def test_claim_f_from_the_misspecified_bound_study():
+    def m(rmse, enc):
+        return _m(rmse_y=[rmse] * 3, enclosure_rate=[enc] * 3 + [0.5] * 3)
+
+    robust = {("win", q): [(s, m(1.0, 0.98)) for s in (0, 1)] for q in (0.5, 1.0, 2.0)}
+    fragile = {("ubf", 0.5): [(s, m(1.0, 0.2)) for s in (0, 1)],
+               ("ubf", 1.0): [(s, m(1.0, 1.0)) for s in (0, 1)],
+               ("ubf", 2.0): [(s, m(1.0, 1.0)) for s in (0, 1)]}  # fmt: skip
+    claim = rp.claim_unknown_bounds({**robust, **fragile}, [0, 1, 2])
+    # WIN robust and better where r is too small; UBF's tracking as robust: partial
+    assert claim.verdict == "holds (partial: for the estimate, not for tracking)"
+    worse = {**robust, ("win", 2.0): [(s, m(1.5, 0.98)) for s in (0, 1)], **fragile}
+    assert rp.claim_unknown_bounds(worse, [0, 1, 2]).verdict == "does not hold"
+    assert rp.claim_unknown_bounds({}, [0, 1, 2]).verdict == "cannot be checked"

@@ -546,7 +546,7 @@ def report(
 ) -> None:
     """Report an archive: its study (every figure of merit per group of the keys that vary,
     with figures against each numeric axis) and, from the runs at the paper's settings, the
-    paper's Table I, Figs. 2–4 and claims (a)–(d).
+    paper's Table I, Figs. 2–4 and claims (a)–(f).
 
     Never re-simulates: everything comes from the archived runs. Writes `report.md` (it opens
     with what was swept), `study.{csv,md}`, `study-<key>.png`, `table1.{md,csv,tex}`, the
@@ -598,6 +598,7 @@ def report(
                       r["component"], stat)  # fmt: skip
         out.print(t)
     colour = {"holds": "green", "does not hold": "red", "cannot be checked": "yellow"}
+    colour.update({c.verdict: "yellow" for c in rep.claims if c.verdict.startswith("holds (")})
     for claim in rep.claims:
         c = colour.get(claim.verdict, "white")
         out.print(f"({claim.key}) {claim.statement}: [{c}]{claim.verdict}[/]", highlight=False)

@@ -15,7 +15,9 @@ from .claims import (
     claim_better_stabilisation,
     claim_comparable_rmse,
     claim_incf_larger_rmse,
+    claim_incf_no_influence,
     claim_smoother_control,
+    claim_unknown_bounds,
 )
 from .figures import fig3_window
 from .groups import (
@@ -47,7 +49,9 @@ __all__ = [
     "claim_better_stabilisation",
     "claim_comparable_rmse",
     "claim_incf_larger_rmse",
+    "claim_incf_no_influence",
     "claim_smoother_control",
+    "claim_unknown_bounds",
     "classify",
     "compare",
     "fig3_window",

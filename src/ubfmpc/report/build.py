@@ -12,7 +12,7 @@ Into ``out_dir`` it writes
   whose values differ between the runs; :mod:`ubfmpc.report.study`), and
   ``study-<key>.png``/``.pdf`` — the main figures of merit against each numeric axis (a heatmap
   ``study-heatmap-<key>-<key>`` for two numeric axes; :mod:`ubfmpc.report.trends`);
-* ``report.md`` — the tables, the four claims with their decision rules, numbers and verdicts,
+* ``report.md`` — the tables, the claims (a)–(f) with their decision rules, numbers and verdicts,
   links to the figures, the runs used, the failed runs and the provenance.
 
 Table I, the claims and Figs. 2–4 use only the runs at the paper's settings: the paper's robot
@@ -41,9 +41,17 @@ from typing import Any
 from .. import __version__
 from ..archive import Archive, ArchiveError, StoredRun
 from ..config import flatten
-from .claims import Claim, check_claims
+from .claims import Claim, check_claims, claim_unknown_bounds
 from .figures import _make_figures, _save_figure
-from .groups import ReportError, _combo, _exp, _sort_key, group_metrics, is_paper_setting
+from .groups import (
+    ReportError,
+    _combo,
+    _exp,
+    _sort_key,
+    group_metrics,
+    is_paper_setting,
+    misspecified_runs,
+)
 from .markdown import render_markdown
 from .study import Study, archive_rows, find_study, study_csv, study_markdown, study_rows
 from .tables import (
@@ -71,7 +79,7 @@ class Report:
         from the runs of the paper's robot only.
     study : the study's axes and groups (:class:`~ubfmpc.report.study.Study`);
     study_rows : its tidy table (:func:`~ubfmpc.report.study.study_rows`).
-    claims : the four :class:`Claim` (a)–(d) with verdicts and numbers.
+    claims : the :class:`Claim` (a)–(f) with verdicts and numbers.
     figures : figure name → written paths (PNG, PDF); skipped figures are absent.
     notes : figures skipped and why, warnings about the groups.
     files : every file written into ``out_dir``.
@@ -158,7 +166,7 @@ def make_report(
     table_in_archive: bool = True,
     paper_configs: Sequence[Mapping[str, Any]] | None = None,
 ) -> Report:
-    """Table I, Fig. 2–4, estimation bands and the claims (a)–(d) of an archive, into ``out_dir``.
+    """Table I, Fig. 2–4, estimation bands and the claims (a)–(f) of an archive, into ``out_dir``.
 
     Parameters
     ----------
@@ -198,6 +206,9 @@ def make_report(
         groups = group_metrics(paper_runs)
         rows = table1_rows(groups) if paper_runs else []
         claims = check_claims(groups) if paper_runs else []
+        if paper_runs:
+            by_ratio = misspecified_runs(entries, paper_configs)
+            claims.append(claim_unknown_bounds(by_ratio, paper_runs[0].plant.measured.tolist()))
         figures, notes = _make_figures(arc, paper_runs, out) if paper_runs else ({}, [])
     if not paper_runs:
         notes.append(

@@ -1,4 +1,4 @@
-"""The paper's claims (a)–(d) with their decision rules.
+"""The paper's claims (a)–(f) with their decision rules.
 
 Every comparison sets side A (the claim's subject) against side B over the seeds of a group.
 Statistics: mean and sample std (ddof = 1; NaN for one seed) over the runs of a group.
@@ -21,13 +21,25 @@ that can be made while others cannot are decided, and the missing ones are named
     (Exp. I).
 (d) better stabilisation: for each cost and outputs 1–2, ``hold_std[i]`` UBF < WIN (Exp. II);
     ``hold_p2p[i]`` is reported beside it as supporting evidence, not deciding.
+(e) the output-increment penalty does not influence the control significantly: for each
+    estimator, InCF ≈ StCF on the mean ``du_rms`` and on ``rmse_y[i]`` of each output (Exp. I).
+(f) WIN is useful when the bounds are unknown: on the misspecified-bound study, WIN's mean RMSE
+    and enclosure of the measured states at every wrong r ≈ its own at the true bound, and
+    where r is below the truth WIN encloses more often than UBF (:func:`claim_unknown_bounds`).
+
+A claim whose comparisons could be made only in part reads "holds (partial: …)", never a bare
+"holds".
 """
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
 
 from ..paper import COST_NAMES, combo_label
 from .groups import GroupedMetrics, GroupKey
@@ -65,7 +77,12 @@ def decide(key: str, statement: str, rule: str, comparisons: Sequence[Comparison
     if not made:
         verdict = "cannot be checked"
     elif all(c.holds for c in made):
-        verdict = "holds"
+        missing = len(deciding) - len(made)
+        verdict = (
+            "holds"
+            if not missing
+            else (f"holds (partial: {len(made)} of {len(deciding)} comparisons could be made)")
+        )
     else:
         verdict = "does not hold"
     return Claim(key, statement, rule, tuple(comparisons), verdict, notes)
@@ -216,14 +233,132 @@ def claim_better_stabilisation(groups: GroupedMetrics) -> Claim:
     )
 
 
+def _mean_of(
+    metric: str, which: Sequence[int] | None = None
+) -> Callable[[Mapping[str, Any]], float]:
+    """The mean of a vector metric's components (``which``: a subset) — one number a run."""
+
+    def f(m: Mapping[str, Any]) -> float:
+        v = np.ravel(np.asarray(m.get(metric, np.nan), dtype=float))
+        return float(np.mean(v if which is None else v[list(which)]))
+
+    return f
+
+
+def claim_incf_no_influence(groups: GroupedMetrics) -> Claim:
+    """(e) Adding the output-increment penalty does not influence the control process
+    significantly: for each estimator, InCF/StCF within :data:`TOLERANCE` on du_rms (mean
+    over the inputs) and on rmse_y[i] for each output, Experiment I."""
+    comparisons = []
+    for est in ("ubf", "win"):
+        a, b = GroupKey("I", est, "incf"), GroupKey("I", est, "stcf")
+        f = _mean_of("du_rms")
+        comparisons.append(compare(
+            f"{est.upper()}, control smoothness: InCF vs StCF", "mean du_rms", "≈",
+            _side(groups, a, f), _side(groups, b, f), unit="10⁻³ N·m", scale=1e3,
+        ))  # fmt: skip
+        comparisons += [
+            _per_output(groups, (est.upper(), "InCF vs StCF"), "rmse_y", i, "≈", a, b)
+            for i in range(3)
+        ]
+    lo, hi = TOLERANCE
+    claim = decide(
+        "e",
+        "Adding the penalty of the output increments does not influence the control process "
+        "significantly (paper, Conclusion)",
+        f"for each estimator (UBF, WIN) on Exp. I: the ratio InCF / StCF of the mean du_rms (mean "
+        f"over the inputs) and of the mean RMSE_i (eq. 31) of each output lies within "
+        f"[{lo:g}, {hi:g}] (the ≈ band of claim (b))",
+        comparisons,
+    )
+    note = ("the paper's own Table I has InCF 46 % (UBF) and 44 % (WIN) above StCF on x and 32 % "
+            "and 33 % on y, outside this band: the sentence and the table disagree")  # fmt: skip
+    return dataclasses.replace(claim, notes=(*claim.notes, note))
+
+
 CLAIMS: tuple[Callable[[GroupedMetrics], Claim], ...] = (
     claim_smoother_control,
     claim_comparable_rmse,
     claim_incf_larger_rmse,
     claim_better_stabilisation,
+    claim_incf_no_influence,
 )
 
 
 def check_claims(groups: GroupedMetrics) -> list[Claim]:
-    """The four claims (a)–(d) of docs/model.md on grouped metrics."""
+    """The claims (a)–(e) of docs/model.md on grouped metrics (claim (f) needs the
+    misspecified-bound study: :func:`claim_unknown_bounds`)."""
     return [rule(groups) for rule in CLAIMS]
+
+
+RunsByRatio = Mapping[tuple[str, float], Sequence[tuple[int, Mapping[str, Any]]]]
+
+
+def claim_unknown_bounds(by_ratio: RunsByRatio, measured: Sequence[int]) -> Claim:
+    """(f) WIN would be useful when the disturbance bounds are unknown — tested on the
+    misspecified-bound study (configs/studies/misspecified.yaml): Exp. I, InCF, the estimator's
+    r at multiples of the true noise bound, UBF and WIN.
+
+    ``by_ratio``: (estimator, r / true bound) → (seed, metrics) of the runs; ``measured``: the
+    states ``C`` reads. Deciding: at every ratio ≠ 1, WIN's mean RMSE (over the outputs) and its
+    enclosure of the measured states are within :data:`TOLERANCE` of WIN's at the true bound
+    (its results do not depend on the declared bound), and where r is below the truth, WIN's
+    enclosure exceeds UBF's. UBF against itself is shown beside, not deciding.
+    """
+    rmse, enc = _mean_of("rmse_y"), _mean_of("enclosure_rate", measured)
+    ratios = sorted({ratio for _, ratio in by_ratio if not math.isclose(ratio, 1.0)})
+
+    def side(
+        est: str, ratio: float, f: Callable[[Mapping[str, Any]], float]
+    ) -> tuple[str, dict[int, float]]:
+        label = f"{est.upper()} at r = {ratio:g}× the true bound"
+        return label, _per_seed(by_ratio.get((est, ratio), ()), f)
+
+    comparisons = []
+    for ratio in ratios:
+        for est, decides in (("win", True), ("ubf", False)):
+            measures = (
+                ("mean rmse_y", rmse, "10⁻³", 1e3),
+                ("enclosure of the measured states", enc, "%", 100.0),
+            )
+            for name, f, unit, scale in measures:
+                comparisons.append(compare(
+                    f"{est.upper()}, {name}: r = {ratio:g}× vs the true bound", name, "≈",
+                    side(est, ratio, f), side(est, 1.0, f), unit=unit, scale=scale,
+                    decides=decides,
+                ))  # fmt: skip
+        if ratio < 1:
+            comparisons.append(compare(
+                f"enclosure at r = {ratio:g}×: WIN vs UBF", "enclosure of the measured states",
+                ">", side("win", ratio, enc), side("ubf", ratio, enc), unit="%", scale=100.0,
+            ))  # fmt: skip
+    lo, hi = TOLERANCE
+    claim = decide(
+        "f",
+        "The WIN estimator would be useful when the disturbance bounds are unknown (paper, "
+        "Conclusion)",
+        f"on the misspecified-bound study (Exp. I, InCF, r at multiples of the true bound): at "
+        f"every r ≠ the true bound, WIN's mean RMSE and its enclosure of the measured states are "
+        f"within [{lo:g}, {hi:g}] of WIN's at the true bound, and where r is below the truth "
+        "WIN encloses the true state more often than UBF",
+        comparisons,
+    )
+    if not ratios:
+        return dataclasses.replace(claim, notes=(
+            "needs the misspecified-bound study: `ubfmpc sweep configs/studies/misspecified.yaml "
+            "--out <this archive>` (make paper runs it)",
+        ))  # fmt: skip
+    ubf_robust = [
+        c.holds
+        for c in comparisons
+        if not c.decides and c.metric == "mean rmse_y" and c.holds is not None
+    ]
+    if claim.verdict == "holds" and ubf_robust and all(ubf_robust):
+        claim = dataclasses.replace(
+            claim,
+            verdict="holds (partial: for the estimate, not for tracking)",
+            notes=(*claim.notes, "UBF's tracking RMSE is as insensitive to the declared r: the "
+                   "bounds decide whether the estimator's box encloses the true state, not the "
+                   "tracking, so WIN's robustness is no gain for the control here"),
+        )  # fmt: skip
+    return claim

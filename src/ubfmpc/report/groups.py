@@ -112,10 +112,11 @@ def paper_settings() -> tuple[dict[str, Any], ...]:
     return exp1, exp2
 
 
-def _free(config: Mapping[str, Any]) -> dict[str, Any]:
+def _free(config: Mapping[str, Any], also: Sequence[str] = ()) -> dict[str, Any]:
     from ..config import flatten
 
-    return {k: v for k, v in flatten(config).items() if k not in PAPER_FREE_KEYS}
+    free = (*PAPER_FREE_KEYS, *also)
+    return {k: v for k, v in flatten(config).items() if k not in free}
 
 
 def is_paper_setting(run: StoredRun, settings: Sequence[Mapping[str, Any]] | None = None) -> bool:
@@ -124,3 +125,25 @@ def is_paper_setting(run: StoredRun, settings: Sequence[Mapping[str, Any]] | Non
     :data:`PAPER_FREE_KEYS` — so it is the paper's robot too."""
     flat = _free(run.config)
     return any(flat == _free(ref) for ref in (settings or paper_settings()))
+
+
+def misspecified_runs(
+    runs: Sequence[StoredRun], settings: Sequence[Mapping[str, Any]] | None = None
+) -> dict[tuple[str, float], list[tuple[int, Mapping[str, Any]]]]:
+    """The runs of the misspecified-bound study: Experiment I at the paper's settings apart from
+    ``estimator.r``, InCF, with r a common multiple of ``sensor.noise_bound``; keyed by
+    (estimator, r / bound), each a list of (seed, metrics)."""
+    exp1 = _free((settings or paper_settings())[0], ("estimator.r",))
+    out: dict[tuple[str, float], list[tuple[int, Mapping[str, Any]]]] = {}
+    for run in runs:
+        if run.config.get("controller", {}).get("cost") != "incf":
+            continue
+        if _free(run.config, ("estimator.r",)) != exp1:
+            continue
+        r = [float(v) for v in run.config["estimator"]["r"]]
+        bound = [float(v) for v in run.config["sensor"]["noise_bound"]]
+        ratios = {round(a / b, 9) for a, b in zip(r, bound, strict=True) if b > 0}
+        if len(ratios) == 1:
+            key = (group_key(run).estimator, ratios.pop())
+            out.setdefault(key, []).append((run.seed, run.metrics))
+    return out

@@ -15,7 +15,9 @@ import numpy as np
 TOLERANCE: tuple[float, float] = (0.8, 1.25)
 
 
-Verdict = Literal["holds", "does not hold", "cannot be checked"]
+#: "holds", "holds (partial: …)" (every comparison made holds, some could not be made),
+#: "does not hold" or "cannot be checked".
+Verdict = str
 
 
 # --------------------------------------------------------------------------- statistics
