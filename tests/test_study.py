@@ -114,10 +114,10 @@ def test_ci95_uses_students_t() -> None:
 
 def test_numeric_axes_get_a_figure_and_two_a_heatmap(study) -> None:
     _, out = study
-    for name in ("study-sensor.noise_bound.png", "study-estimator.r.png",
-                 "study-controller.horizon.png"):  # fmt: skip
+    for name in ("study-sensor.noise_bound.png", "study-controller.horizon.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
-    assert list(out.glob("study-heatmap-*.png"))
+    assert not (out / "study-estimator.r.png").exists()  # zipped with the noise: one figure
+    assert (out / "study-heatmap-sensor.noise_bound-controller.horizon.png").is_file()
     text = (out / "report.md").read_text()
     assert text.index("## What was swept") < text.index("## Table I")
     assert "`controller.horizon` | 5, 10" in text

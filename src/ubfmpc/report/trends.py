@@ -61,9 +61,22 @@ def numeric_x(values: Sequence[Any]) -> list[float] | None:
     return None
 
 
+def _together(study: Study, a: str, b: str) -> bool:
+    """True when axes ``a`` and ``b`` advance together (a ``--zip``): each value of one goes
+    with one value of the other in every group."""
+    pairs = {(axis_text(study.point(k)[a]), axis_text(study.point(k)[b])) for k in study.groups}
+    return len(pairs) == len(study.axes[a]) == len(study.axes[b])
+
+
 def numeric_axes(study: Study) -> list[str]:
-    """The axes of ``study`` that are numeric (module docstring), in order."""
-    return [a for a, vals in study.axes.items() if len(vals) > 1 and numeric_x(vals) is not None]
+    """The axes of ``study`` that are numeric (module docstring), in order; an axis that
+    advances together with an earlier one (zipped) is left out, its figure would repeat."""
+    out: list[str] = []
+    for a, vals in study.axes.items():
+        numeric = len(vals) > 1 and numeric_x(vals) is not None
+        if numeric and not any(_together(study, a, b) for b in out):
+            out.append(a)
+    return out
 
 
 def _log(xs: Sequence[float]) -> bool:
