@@ -138,10 +138,11 @@ def plot_path(result: RunResult, pkm: PKM, pose_index: int | None = None) -> Fig
     pose = result.x[k, :3]
     mm = 1e3
     pts = _turning_points(result.w)
-    for p in pts:  # the platform at each turning point: shows the range of ψ
+    for j, p in enumerate(pts):  # the platform at each turning point: shows the range of ψ
         q = _platform_joints(pkm, p)
         q = np.vstack([q, q[:1]])
-        ax_ws.plot(mm * q[:, 0], mm * q[:, 1], color="m", lw=0.8, alpha=0.35, gid="ghost")
+        ax_ws.plot(mm * q[:, 0], mm * q[:, 1], color="m", lw=0.8, alpha=0.35, gid="ghost",
+                   label="platform at the turning points" if j == 0 else None)  # fmt: skip
     art = plot_robot(ax_ws, pkm, pose, scale=mm)
     x_true = result.x[:n]
     for ax in (ax_ws, ax_path):
@@ -184,11 +185,12 @@ def plot_path(result: RunResult, pkm: PKM, pose_index: int | None = None) -> Fig
         f"TCP path in detail (numbers: turning points; max |P − w| = {mm * np.nanmax(dev):.2g} mm)",
         fontsize="medium",
     )
+    ghost = [ln for ln in ax_ws.get_lines() if ln.get_gid() == "ghost"][:1]
     fig.legend(
-        handles=ax_path.get_lines()[:2],
+        handles=[*ax_path.get_lines()[:2], *ghost],
         loc="lower center",
         bbox_to_anchor=(0.5, _EDGE / fig.get_figheight()),
-        ncols=2,
+        ncols=3,
         fontsize="small",
     )
     fig.suptitle(_title(result, "Workspace"))

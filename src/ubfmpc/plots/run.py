@@ -144,6 +144,28 @@ def plot_inputs(result: RunResult, window: tuple[float, float] | None = None) ->
     return fig
 
 
+def _unmeasured_note(result: RunResult, outside: np.ndarray) -> str:
+    """Why a paper-mode UBF box misses an unmeasured state (one C does not read), or ""."""
+    import yaml
+
+    if result.estimator != "ubf":
+        return ""
+    cfg = yaml.safe_load(result.config_yaml) or {}
+    if cfg.get("estimator", {}).get("ubf", {}).get("update", "paper") != "paper":
+        return ""
+    measured = set(result.plant.measured.tolist())
+    missed = [i for i in range(result.plant.n) if i not in measured and outside[:, i].any()]
+    if not missed:
+        return ""
+    import textwrap
+
+    names = ", ".join(result.plant.state_names[i] for i in missed)
+    text = (f"{names} (unmeasured): paper-mode UBF never corrects it with data, and ρ is below the "
+            "one-step model mismatch, so its box can miss; estimator.ubf.update: joint uses the "
+            "data (docs/estimators.md §2.7)")  # fmt: skip
+    return "\n".join(textwrap.wrap(text, 110))
+
+
 def plot_estimate(result: RunResult) -> Figure:
     """Estimation error per state, in error form: ``x̂ − x`` (line) and the estimator's box
     ``[x_lo − x, x_hi − x]`` (shaded; the UBF box, WIN window-end box or KF ±3σ band). The true
@@ -219,10 +241,13 @@ def plot_estimate(result: RunResult) -> Figure:
         ncols=3,
         fontsize="small",
     )
+    note = _unmeasured_note(result, outside)
     fig.suptitle(
         _title(result, "State estimate")
         + "\nerror form, x̂ − x and the box [x_lo − x, x_hi − x]: the true state is in the box"
-        " where the band covers 0"
+        " where the band covers 0" + (f"\n{note}" if note else ""),
+        fontsize="medium" if note else "large",
     )
-    _fit_margins(fig, columns, top=_TITLE + _TITLE_LINE, bottom=_XLABEL + _LEGEND_ROW)
+    top = _TITLE + (1 + note.count("\n") + 1 if note else 1) * _TITLE_LINE
+    _fit_margins(fig, columns, top=top, bottom=_XLABEL + _LEGEND_ROW)
     return fig
