@@ -175,3 +175,35 @@ def test_run_refuses_to_replace_a_different_run_without_force(tmp_path: Path) ->
     assert replaced.run_id != first.run_id
     with_set = runner.invoke(app, [*base, "--set", "controller.q_dy=5"])
     assert with_set.exit_code == 0 and len(list(out.glob("*.h5"))) == 2  # no collision
+
+
+@pytest.mark.parametrize(
+    ("override", "expected"),
+    [
+        ("sampling_period=1e-9", "reference: 1.2e+10 samples at sampling_period = 1e-09 s"),
+        ("plant.integrator.substeps=1000000000", "plant.integrator.substeps: 1.2e+12 RK4"),
+        ("controller.horizon=3000", "controller.horizon: N = 3000 with the condensed QR"),
+    ],
+)
+def test_a_run_beyond_the_budget_is_refused_before_it_starts(
+    tmp_path: Path, override: str, expected: str
+) -> None:
+    args = ["run", "configs/exp1.yaml", "--out", str(tmp_path), "--set", override]
+    if "horizon" in override:
+        args += ["--set", "controller.solver=qr"]
+    res = runner.invoke(app, args)
+    assert res.exit_code == 2 and expected in res.stderr, res.output
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_sweep_checks_its_grid_and_every_run_before_it_expands(tmp_path: Path) -> None:
+    out = tmp_path / "s.h5"
+    res = runner.invoke(app, ["sweep", "configs/exp2.yaml", "--seeds", "0:1000000000",
+                              "--out", str(out)])  # fmt: skip
+    assert res.exit_code == 2 and "1000000000 seeds, more than a sweep may run" in res.stderr
+    res = runner.invoke(app, ["sweep", "configs/exp2.yaml", "--seeds", "0", "--out", str(out),
+                              "--set", "sampling_period=1e-9"])  # fmt: skip
+    assert res.exit_code == 2 and "over the limit" in res.stderr and not out.exists()
+    ok = runner.invoke(app, ["run", "configs/exp2.yaml", "--out", str(tmp_path), "--no-plot",
+                             *SHORT, "--max-samples", "10"])  # fmt: skip
+    assert ok.exit_code == 2 and "raise --max-samples" in ok.stderr

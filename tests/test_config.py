@@ -145,3 +145,65 @@ def test_bad_override_syntax() -> None:
         load_config(EXP1, ["controller.horizon"])
     with pytest.raises(ConfigError, match="list index"):
         load_config(EXP1, ["reference.points.9=[0, 0, 0]"])
+
+
+# --------------------------------------------------------------------------- hostile input
+BOMB = "\n".join(
+    ["a: &a [lol, lol, lol, lol, lol, lol, lol, lol, lol]"]
+    + [
+        f"{c}: &{c} [{', '.join([f'*{p}'] * 9)}]"
+        for p, c in zip("abcdefgh", "bcdefghi", strict=True)
+    ]
+)
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        (BOMB, "expands to more than"),
+        ("a: " + "[" * 300 + "]" * 300, "nested deeper than"),
+        ("name: a\nseed: 1\nname: b\n", "duplicate key 'name' (first at line 1, again at line 3)"),
+    ],
+)
+def test_hostile_yaml_is_one_line_and_cheap(tmp_path: Path, text: str, expected: str) -> None:
+    (problem,) = _errors(tmp_path, text)
+    assert expected in problem and len(problem) < 300
+
+
+def test_a_huge_file_is_refused_before_parsing(tmp_path: Path) -> None:
+    from ubfmpc.config import MAX_FILE_BYTES
+
+    (problem,) = _errors(tmp_path, "# " + "x" * MAX_FILE_BYTES + "\n")
+    assert "larger than a config can be" in problem
+
+
+def test_exponent_floats_read_as_yaml_1_2_numbers(tmp_path: Path) -> None:
+    """PyYAML (YAML 1.1) reads an unquoted 1e-3 as text; a config means the number."""
+    path = tmp_path / "c.yaml"
+    path.write_text("sampling_period: 1e-2\nestimator:\n  r: [1E-3, 2e-3, +3e-3]\n")
+    cfg = load_config(path, ["controller.q_u=1e-2"])
+    assert cfg.sampling_period == 0.01 and cfg.estimator.r == [1e-3, 2e-3, 3e-3]
+    assert cfg.controller.q_u == 0.01
+
+
+@pytest.mark.parametrize(
+    ("override", "key", "expected"),
+    [
+        ("seed=true", "seed", "valid integer"),
+        ('controller.horizon="10"', "controller.horizon", "valid integer"),
+        ('sampling_period="0.01"', "sampling_period", "expected a number, got '0.01'"),
+        ("seed=9223372036854775808", "seed", "less than or equal to 9223372036854775807"),
+        ("name=../escaped", "name", "should match pattern"),
+        ("name=" + "n" * 65, "name", "should match pattern"),
+    ],
+)
+def test_values_that_are_not_what_they_look_like_are_refused(
+    tmp_path: Path, override: str, key: str, expected: str
+) -> None:
+    problems = _errors(tmp_path, yaml.safe_load(EXP1.read_text()), (override,))
+    assert len(problems) == 1 and f": {key}: " in problems[0] and expected in problems[0]
+
+
+def test_an_unknown_key_suggests_the_nearest(tmp_path: Path) -> None:
+    (problem,) = _errors(tmp_path, {"controller": {"horizn": 5}})
+    assert "did you mean controller.horizon?" in problem

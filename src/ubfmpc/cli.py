@@ -45,6 +45,24 @@ out = Console(width=None if sys.stdout.isatty() else 160)
 ConfigArg = Annotated[
     Path, typer.Argument(help="YAML experiment config, e.g. configs/exp1.yaml.", show_default=False)
 ]
+MaxSamplesOpt = Annotated[
+    int | None,
+    typer.Option(
+        "--max-samples",
+        min=1,
+        help="Refuse a run of more samples than this (its duration / Ts). [default: 10⁷]",
+        show_default=False,
+    ),
+]
+MaxMemoryOpt = Annotated[
+    float,
+    typer.Option(
+        "--max-memory",
+        min=0.0,
+        help="Refuse a run that needs more memory than this [GiB]; 0: half the RAM, shared by "
+        "the parallel workers.",
+    ),
+]
 SetOpt = Annotated[
     list[str] | None,
     typer.Option(
@@ -119,6 +137,10 @@ def validate(config: ConfigArg, set_: SetOpt = None) -> None:
     out.print(Syntax(resolved_yaml(cfg), "yaml", theme="ansi_dark", background_color="default"))
     _warn(declared_mismatch(resolved_dict(cfg), build_plant(cfg)[1].output_names))
     err.print(f"[green]ok:[/] {config} is valid")
+
+
+def _samples(max_samples: int | None) -> dict[str, int]:
+    return {} if max_samples is None else {"max_samples": max_samples}
 
 
 def _note_cold_cache() -> None:
@@ -234,6 +256,8 @@ def run(
         bool,
         typer.Option(help="Replace an archive of the same name that holds a different run."),
     ] = False,
+    max_samples: MaxSamplesOpt = None,
+    max_memory: MaxMemoryOpt = 0.0,
 ) -> None:
     """Run one closed-loop experiment: simulate, archive (HDF5) and plot.
 
@@ -248,10 +272,16 @@ def run(
     """
     from .api import OutputError, archive_path, check_replace, require_output_dir
     from .archive import ArchiveError
+    from .budget import Budget, budget_problems
     from .config import build_plant
 
     overrides = list(set_ or []) + ([f"seed={seed}"] if seed is not None else [])
     cfg = _load(config, overrides)
+    info = build_plant(cfg)[1]
+    budget = Budget(max_memory=int(max_memory * 2**30), **_samples(max_samples))
+    over = budget_problems(cfg, info.n, info.nu, info.ny, budget)
+    if over:
+        _fail([f"{config}: {p}" for p in over])
     path = archive_path(out_dir, cfg, with_id=bool(set_))
     try:
         require_output_dir(out_dir)
@@ -400,6 +430,8 @@ def sweep(
     retry_failed: Annotated[
         bool, typer.Option(help="Recompute runs the archive holds as failed.")
     ] = False,
+    max_samples: MaxSamplesOpt = None,
+    max_memory: MaxMemoryOpt = 0.0,
 ) -> None:
     """Run the grid configs × estimators × costs × grid axes × zipped axes × seeds into one
     archive.
@@ -414,6 +446,7 @@ def sweep(
     is 1 if any failed, 2 on bad input or an archive that cannot be written (disk full), 130 on
     Ctrl-C and 143 on SIGTERM (the finished runs stay archived; rerun to resume).
     """
+    from .budget import Budget
     from .config import ConfigError
     from .sweep import SweepError, SweepInterrupted, build_spec, expand
 
@@ -422,7 +455,10 @@ def sweep(
         spec = build_spec(paths, estimators=_csv(estimators), costs=_csv(costs), seeds=seeds,
                           grid=grid or [], zip_axes=zip_ or [], overrides=set_ or [],
                           out=out_path)  # fmt: skip
-        tasks = expand(spec)
+        workers = 1 if dask is not None else jobs
+        budget = Budget(max_memory=int(max_memory * 2**30), workers=workers,
+                        **_samples(max_samples))  # fmt: skip
+        tasks = expand(spec, budget)
     except ConfigError as exc:
         _fail(exc.problems)
     except SweepError as exc:

@@ -16,6 +16,7 @@ was found, collected in a :class:`ConfigError`.
 from __future__ import annotations
 
 import copy
+import difflib
 import functools
 import math
 import re
@@ -31,6 +32,8 @@ from pydantic import (
     BeforeValidator,
     ConfigDict,
     Field,
+    StrictInt,
+    StrictStr,
     ValidationError,
     model_validator,
 )
@@ -54,12 +57,11 @@ class ConfigError(ValueError):
 
 # --------------------------------------------------------------------------- field types
 def _number(v: Any, positive: bool) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float | str):
-        raise ValueError(f"expected a number, got {type(v).__name__} {v!r}")
-    try:
-        x = float(v)
-    except ValueError:
-        raise ValueError(f"expected a number, got {v!r}") from None
+    """A finite number (not a boolean, not a quoted string: ``"1e-3"`` is text in YAML)."""
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        shown = f"{v!r:.40}" if isinstance(v, str) else type(v).__name__
+        raise ValueError(f"expected a number, got {shown}")
+    x = float(v)
     if not math.isfinite(x):
         raise ValueError(f"expected a finite number, got {v!r}")
     if positive and x <= 0:
@@ -166,7 +168,7 @@ class Integrator(_Model):
         description="rk4: RK4 of the nonlinear model (eq. 29); discrete: the model's own "
         "discretised linear-like model at the true state (no model mismatch)",
     )
-    substeps: int = Field(10, ge=1, description="RK4 sub-steps per sampling period [-]")
+    substeps: StrictInt = Field(10, ge=1, description="RK4 sub-steps per sampling period [-]")
 
 
 class Plant(_Model):
@@ -208,7 +210,7 @@ class ReferenceSpec(_Model):
     dwell: NonNegFloat = Field(0.2, description="rest at each turning point [s]")
     lead_in: NonNegFloat = Field(0.5, description="rest before the first segment [s]")
     tail: NonNegFloat = Field(0.5, description="rest after the last point [s]")
-    stop_at: int | None = Field(
+    stop_at: StrictInt | None = Field(
         None, ge=1, description="Exp. II: index of the turning point to stop and hold at, or null"
     )
     hold: NonNegFloat = Field(4.0, description="Exp. II: time held at the stop point [s]")
@@ -239,7 +241,7 @@ class UBFSpec(_Model):
 
 
 class WINSpec(_Model):
-    window: int = Field(20, ge=1, description="M: the window holds M+1 samples [-]")
+    window: StrictInt = Field(20, ge=1, description="M: the window holds M+1 samples [-]")
     solver: Literal["highs", "dual"] = Field(
         "highs",
         description="LP solver of the window: highs (the reference), or dual (our banded dual "
@@ -262,7 +264,7 @@ class Estimator(_Model):
 
 
 class Controller(_Model):
-    horizon: int = Field(10, ge=1, description="N, prediction = control horizon [steps]")
+    horizon: StrictInt = Field(10, ge=1, description="N, prediction = control horizon [steps]")
     cost: Literal["stcf", "incf"] = Field(
         "incf", description="stcf: standard cost; incf: also penalises output increments"
     )
@@ -363,8 +365,14 @@ def _resolve_plant(data: dict[str, Any]) -> dict[str, Any]:
 
 
 class Config(_Model):
-    name: str = Field("exp1", min_length=1, description="experiment name (archive file names)")
-    seed: int = Field(0, ge=0, description="seed of the run's random generator")
+    name: StrictStr = Field(
+        "exp1",
+        pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$",
+        description="experiment name (archive file names): 1–64 letters, digits, '.', '_', '-'",
+    )
+    seed: StrictInt = Field(
+        0, ge=0, le=2**63 - 1, description="seed of the run's random generator (0 … 2⁶³−1)"
+    )
     sampling_period: PosFloat = Field(0.01, description="Ts [s]")
     plant: Plant = Field(default_factory=Plant)
     sensor: Sensor = Field(default_factory=Sensor)
@@ -446,6 +454,88 @@ def _domain_problems(plant: Any, cfg: Config) -> list[str]:
     return problems
 
 
+# --------------------------------------------------------------------------- YAML
+#: Largest config or sweep file read [bytes]; larger is refused before parsing.
+MAX_FILE_BYTES = 1 << 20
+#: Largest number of nodes a YAML document may expand to (aliases counted as often as used).
+MAX_NODES = 100_000
+#: Deepest nesting of a YAML document.
+MAX_DEPTH = 64
+
+#: YAML 1.2 floats that YAML 1.1 (PyYAML) reads as strings: ``1e-3``, ``1E+5``, ``.5e2``.
+_FLOAT_12 = re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$")
+
+
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader with YAML 1.2 exponent floats, duplicate keys refused, and a bound
+    on the expanded size and depth of the document (an alias bomb of a few hundred bytes
+    otherwise expands to gigabytes)."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: dict[Any, yaml.Node] = {}
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=True)
+            if isinstance(key, list | dict):
+                continue  # unhashable: the base class says so
+            if key in seen:
+                first = seen[key].start_mark.line + 1
+                raise yaml.constructor.ConstructorError(
+                    None, None,
+                    f"duplicate key {str(key)[:40]!r} (first at line {first}, again at line "
+                    f"{key_node.start_mark.line + 1}); keep one",
+                    key_node.start_mark,
+                )  # fmt: skip
+            seen[key] = key_node
+        return super().construct_mapping(node, deep=deep)
+
+
+_Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_12, list("-+0123456789."))
+
+
+def _expanded(node: yaml.Node) -> tuple[int, int]:
+    """(nodes, depth) of ``node`` with every alias expanded, without expanding it."""
+    memo: dict[int, tuple[int, int]] = {}
+
+    def walk(n: yaml.Node, depth: int) -> tuple[int, int]:
+        if depth > MAX_DEPTH:
+            raise ConfigError([f"nested deeper than {MAX_DEPTH} levels; a config is flat"])
+        if id(n) in memo:
+            return memo[id(n)]
+        if isinstance(n, yaml.MappingNode):
+            children = [c for pair in n.value for c in pair]
+        elif isinstance(n, yaml.SequenceNode):
+            children = list(n.value)
+        else:
+            children = []
+        size, deepest = 1, 1
+        for c in children:
+            cs, cd = walk(c, depth + 1)
+            size, deepest = size + cs, max(deepest, cd + 1)
+            if size > MAX_NODES:
+                raise ConfigError([f"expands to more than {MAX_NODES} values (YAML aliases?)"])
+        memo[id(n)] = (size, deepest)
+        return memo[id(n)]
+
+    return walk(node, 0)
+
+
+def parse_yaml(text: str) -> Any:
+    """YAML text → Python values, bounded (:data:`MAX_NODES`, :data:`MAX_DEPTH`), duplicate
+    keys refused, exponent floats read as floats (YAML 1.2). Raises ``yaml.YAMLError`` or
+    :class:`ConfigError` (a bound)."""
+    loader = _Loader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _expanded(node)
+        return loader.construct_document(node)
+    except RecursionError:
+        raise ConfigError([f"nested deeper than {MAX_DEPTH} levels; a config is flat"]) from None
+    finally:
+        loader.dispose()
+
+
 # --------------------------------------------------------------------------- loading
 _UNION_TAG = re.compile(r"^(function-[\w-]+\[.*\]|list\[.*\]|float|int|str|none)$")
 
@@ -471,7 +561,9 @@ def _error_lines(exc: ValidationError, prefix: str = "") -> list[str]:
         if prefix:
             loc = f"{prefix}.{loc}" if loc else prefix
         if err["type"] == "extra_forbidden":
-            msg = "unknown key (check the spelling: `ubfmpc validate` prints every key)"
+            near = difflib.get_close_matches(loc, list(schema_order()), n=1, cutoff=0.7)
+            hint = f"did you mean {near[0]}?" if near else "`ubfmpc validate` prints every key"
+            msg = f"unknown key ({hint})"
         elif err["type"] == "missing":
             msg = "required key is missing"
         found = err.get("input")
@@ -502,15 +594,17 @@ def parse_override(item: str) -> tuple[list[str], Any]:
     if not sep or not key.strip():
         raise ConfigError([f"--set {item!r}: expected key.path=value, e.g. controller.horizon=20"])
     try:
-        value = yaml.safe_load(raw) if raw.strip() else None
+        value = parse_yaml(raw) if raw.strip() else None
     except yaml.YAMLError:
-        raise ConfigError([f"--set {item!r}: the value is not valid YAML"]) from None
+        raise ConfigError([f"--set {item!r:.80}: the value is not valid YAML"]) from None
+    except ConfigError as exc:
+        raise ConfigError([f"--set {item!r:.80}: {p}" for p in exc.problems]) from None
     return key.strip().split("."), value
 
 
 def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
     """Apply ``--set key.path=value`` items to a (nested) dict; returns a new dict."""
-    data = yaml.safe_load(yaml.safe_dump(data)) or {}
+    data = copy.deepcopy(data)
     for item in overrides:
         path, value = parse_override(item)
         node: Any = data
@@ -539,16 +633,26 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str,
 def read_yaml(path: Path) -> dict[str, Any]:
     """The top-level mapping of a YAML file, with a :class:`ConfigError` for every failure."""
     if not path.is_file():
-        raise ConfigError([f"{path}: no such config file (check the path)"])
+        what = "a directory, not a config file" if path.is_dir() else "no such config file"
+        raise ConfigError([f"{path}: {what} (check the path)"])
+    if path.stat().st_size > MAX_FILE_BYTES:
+        raise ConfigError(
+            [f"{path}: {path.stat().st_size} bytes, larger than a config can be "
+             f"({MAX_FILE_BYTES // 1024} KiB); is it the right file?"]
+        )  # fmt: skip
     try:
         text = path.read_text(encoding="utf-8")
-        data = yaml.safe_load(text)
+        data = parse_yaml(text)
     except UnicodeDecodeError:
         raise ConfigError([f"{path}: not a text file; expected a YAML config"]) from None
+    except ConfigError as exc:
+        raise ConfigError([f"{path}: {p}" for p in exc.problems]) from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ConfigError([f"{path}: not valid YAML{where}"]) from None
+        problem = getattr(exc, "problem", None)
+        detail = f": {problem}" if problem and "duplicate key" in str(problem) else ""
+        raise ConfigError([f"{path}: not valid YAML{where}{detail}"]) from None
     if data is None:
         raise ConfigError([f"{path}: the file is empty; expected a YAML mapping of config keys"])
     if not isinstance(data, dict):

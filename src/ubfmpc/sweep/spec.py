@@ -5,15 +5,19 @@ tasks, one resolved config each.
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from ..archive import canonical_json, run_id
+from ..budget import MAX_RUNS, Budget, budget_problems
 from ..config import (
     ConfigError,
     apply_overrides,
+    build_plant,
+    parse_yaml,
     read_yaml,
     resolved_dict,
     validate_config,
@@ -67,6 +71,14 @@ class SweepSpec:
     overrides: list[str] = field(default_factory=list)
     out: Path = Path("results/sweep.h5")
 
+    def size(self) -> int:
+        """The number of runs the spec asks for (before duplicates collapse), counted without
+        expanding it."""
+        points = math.prod(len(v) for v in self.grid.values())
+        zipped = len(next(iter(self.zip.values()))) if self.zip else 1
+        return (len(self.configs) * len(self.estimators) * len(self.costs) * points * zipped
+                * len(self.seeds))  # fmt: skip
+
     def zipped(self) -> list[tuple[Any, ...]]:
         """The points of the zipped axes, one tuple per point (one empty tuple without any);
         :class:`SweepError` when their lengths differ."""
@@ -83,16 +95,24 @@ def parse_seeds(text: str | Sequence[int]) -> list[int]:
         return [int(s) for s in text]
     try:
         if ":" in text:
-            a, b = text.split(":", 1)
-            seeds = list(range(int(a), int(b)))
+            a, b = (int(v) for v in text.split(":", 1))
+            bounds = range(a, b)
+            seeds = None
         else:
             seeds = [int(s) for s in text.split(",") if s.strip()]
     except ValueError:
         raise SweepError(
-            f"--seeds {text!r}: expected a:b (b exclusive), a,b,c or one seed"
+            f"--seeds {text!r:.40}: expected a:b (b exclusive), a,b,c or one seed"
         ) from None
-    if not seeds or min(seeds) < 0:
-        raise SweepError(f"--seeds {text!r}: expected at least one seed ≥ 0")
+    if seeds is None:
+        if len(bounds) > MAX_RUNS:
+            raise SweepError(
+                f"--seeds {text!r:.40}: {len(bounds)} seeds, more than a sweep may run "
+                f"({MAX_RUNS}); pass fewer"
+            )
+        seeds = list(bounds)
+    if not seeds or min(seeds) < 0 or max(seeds) > 2**63 - 1:
+        raise SweepError(f"--seeds {text!r:.40}: expected at least one seed in 0 … 2⁶³−1")
     return seeds
 
 
@@ -107,9 +127,11 @@ def parse_grid(items: Sequence[str], option: str = "--grid") -> dict[str, list[A
         if not sep or not key.strip() or not values.strip():
             raise SweepError(f"{option} {item!r}: expected key.path=v1,v2,…")
         try:
-            parsed = yaml.safe_load(f"[{values}]")
+            parsed = parse_yaml(f"[{values}]")
         except yaml.YAMLError:
-            raise SweepError(f"{option} {item!r}: the values are not valid YAML") from None
+            raise SweepError(f"{option} {item!r:.80}: the values are not valid YAML") from None
+        except ConfigError as exc:
+            raise SweepError(f"{option} {item!r:.80}: {exc.problems[0]}") from None
         grid[key.strip()] = list(parsed)
     return grid
 
@@ -184,9 +206,11 @@ def is_sweep_file(path: Path) -> bool:
         return False
 
 
-def expand(spec: SweepSpec) -> list[Task]:
+def expand(spec: SweepSpec, budget: Budget | None = None) -> list[Task]:
     """The product of the spec — configs × estimators × costs × grid axes × the zipped points ×
-    seeds — validated up front; duplicates collapse by run id.
+    seeds — validated up front (and each run against ``budget``, when given); duplicates
+    collapse by run id. A grid of more than :data:`~ubfmpc.budget.MAX_RUNS` is refused before
+    it is expanded.
 
     Every problem of every grid point is collected into one :class:`ConfigError`. The keys the
     grid itself sets (estimator, cost, seed) cannot also be set by ``--set``/``--grid``, where
@@ -202,10 +226,15 @@ def expand(spec: SweepSpec) -> list[Task]:
     both = sorted(set(spec.grid) & set(spec.zip))
     if both:
         raise SweepError(f"{', '.join(both)}: an axis of both --grid and --zip; keep one")
+    zipped = spec.zipped()
+    if spec.size() > MAX_RUNS:
+        raise SweepError(
+            f"the grid asks for {spec.size()} runs, more than a sweep may run ({MAX_RUNS}); "
+            "sweep fewer seeds or values"
+        )
     tasks: dict[str, Task] = {}
     problems: list[str] = []
     axes = list(spec.grid.items())
-    zipped = spec.zipped()
     for path in spec.configs:
         try:
             base = read_yaml(path)
@@ -227,6 +256,10 @@ def expand(spec: SweepSpec) -> list[Task]:
                 except ConfigError as exc:
                     problems.extend(p for p in exc.problems if p not in problems)
                     continue
+                if budget is not None:
+                    info = build_plant(cfg)[1]
+                    over = budget_problems(cfg, info.n, info.nu, info.ny, budget)
+                    problems.extend(f"{path} (sweep): {p}" for p in over if p not in problems)
                 resolved = resolved_dict(cfg)
                 rid = run_id(canonical_json(resolved))
                 extra = " ".join(grid_items)
