@@ -63,8 +63,12 @@ def render_markdown(report: Report) -> str:
         f"{', '.join(f'`{c}`' for c in p['runs_git_commits'])}. {len(report.runs)} complete "
         f"run(s) used, {len(report.failed)} excluded. Reproduces Kuklišová Pavelková & Belda, "
         "CoDIT 2020; every number below comes from the runs' stored metrics (nothing was "
-        "re-simulated). Our robot's parameters are our own, so numbers agree with the paper in "
-        "magnitude, not digit by digit (docs/model.md).",
+        "re-simulated). The paper publishes neither the robot's dimensions nor Ts, the turning "
+        "points or the timing: ours were chosen so that the RMSE lands in Table I's range, so "
+        "numbers agree with the paper in magnitude, not digit by digit. WIN's window (M = 20), "
+        "its LP and its point estimate are ours too, and the earlier scheme's online tuning of "
+        "the MPC weights from WIN's bounds (the paper's ref. [7]) is not implemented "
+        "(docs/reproduction.md).",
         "",
         *_swept(report),
         "## Table I",
