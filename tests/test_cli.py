@@ -1,5 +1,6 @@
 """The command line: what each command writes and prints, and how it refuses bad input."""
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -207,3 +208,27 @@ def test_a_sweep_checks_its_grid_and_every_run_before_it_expands(tmp_path: Path)
     ok = runner.invoke(app, ["run", "configs/exp2.yaml", "--out", str(tmp_path), "--no-plot",
                              *SHORT, "--max-samples", "10"])  # fmt: skip
     assert ok.exit_code == 2 and "raise --max-samples" in ok.stderr
+
+
+def test_a_damaged_superblock_is_not_called_a_lock(tmp_path: Path) -> None:
+    """Regression: any libhdf5 error mentioning "superblock" was reported as "locked by another
+    process" (the check matched "lock" inside "superblock")."""
+    path = tmp_path / "sb.h5"
+    path.write_bytes(b"\x89HDF\r\n\x1a\n" + bytes([9]) + b"\x00" * 600)  # superblock version 9
+    res = runner.invoke(app, ["show", str(path)])
+    assert res.exit_code == 2 and "superblock" in res.stderr and "locked" not in res.stderr
+
+
+def test_report_can_leave_a_read_only_archive_untouched(tmp_path: Path) -> None:
+    archive = tmp_path / "a.h5"
+    sweep = ["sweep", "configs/double-integrator.yaml", "--estimators", "ubf", "--costs", "incf"]
+    res = runner.invoke(app, [*sweep, "--seeds", "0", "--out", str(archive)])
+    assert res.exit_code == 0, res.output
+    archive.chmod(0o444)
+    if os.access(archive, os.W_OK):  # root writes anyway: nothing to test
+        pytest.skip("root can write a read-only file")
+    refused = runner.invoke(app, ["report", str(archive), "--out", str(tmp_path / "r")])
+    assert refused.exit_code == 2 and "--no-archive-tables" in refused.stderr
+    done = runner.invoke(app, ["report", str(archive), "--out", str(tmp_path / "r"),
+                               "--no-archive-tables"])  # fmt: skip
+    assert done.exit_code == 0, done.output

@@ -570,6 +570,13 @@ def report(
     formats: Annotated[
         str, typer.Option("--format", "-f", help="Comma-separated table formats: md, csv, tex.")
     ] = "md,csv,tex",
+    archive_tables: Annotated[
+        bool,
+        typer.Option(
+            help="Write /tables/study and /tables/table1 into the archive (off: leave it "
+            "untouched, e.g. a read-only archive)."
+        ),
+    ] = True,
     paper_config: Annotated[
         list[Path] | None,
         typer.Option(
@@ -606,7 +613,8 @@ def report(
     target = out_dir or archive.parent
     papers = [resolved_dict(_load(p, [])) for p in paper_config or []]
     try:
-        rep = make_report(archive, target, chosen, paper_configs=papers or None)
+        rep = make_report(archive, target, chosen, paper_configs=papers or None,
+                          table_in_archive=archive_tables)  # fmt: skip
     except (ArchiveError, ReportError) as exc:
         _fail([str(exc)])
     except OSError as exc:

@@ -9,6 +9,7 @@ import errno
 import json
 import math
 import os
+import re
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal
@@ -132,7 +133,7 @@ def _open_existing(path: Path, mode: Literal["r", "r+"]) -> Any:
                 f"{path}: truncated HDF5 file (shorter than its header says: {text}); it was cut "
                 "while being copied or written — copy it again, or redo the run"
             ) from None
-        if "lock" in text:
+        if re.search(r"\b(unable to lock|file locking|locked)\b", text, re.IGNORECASE):
             raise ArchiveError(
                 f"{path}: locked by another process (a running `ubfmpc sweep`?); wait for it to "
                 "finish, or read a copy of the file"

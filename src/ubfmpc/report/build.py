@@ -197,8 +197,9 @@ def make_report(
             )
         if table_in_archive and not os.access(archive_path, os.W_OK):
             raise ReportError(
-                f"{archive_path}: not writable, so /tables/table1 cannot be stored; make it "
-                "writable or report without the archive table (table_in_archive=False)"
+                f"{archive_path}: not writable, so its tables cannot be stored; make it "
+                "writable, or report without them (`ubfmpc report --no-archive-tables`; "
+                "table_in_archive=False from Python)"
             )
         _check_out_dir(out)
         study = find_study(entries)

@@ -290,6 +290,9 @@ def build_spec(
         spec = load_sweep_file(paths[0])
     else:
         spec = SweepSpec(configs=list(paths))
+    for option, names in (("--estimators", estimators), ("--costs", costs)):
+        if names is not None and not names:
+            raise SweepError(f"{option}: no names given; list them, e.g. {option} ubf,win")
     spec.estimators = list(estimators or spec.estimators)
     spec.costs = list(costs or spec.costs)
     if seeds is not None:
