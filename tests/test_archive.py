@@ -604,3 +604,18 @@ def test_a_table_write_is_all_or_nothing(tmp_path: Path, monkeypatch: pytest.Mon
     assert archive.read_table(path).rows[0]["mean"] == 1.0
     with h5py.File(path) as f:
         assert list(f["tables"]) == ["table1"]  # no staging dataset left behind
+
+
+def test_a_killed_writers_temporary_file_is_removed_by_the_next_run(tmp_path: Path) -> None:
+    """Regression: a SIGKILL during `run`'s write left `.NAME.h5.tmp-PID` for good."""
+    from ubfmpc.archive.single import remove_stale_temporaries
+
+    path = tmp_path / "r.h5"
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    stale = tmp_path / f".r.h5.tmp-{dead.pid}"
+    stale.write_bytes(b"half a run")
+    alive = tmp_path / f".r.h5.tmp-{os.getpid()}"  # a live writer's file stays
+    alive.write_bytes(b"being written")
+    assert remove_stale_temporaries(path) == [stale]
+    assert not stale.exists() and alive.exists()

@@ -213,3 +213,18 @@ def test_the_lock_follows_the_real_file_not_the_name(tmp_path: Path, monkeypatch
                 pass
     with archive_lock(tmp_path / "link.h5"):  # released: the symlink takes it now
         assert (real_dir / "sweep.h5.lock").exists()
+
+
+@pytest.mark.slow
+def test_an_unreachable_dask_scheduler_leaves_no_empty_archive(tmp_path: Path) -> None:
+    pytest.importorskip("distributed")
+    from typer.testing import CliRunner
+
+    from ubfmpc.cli import app
+
+    out = tmp_path / "s.h5"
+    res = CliRunner().invoke(app, ["sweep", "configs/double-integrator.yaml", "--seeds", "0",
+                                   "--estimators", "ubf", "--costs", "incf",
+                                   "--dask", "tcp://127.0.0.1:1", "--out", str(out)])  # fmt: skip
+    assert res.exit_code == 2 and "cannot reach the scheduler" in res.stderr
+    assert list(tmp_path.iterdir()) == []  # no archive, no lock

@@ -31,6 +31,24 @@ def save_run(
         return archive.add_run(result, config=config, metrics=metrics, replace=replace)
 
 
+def remove_stale_temporaries(path: Path) -> list[Path]:
+    """Remove ``.<name>.tmp-<pid>`` files beside ``path`` whose writer process is gone (a run
+    killed while it wrote its archive); returns what was removed."""
+    removed = []
+    for tmp in path.parent.glob(f".{path.name}.tmp-*"):
+        pid = tmp.name.rpartition("-")[2]
+        if not pid.isdigit():
+            continue
+        try:
+            os.kill(int(pid), 0)  # the writer is alive: its file is not ours to remove
+        except ProcessLookupError:
+            tmp.unlink(missing_ok=True)
+            removed.append(tmp)
+        except PermissionError:  # alive, another user's
+            continue
+    return removed
+
+
 def held_run_ids(path: PathLike) -> set[str] | None:
     """The run ids a file at ``path`` holds; ``None`` when it is not a readable archive."""
     from .layout import ArchiveError
@@ -83,6 +101,7 @@ def write_single_run(
     from .layout import ArchiveError
 
     path = Path(path)
+    remove_stale_temporaries(path)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
         with Archive(tmp, "w") as archive:

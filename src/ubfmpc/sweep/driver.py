@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from ..archive import Archive, ArchiveError
+from ..archive import Archive, ArchiveError, completed_ids
 from ..archive.store import require_space
 from ..loop import RunResult
 from .executors import RunOutcome, execute
@@ -149,6 +149,14 @@ class SweepSummary:
     stopped_early: bool = False
 
 
+def archive_runs(path: Path) -> int:
+    """How many finished runs the archive at ``path`` holds (0 if it cannot be read)."""
+    try:
+        return len(completed_ids(path))
+    except ArchiveError:
+        return 0
+
+
 def run_sweep(
     tasks: Sequence[Task],
     out: Path,
@@ -180,45 +188,52 @@ def run_sweep(
     interrupted: KeyboardInterrupt | None = None
     write_error: str | None = None
     with archive_lock(out):
+        created = not out.exists()
         try:
             archive = Archive(out, "a")
         except ArchiveError as exc:
             raise SweepError(str(exc)) from None
-        with archive:
-            finished = archive.completed_ids(include_failed=not retry_failed)
-            todo = [t for t in tasks if t.run_id not in finished]
-            summary = SweepSummary(total=len(tasks), skipped=len(tasks) - len(todo))
-            if on_start is not None:
-                on_start(len(tasks), len(todo))
-            outcomes = execute(todo, jobs=jobs, dask=dask)
-            try:
-                for outcome in outcomes:
-                    with _signals_held():
-                        try:
-                            require_free_space(out.parent, outcome.result)
-                            archive.add_run(outcome.result, config=outcome.task.config,
-                                            metrics=outcome.metrics, replace=True)  # fmt: skip
-                        except (OSError, RuntimeError, ArchiveError) as exc:
-                            write_error = f"{outcome.task.label}: {exc}"
+
+        try:
+            with archive:
+                finished = archive.completed_ids(include_failed=not retry_failed)
+                todo = [t for t in tasks if t.run_id not in finished]
+                summary = SweepSummary(total=len(tasks), skipped=len(tasks) - len(todo))
+                if on_start is not None:
+                    on_start(len(tasks), len(todo))
+                outcomes = execute(todo, jobs=jobs, dask=dask)
+                try:
+                    for outcome in outcomes:
+                        with _signals_held():
+                            try:
+                                require_free_space(out.parent, outcome.result)
+                                archive.add_run(outcome.result, config=outcome.task.config,
+                                                metrics=outcome.metrics, replace=True)  # fmt: skip
+                            except (OSError, RuntimeError, ArchiveError) as exc:
+                                write_error = f"{outcome.task.label}: {exc}"
+                                break
+                            if outcome.result.warnings:
+                                summary.warned.append((outcome.task, outcome.result.warnings))
+                            if outcome.result.status == "complete":
+                                summary.completed.append(outcome.task.run_id)
+                            else:
+                                summary.failed.append((outcome.task, outcome.result.error))
+                            if on_done is not None:
+                                on_done(outcome)
+                        if fail_fast and summary.failed:
+                            summary.stopped_early = True
                             break
-                        if outcome.result.warnings:
-                            summary.warned.append((outcome.task, outcome.result.warnings))
-                        if outcome.result.status == "complete":
-                            summary.completed.append(outcome.task.run_id)
-                        else:
-                            summary.failed.append((outcome.task, outcome.result.error))
-                        if on_done is not None:
-                            on_done(outcome)
-                    if fail_fast and summary.failed:
-                        summary.stopped_early = True
-                        break
-            except KeyboardInterrupt as exc:
-                interrupted = exc
-            finally:
-                with _signals_held(deliver=interrupted is None):
-                    close = getattr(outcomes, "close", None)
-                    if close is not None:
-                        close()
+                except KeyboardInterrupt as exc:
+                    interrupted = exc
+                finally:
+                    with _signals_held(deliver=interrupted is None):
+                        close = getattr(outcomes, "close", None)
+                        if close is not None:
+                            close()
+        except BaseException:
+            if created and not archive_runs(out):  # e.g. no Dask scheduler: leave no empty file
+                out.unlink(missing_ok=True)
+            raise
     if interrupted is not None:
         raise SweepInterrupted(summary, len(todo), interrupted) from None
     if write_error is not None:
