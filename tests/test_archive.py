@@ -619,3 +619,43 @@ def test_a_killed_writers_temporary_file_is_removed_by_the_next_run(tmp_path: Pa
     alive.write_bytes(b"being written")
     assert remove_stale_temporaries(path) == [stale]
     assert not stale.exists() and alive.exists()
+
+
+@pytest.mark.parametrize(
+    ("damage", "reason"),
+    [
+        (lambda g: _replace(g, "metrics/rmse_y", np.zeros(5)), "metric rmse_y has shape (5,)"),
+        (lambda g: _replace(g, "metrics/empty_events", np.array([b"x"])), "not a number"),
+        (lambda g: g.attrs.__setitem__("seed", 1.5), "seed is"),
+        (lambda g: g.attrs.__setitem__("seed", "7"), "seed is"),
+    ],
+)
+def test_a_damaged_run_is_listed_as_damaged_with_its_reason(tmp_path: Path, damage, reason) -> None:
+    path = tmp_path / "d.h5"
+    with Archive(path, "a") as a:
+        good = a.add_run(make_result(seed=1), config=make_config(1), metrics=make_metrics())
+        bad = a.add_run(make_result(seed=2), config=make_config(2), metrics=make_metrics())
+    with h5py.File(path, "a") as f:
+        damage(f[f"runs/{bad}"])
+    runs = {r.run_id: r for r in archive.list_runs(path)}
+    assert runs[good].status == "complete"
+    assert runs[bad].status == "damaged" and reason in runs[bad].error
+
+
+def test_reshaped_trajectories_make_a_run_unloadable_not_wrong(tmp_path: Path) -> None:
+    path = tmp_path / "d.h5"
+    with Archive(path, "a") as a:
+        rid = a.add_run(make_result(), config=make_config(), metrics=make_metrics())
+    with h5py.File(path, "a") as f:
+        _replace(f[f"runs/{rid}"], "x", np.zeros((10, 5)))
+    with pytest.raises(ArchiveError, match=r"damaged \(x has shape \(10, 5\)"):
+        archive.load_run(path, rid)
+
+
+def make_metrics() -> dict[str, Any]:
+    return {"rmse_y": np.ones(3), "empty_events": 0}
+
+
+def _replace(group, name: str, value) -> None:
+    del group[name]
+    group.create_dataset(name, data=value)

@@ -346,7 +346,7 @@ def show(
     for r in runs:
         rmse = r.metrics.get("rmse_y")
         rmse_s = "—" if rmse is None else " ".join(f"{v * 1e3:.3f}" for v in np.ravel(rmse))
-        status = "complete" if not r.failed else f"[red]failed[/]: {r.error}"
+        status = "complete" if r.status == "complete" else f"[red]{r.status}[/]: {r.error}"
         if r.warnings:
             status += f" [yellow]({len(r.warnings)} warning{'s' if len(r.warnings) > 1 else ''})[/]"
         t.add_row(

@@ -38,6 +38,7 @@ from .layout import (
     _prepare,
     _read_plant,
     _str,
+    _trailing,
 )
 
 
@@ -201,6 +202,36 @@ def _read_metrics(group: Any) -> dict[str, MetricValue]:
     return out
 
 
+#: The vector figures of merit and the plant size each has.
+_METRIC_SIZES = {"rmse_y": "ny", "rmse_y_true": "ny", "hold_p2p": "ny", "hold_std": "ny",
+                 "rmse_x_hat": "n", "enclosure_rate": "n", "du_rms": "nu"}  # fmt: skip
+
+
+def _check_metrics(metrics: Mapping[str, Any], plant: Any) -> None:
+    """Every metric numeric, the vector ones of the run's own sizes; ValueError otherwise."""
+    for name, value in metrics.items():
+        arr = np.asarray(value)
+        if arr.dtype.kind not in "fiubc":
+            raise ValueError(f"metric {name} has dtype {arr.dtype}, not a number")
+        size = _METRIC_SIZES.get(name)
+        if size is not None and arr.shape != (getattr(plant, size),):
+            raise ValueError(
+                f"metric {name} has shape {arr.shape}, not ({getattr(plant, size)},) ({size})"
+            )
+
+
+def _damaged(rid: str, reason: str) -> StoredRun:
+    """The listing of a run that cannot be read: status ``"damaged"``, the reason as error."""
+    from ubfmpc.plants.base import PlantInfo as Info
+
+    none = Info("?", (), (), (), (), (), (), np.zeros((0, 0)))
+    prov = Provenance(git_commit="unknown", git_dirty=False, versions={}, host="")
+    return StoredRun(run_id=rid, name="?", status="damaged", error=reason, estimator="?",
+                     cost="?", seed=-1, steps=0, config_sha256="", started_utc="",
+                     finished_utc="", wall_s=0.0, metrics={}, config={}, plant=none,
+                     provenance=prov)  # fmt: skip
+
+
 def _read_group_arrays(group: Any, sub: str) -> dict[str, np.ndarray]:
     if sub not in group:
         return {}
@@ -276,18 +307,26 @@ class Archive:
         return set(self.run_ids(include_failed=include_failed))
 
     def list_runs(self) -> list[StoredRun]:
-        """Every finished run (complete or failed) without its trajectories, by run_id."""
+        """Every finished run (complete or failed) without its trajectories, by run_id; a run
+        whose attributes or metrics are damaged is listed with status ``"damaged"`` and the
+        reason as its error (never dropped silently)."""
         infos = []
         runs = self._runs()
         for rid in self.run_ids():
             try:
                 infos.append(self._record(rid, runs[rid]))
-            except Exception:  # a torn group that still carries a status: not a result
-                continue
+            except Exception as exc:  # a damaged group that still carries a status
+                infos.append(_damaged(rid, f"{type(exc).__name__}: {exc}"))
         return infos
 
     def _record(self, rid: str, g: Any, result: RunResult | None = None) -> StoredRun:
         a = g.attrs
+        seed = a["seed"]
+        if isinstance(seed, bool | np.bool_) or not isinstance(seed, int | np.integer):
+            raise ValueError(f"seed is {type(seed).__name__} {seed!r:.40}, not an integer")
+        plant = result.plant if result is not None else _read_plant(a)
+        metrics = _read_metrics(g)
+        _check_metrics(metrics, plant)
         prov = Provenance(
             git_commit=_str(a["git_commit"]),
             git_dirty=bool(a["git_dirty"]),
@@ -308,9 +347,9 @@ class Archive:
             started_utc=_str(a["started_utc"]),
             finished_utc=_str(a["finished_utc"]),
             wall_s=float(a["wall_s"]),
-            metrics=_read_metrics(g),
+            metrics=metrics,
             config=json.loads(_str(a["config_json"])) if "config_json" in a else {},
-            plant=result.plant if result is not None else _read_plant(a),
+            plant=plant,
             provenance=prov,
             warnings=tuple(json.loads(_str(a["warnings"]))) if "warnings" in a else (),
             result=result,
@@ -346,13 +385,19 @@ class Archive:
     def _load(self, rid: str, g: Any) -> StoredRun:
         a = g.attrs
         arrays = {name: np.asarray(g[name][()]) for name in TRAJECTORIES}
+        plant = _read_plant(a)
+        T = arrays["t"].shape[0] if arrays["t"].ndim == 1 else -1
+        for name, (_, shape) in TRAJECTORIES.items():
+            want = (T, *_trailing(shape, plant))
+            if arrays[name].shape != want:
+                raise ValueError(f"{name} has shape {arrays[name].shape}, not {want}")
         result = RunResult(
             name=_str(a["name"]),
             estimator=_str(a["estimator"]),
             cost=_str(a["cost"]),
             seed=int(a["seed"]),
             config_yaml=_str(a["config_yaml"]),
-            plant=_read_plant(a),
+            plant=plant,
             **{attr: arrays[dset] for dset, (attr, _) in TRAJECTORIES.items()},
             timing=_read_group_arrays(g, "timing"),
             events_empty=np.asarray(g["events/empty"][()]),
