@@ -1019,3 +1019,29 @@ def test_workers_die_with_a_killed_parallel_sweep(tmp_path: Path) -> None:
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+@pytest.mark.slow
+def test_a_step_of_millions_of_substeps_stops_within_a_second(tmp_path: Path) -> None:
+    """Ctrl-C and SIGTERM must stop a run whatever it does: the robot's RK4 kernel integrates
+    in chunks, so even one step of 2·10⁷ sub-steps is interruptible."""
+    short = ["reference.points=[[0,0,0],[0.001,0,0]]", "reference.segment_time=0.02",
+             "reference.lead_in=0.01", "reference.tail=0.01", "reference.dwell=0",
+             "plant.integrator.substeps=20000000"]  # fmt: skip
+    out = tmp_path / "out"
+    out.mkdir()
+    proc = start(ubfmpc("run", str(EXP2).replace("exp2", "exp1"), "--out", str(out),
+                        "--no-plot", *sets(short)), tmp_path / "err.txt")  # fmt: skip
+    try:
+        wait_for_text(tmp_path / "err.txt", "running", proc)
+        time.sleep(2.0)  # deep inside the first step's sub-steps
+        assert proc.poll() is None, "the run ended before it could be interrupted"
+        sent = time.monotonic()
+        signal_group(proc, signal.SIGTERM)
+        proc.wait(timeout=30)
+        assert time.monotonic() - sent < 1.5
+        assert proc.returncode == 143
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert list(out.iterdir()) == []

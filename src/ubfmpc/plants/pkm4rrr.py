@@ -336,6 +336,11 @@ DEFAULTS: dict[str, object] = {
 #: before it turns into overflow or a kinematic singularity.
 STATE_BOUND = np.array([np.inf, np.inf, np.inf, 10.0, 10.0, 100.0])
 
+#: Most RK4 sub-steps in one compiled call (≈ 4 ms of the robot): a step of more sub-steps is
+#: integrated in chunks, so an interrupt is seen between them. At the usual 10 sub-steps a step
+#: is one call, exactly as before.
+SUBSTEP_CHUNK = 1000
+
 
 class PKM:
     """The 4-RRR PKM model: kinematics, dynamics and the linear-like factorisation; a plant of
@@ -388,15 +393,21 @@ class PKM:
         """x(Ts) from x (6,) with u (4,) held, by ``substeps`` RK4 steps of the compiled model.
 
         The same arithmetic as :func:`ubfmpc.discretize.rk4` over :meth:`derivative`, in one
-        numba kernel. Raises :class:`KinematicsError` naming the stage pose that left the
-        workspace.
+        numba kernel per :data:`SUBSTEP_CHUNK` sub-steps, so that Ctrl-C and SIGTERM (which
+        Python sees between kernel calls) stop even a step of millions of sub-steps within a
+        second. Raises :class:`KinematicsError` naming the stage pose that left the workspace.
         """
         x = np.asarray(x, dtype=float)
-        code, arm, val, x_end = _rk4(
-            self.P, self.A_pts, self.b_body, x, np.asarray(u, dtype=float), float(Ts), int(substeps)
-        )
-        self.raise_for(code, arm, val, x_end)
-        return x_end
+        u = np.asarray(u, dtype=float)
+        substeps = int(substeps)
+        done = 0
+        while done < substeps:
+            k = min(SUBSTEP_CHUNK, substeps - done)
+            span = float(Ts) if k == substeps else float(Ts) * k / substeps
+            code, arm, val, x = _rk4(self.P, self.A_pts, self.b_body, x, u, span, k)
+            self.raise_for(code, arm, val, x)
+            done += k
+        return x
 
     def draw(self, ax: Any, x: np.ndarray) -> None:
         """The wireframe at the pose ``x[:3]`` on a matplotlib axes, in mm (paper Fig. 2)."""
