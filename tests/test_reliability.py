@@ -1045,3 +1045,104 @@ def test_a_step_of_millions_of_substeps_stops_within_a_second(tmp_path: Path) ->
         if proc.poll() is None:
             proc.kill()
     assert list(out.iterdir()) == []
+
+
+# =============================================================================== hostile classes
+def _bomb(fan: int, levels: int) -> str:
+    lines = [f"a0: &a0 [{', '.join(['x'] * fan)}]"]
+    for i in range(1, levels):
+        lines.append(f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * fan)}]")
+    return "\n".join(lines) + "\n"
+
+
+@PROPERTY
+@given(
+    text=st.one_of(
+        st.builds(_bomb, st.integers(8, 12), st.integers(6, 9)),  # ≥ 8⁶ expanded values
+        st.integers(65, 400).map(lambda d: "a: " + "[" * d + "]" * d + "\n"),
+        st.integers(65, 200).map(lambda d: "a: " + "{b: " * d + "1" + "}" * d + "\n"),
+        st.sampled_from(["name", "seed", "sampling_period"]).flatmap(
+            lambda k: st.integers(1, 5).map(lambda gap: f"{k}: 1\n" + "# x\n" * gap + f"{k}: 2\n")
+        ),
+    ),
+    which=st.sampled_from(["validate", "run", "sweep"]),
+)
+def test_hostile_yaml_shapes_are_refused_in_one_line(text: str, which: str) -> None:
+    with _scratch() as d:
+        cfg = d / "c.yaml"
+        cfg.write_text(text)
+        started = time.monotonic()
+        lines = _assert_refused(
+            runner.invoke(app, _command(which, cfg, d / "out")), d / "out", None
+        )
+        assert len(lines) == 1 and len(lines[0]) < 400, lines
+        assert time.monotonic() - started < 10  # cheap: nothing expanded
+
+
+@PROPERTY
+@given(
+    name=st.one_of(
+        st.text(min_size=65, max_size=120, alphabet="abc"),
+        st.builds(lambda a, b: a + "/" + b, st.text("ab", min_size=1), st.text("ab", max_size=3)),
+        st.sampled_from(["..", ".hidden", "-dash", "a\x00b", "a b", "ä", "", "../escaped"]),
+    ),
+    which=st.sampled_from(["validate", "run", "sweep"]),
+)
+def test_names_that_would_escape_or_break_a_file_name_are_refused(name: str, which: str) -> None:
+    with _scratch() as d:
+        cfg = d / "c.yaml"
+        cfg.write_text(yaml.safe_dump({**yaml.safe_load(EXP2.read_text()), "name": name}))
+        lines = _assert_refused(runner.invoke(app, _command(which, cfg, d / "out")), d / "out",
+                                "name")  # fmt: skip
+        assert len(lines) == 1
+
+
+@PROPERTY
+@given(
+    key=st.sampled_from(
+        [
+            "seed",
+            "controller.horizon",
+            "estimator.win.window",
+            "plant.integrator.substeps",
+            "sampling_period",
+            "reference.hold",
+        ]
+    ),
+    value=st.one_of(
+        st.booleans(),
+        st.integers(0, 99).map(lambda i: f'"{i}"'),
+        st.sampled_from(['"1e-3"', '"0.5"', "[1]", "{a: 1}"]),
+    ),
+)
+def test_booleans_and_quoted_numbers_are_not_numbers(key: str, value: Any) -> None:
+    with _scratch() as d:
+        shown = str(value).lower() if isinstance(value, bool) else value
+        args = ["validate", str(EXP2), "--set", f"{key}={shown}"]
+        _assert_refused(runner.invoke(app, args), d / "out", key)
+
+
+@PROPERTY
+@given(
+    metric=st.sampled_from(["rmse_y", "du_rms", "enclosure_rate", "empty_events"]),
+    bad=st.one_of(
+        st.integers(1, 9).map(lambda n: np.zeros(n + 6)),
+        st.just(np.array([b"text"])),
+    ),
+)
+def test_a_damaged_run_is_listed_and_excluded_never_dropped(
+    metric: str, bad: np.ndarray, archive_file: Path
+) -> None:
+    with _scratch() as d:
+        path = d / "a.h5"
+        shutil.copy(archive_file, path)
+        with h5py.File(path, "a") as f:
+            rid = next(iter(f["runs"]))
+            del f[f"runs/{rid}/metrics/{metric}"]
+            f[f"runs/{rid}"].create_dataset(f"metrics/{metric}", data=bad)
+        (run,) = list_runs(path)
+        assert run.status == "damaged" and metric in run.error
+        shown = runner.invoke(app, ["show", str(path)])
+        assert shown.exit_code == 0 and "damaged" in shown.stdout
+        rep = runner.invoke(app, ["report", str(path), "--out", str(d / "rep")])
+        assert rep.exit_code == 2 and "none complete" in rep.stderr  # its one run is excluded

@@ -546,3 +546,17 @@ def test_claim_f_from_the_misspecified_bound_study():
     worse = {**robust, ("win", 2.0): [(s, m(1.5, 0.98)) for s in (0, 1)], **fragile}
     assert rp.claim_unknown_bounds(worse, [0, 1, 2]).verdict == "does not hold"
     assert rp.claim_unknown_bounds({}, [0, 1, 2]).verdict == "cannot be checked"
+
+
+def test_non_finite_metrics_are_counted_and_said(archive, tmp_path):
+    path = tmp_path / "nan.h5"
+    shutil.copy(archive["path"], path)
+    rid = archive["ids"][("exp1", "ubf", "incf", 0)]
+    with h5py.File(path, "a") as f:
+        del f[f"runs/{rid}/metrics/rmse_y"]
+        f[f"runs/{rid}"].create_dataset("metrics/rmse_y", data=np.array([np.nan, 1e-3, np.inf]))
+    report = make_report(path, tmp_path / "out", formats=(), table_in_archive=False)
+    assert any(n.startswith("1 run(s) hold NaN or ±inf in rmse_y") for n in report.notes)
+    row = next(r for r in report.table1_rows if (r["estimator"], r["cost"], r["output"])
+               == ("ubf", "incf", 1))  # fmt: skip
+    assert row["n"] == len(SEEDS) - 1  # the NaN is left out, and n says so

@@ -213,6 +213,11 @@ def _check_metrics(metrics: Mapping[str, Any], plant: Any) -> None:
         arr = np.asarray(value)
         if arr.dtype.kind not in "fiubc":
             raise ValueError(f"metric {name} has dtype {arr.dtype}, not a number")
+        scalar = name in ("empty_events", "step_median", "step_p99", "real_time_factor") or (
+            name.startswith("timing_") and name.endswith(("_median", "_p99"))
+        )
+        if scalar and arr.ndim != 0:
+            raise ValueError(f"metric {name} has shape {arr.shape}, not a single number")
         size = _METRIC_SIZES.get(name)
         if size is not None and arr.shape != (getattr(plant, size),):
             raise ValueError(

@@ -38,6 +38,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .. import __version__
 from ..archive import Archive, ArchiveError, StoredRun
 from ..config import flatten
@@ -224,6 +226,7 @@ def make_report(
             f"settings only; the other {len(entries) - len(paper_runs)} are in the study table"
         )
     study_table = study_rows(study)
+    notes += _non_finite_notes(entries)
     figures.update(_study_figures(study, out))
     files = [p for paths in figures.values() for p in paths]
     writers = {"md": _table1_markdown, "csv": _table1_csv, "tex": _table1_tex}
@@ -300,3 +303,22 @@ def _study_figures(study: Study, out_dir: Path) -> dict[str, list[Path]]:
         stem = f"study-heatmap-{numeric[0]}-{numeric[1]}"
         figures[stem] = _save_figure(heatmap_figure(study, numeric[0], numeric[1]), out_dir, stem)
     return figures
+
+
+def _non_finite_notes(runs: Sequence[StoredRun]) -> list[str]:
+    """Say how many complete runs hold NaN or ±inf figures of merit (statistics leave those
+    values out and count only the finite ones in n); hold statistics of Exp. I are NaN by
+    definition and not counted."""
+    counts: dict[str, int] = {}
+    for r in runs:
+        for name, value in r.metrics.items():
+            if name.startswith("hold_") and r.config.get("reference", {}).get("stop_at") is None:
+                continue
+            arr = np.asarray(value, dtype=float) if np.asarray(value).dtype.kind in "fiub" else None
+            if arr is not None and not np.all(np.isfinite(arr)):
+                counts[name] = counts.get(name, 0) + 1
+    return [
+        f"{n} run(s) hold NaN or ±inf in {name}: the statistics leave those values out (n counts "
+        "the finite ones)"
+        for name, n in sorted(counts.items())
+    ]
