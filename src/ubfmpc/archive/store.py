@@ -225,6 +225,15 @@ def _check_metrics(metrics: Mapping[str, Any], plant: Any) -> None:
             )
 
 
+def _check_shapes(shapes: Mapping[str, tuple[int, ...]], plant: Any) -> None:
+    """Every trajectory of shape (T, …) in the run's own sizes; ValueError otherwise."""
+    T = shapes["t"][0] if len(shapes["t"]) == 1 else -1
+    for name, (_, shape) in TRAJECTORIES.items():
+        want = (T, *_trailing(shape, plant))
+        if tuple(shapes[name]) != want:
+            raise ValueError(f"{name} has shape {tuple(shapes[name])}, not {want}")
+
+
 def _damaged(rid: str, reason: str) -> StoredRun:
     """The listing of a run that cannot be read: status ``"damaged"``, the reason as error."""
     from ubfmpc.plants.base import PlantInfo as Info
@@ -387,15 +396,24 @@ class Archive:
                 f"{self.path}: run {rid!r} is damaged ({exc}); redo the run"
             ) from None
 
+    def check_run(self, rid: str) -> None:
+        """Raise :class:`ArchiveError` if run ``rid`` is damaged — its attributes, metrics or the
+        shapes of its trajectories against its own plant's sizes — without reading the
+        trajectories themselves (only their shapes: cheap for any archive size)."""
+        g = self._group(rid)
+        try:
+            self._record(rid, g)
+            _check_shapes({name: g[name].shape for name in TRAJECTORIES}, _read_plant(g.attrs))
+        except (KeyError, OSError, ValueError) as exc:
+            raise ArchiveError(
+                f"{self.path}: run {rid!r} is damaged ({exc}); redo the run"
+            ) from None
+
     def _load(self, rid: str, g: Any) -> StoredRun:
         a = g.attrs
         arrays = {name: np.asarray(g[name][()]) for name in TRAJECTORIES}
         plant = _read_plant(a)
-        T = arrays["t"].shape[0] if arrays["t"].ndim == 1 else -1
-        for name, (_, shape) in TRAJECTORIES.items():
-            want = (T, *_trailing(shape, plant))
-            if arrays[name].shape != want:
-                raise ValueError(f"{name} has shape {arrays[name].shape}, not {want}")
+        _check_shapes({name: arr.shape for name, arr in arrays.items()}, plant)
         result = RunResult(
             name=_str(a["name"]),
             estimator=_str(a["estimator"]),

@@ -124,12 +124,13 @@ def _check_out_dir(out_dir: Path) -> None:
 
 
 def _load_all(archive: Archive) -> tuple[list[StoredRun], list[StoredRun]]:
-    """The complete runs to report (their trajectories read once to check them, then dropped)
-    and the runs excluded: failed, unreadable, or stored without a config."""
+    """The complete runs to report (checked without reading their trajectories: only the
+    figures read those, of a few runs) and the runs excluded: failed, damaged, unreadable, or
+    stored without a config."""
     used, excluded = [], []
     for info in archive.list_runs():
         try:
-            archive.load_run(info.run_id)
+            archive.check_run(info.run_id)
         except ArchiveError as exc:
             excluded.append(dataclasses.replace(info, status="unreadable", error=str(exc)))
             continue
