@@ -166,6 +166,9 @@ ROWS: tuple[Row, ...] = (
         note="the sweep's CPU work; details in bench.json",
     ),
     Row("cli", "  peak RSS (largest process)", "sweep_paper_maxrss_bytes", "MB"),
+    Row("cli", "ubfmpc report of a 1000-run archive", "report_1000_s", "s", "<=", 30.0),
+    Row("cli", "  peak RSS", "report_1000_maxrss_bytes", "MB"),
+    Row("cli", "  bytes per run in the archive", "report_1000_bytes_per_run", "MB"),
 )
 
 SCALE = {"µs": 1e6, "ms": 1e3, "s": 1.0, "MB": 1e-6, "x": 1.0, "": 1.0}
@@ -304,6 +307,13 @@ def collect(
         figures["run_exp1_maxrss_bytes"] = float(rss)
         details["cli"] = {"help": h.as_dict(), "run_exp1": t.as_dict(), "run_exp1_maxrss": rss}
 
+    def report_scale() -> None:
+        t, rss, per_run = bench_cli.report_at_scale(1000)
+        figures["report_1000_s"] = t.median_s
+        figures["report_1000_maxrss_bytes"] = float(rss)
+        figures["report_1000_bytes_per_run"] = per_run
+        details["report_1000"] = {"timing": t.as_dict(), "maxrss": rss, "bytes_per_run": per_run}
+
     def sweep() -> None:
         t, rss, by_kind = bench_cli.paper_sweep(jobs=2)
         figures["sweep_paper_s"] = t.median_s
@@ -321,6 +331,7 @@ def collect(
         plan.append(("closed loop (UBF & InCF, WIN & InCF)", closed_loop))
     if not skip_cli:
         plan.append(("ubfmpc --help and ubfmpc run", cli))
+        plan.append(("ubfmpc report of a 1000-run archive", report_scale))
     if not skip_paper:
         plan.append(("paper sweep, 80 runs, --jobs 2", sweep))
     started = datetime.now(UTC).isoformat()

@@ -13,7 +13,6 @@ directory so no run is skipped as already done.
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 import tempfile
@@ -24,20 +23,25 @@ from bench_harness import ROOT, Timing, median_time
 UBFMPC = Path(sys.executable).with_name("ubfmpc")
 
 
+#: A small launcher that runs the command and prints the command's own max RSS [kB]: the
+#: benchmark process is large, and a child forked from it carries its resident pages in
+#: ``ru_maxrss`` (Linux keeps the high-water mark across ``execve``), so the child is started by
+#: this small interpreter instead and its RUSAGE_CHILDREN measured there.
+_LAUNCHER = (
+    "import resource, subprocess, sys; "
+    "rc = subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL).returncode; "
+    "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss); sys.exit(rc)"
+)
+
+
 def run_child(args: list[str]) -> int:
     """Run ``args`` (output discarded) and return its max RSS in bytes; raise if it fails."""
-    proc = subprocess.Popen(
-        args, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=False
+    done = subprocess.run(
+        [sys.executable, "-c", _LAUNCHER, *args], cwd=ROOT, capture_output=True, text=True
     )
-    assert proc.stderr is not None
-    err = proc.stderr.read()  # drain before waiting, so a chatty child cannot block
-    _, status, usage = os.wait4(proc.pid, 0)
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    proc.stderr.close()
-    if proc.returncode != 0:
-        tail = err.decode(errors="replace")[-2000:]
-        raise RuntimeError(f"{' '.join(args)} exited {proc.returncode}:\n{tail}")
-    return int(usage.ru_maxrss) * 1024  # Linux: kilobytes
+    if done.returncode != 0:
+        raise RuntimeError(f"{' '.join(args)} exited {done.returncode}:\n{done.stderr[-2000:]}")
+    return int(done.stdout.strip().splitlines()[-1]) * 1024  # Linux: kilobytes
 
 
 def time_command(make_args, reps: int, warmup: int = 0) -> tuple[Timing, int]:
@@ -86,6 +90,48 @@ def paper_sweep(jobs: int = 2) -> tuple[Timing, int, dict[str, dict[str, float]]
                 d["wall_s"] += r.wall_s
 
     return median_time(call, reps=1), rss[0], by_kind
+
+
+#: The archive of the report at scale, cached between benchmark runs (≈ 255 MB).
+LARGE_ARCHIVE = ROOT / "results" / "bench-1000-runs.h5"
+
+
+def large_archive(runs: int = 1000) -> Path:
+    """An archive of ``runs`` Exp. II runs (UBF & InCF, a 1 s hold): one simulated run stored
+    under ``runs`` seeds — what a report reads of a large sweep, made in ≈ 30 s, not an hour.
+    Cached at :data:`LARGE_ARCHIVE` while it holds ``runs`` runs."""
+    import copy
+
+    from ubfmpc.archive import Archive, list_runs
+    from ubfmpc.config import load_config, reference_of, resolved_dict
+    from ubfmpc.experiment import run_experiment
+    from ubfmpc.health import with_warnings
+    from ubfmpc.metrics import compute_metrics
+
+    if LARGE_ARCHIVE.is_file() and len(list_runs(LARGE_ARCHIVE)) == runs:
+        return LARGE_ARCHIVE
+    LARGE_ARCHIVE.unlink(missing_ok=True)
+    cfg = load_config(ROOT / "configs" / "exp2.yaml", ["reference.hold=1.0"])
+    base = resolved_dict(cfg)
+    result = with_warnings(run_experiment(cfg), base)
+    metrics = compute_metrics(result, cfg.sampling_period, reference_of(cfg).hold_start)
+    with Archive(LARGE_ARCHIVE, "a") as a:
+        for seed in range(runs):
+            config = copy.deepcopy(base)
+            config["seed"] = seed
+            a.add_run(result, config=config, metrics=metrics)
+    return LARGE_ARCHIVE
+
+
+def report_at_scale(runs: int = 1000) -> tuple[Timing, int, float]:
+    """Wall time and peak RSS of ``ubfmpc report`` of :func:`large_archive`, and its bytes
+    per run."""
+    path = large_archive(runs)
+    timing, rss = time_command(
+        lambda tmp: [str(UBFMPC), "report", str(path), "--out", str(tmp), "--no-archive-tables"],
+        reps=1,
+    )
+    return timing, rss, path.stat().st_size / runs
 
 
 if __name__ == "__main__":
