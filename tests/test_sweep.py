@@ -228,3 +228,16 @@ def test_an_unreachable_dask_scheduler_leaves_no_empty_archive(tmp_path: Path) -
                                    "--dask", "tcp://127.0.0.1:1", "--out", str(out)])  # fmt: skip
     assert res.exit_code == 2 and "cannot reach the scheduler" in res.stderr
     assert list(tmp_path.iterdir()) == []  # no archive, no lock
+
+
+@pytest.mark.parametrize("address", ["foo", "tcp://", "tcp://host:notaport", "tcp://h:99999"])
+def test_a_malformed_dask_address_is_one_line_and_writes_nothing(tmp_path: Path, address) -> None:
+    from typer.testing import CliRunner
+
+    from ubfmpc.cli import app
+
+    res = CliRunner().invoke(app, ["sweep", "configs/double-integrator.yaml", "--seeds", "0",
+                                   "--dask", address, "--out", str(tmp_path / "s.h5")])  # fmt: skip
+    assert res.exit_code == 2 and res.stderr.count("error:") == 1
+    assert "scheduler address like tcp://host:8786" in res.stderr
+    assert list(tmp_path.iterdir()) == []

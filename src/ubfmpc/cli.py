@@ -449,12 +449,15 @@ def sweep(
     from .budget import Budget
     from .config import ConfigError
     from .sweep import SweepError, SweepInterrupted, build_spec, expand
+    from .sweep.executors import check_dask_address
 
     paths = list(configs or [Path("configs/paper.yaml")])
     try:
         spec = build_spec(paths, estimators=_csv(estimators), costs=_csv(costs), seeds=seeds,
                           grid=grid or [], zip_axes=zip_ or [], overrides=set_ or [],
                           out=out_path)  # fmt: skip
+        if dask is not None:
+            check_dask_address(dask)
         workers = 1 if dask is not None else jobs
         budget = Budget(max_memory=int(max_memory * 2**30), workers=workers,
                         **_samples(max_samples))  # fmt: skip

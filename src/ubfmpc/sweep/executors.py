@@ -5,6 +5,7 @@ raises, a crash becomes a failed run.
 from __future__ import annotations
 
 import os
+import re
 import signal
 import sys
 import threading
@@ -163,6 +164,19 @@ def _processes(tasks: Sequence[Task], jobs: int) -> Iterator[RunOutcome]:
             pool.shutdown(wait=True)
 
 
+def check_dask_address(address: str) -> None:
+    """``local`` or ``scheme://host:port`` (tcp, tls, ucx, ws, wss); SweepError naming the
+    problem otherwise — before anything is written."""
+    if address == "local":
+        return
+    m = re.fullmatch(r"(tcp|tls|ucx|ws|wss)://([^:/\s]+|\[[0-9a-fA-F:]+\]):(\d{1,5})", address)
+    if m is None or not 0 < int(m.group(3)) < 65536:
+        raise SweepError(
+            f"--dask {address!r:.60}: expected `local` or a scheduler address like "
+            "tcp://host:8786"
+        )
+
+
 @contextmanager
 def _dask_client(address: str, jobs: int) -> Iterator[Any]:
     try:
@@ -179,9 +193,10 @@ def _dask_client(address: str, jobs: int) -> Iterator[Any]:
         with cluster, Client(cluster) as client:
             yield client
     else:
+        check_dask_address(address)
         try:
             client = Client(address, timeout="10s")
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, ValueError) as exc:
             raise SweepError(f"--dask {address}: cannot reach the scheduler ({exc})") from None
         with client:
             yield client
