@@ -657,28 +657,33 @@ def test_a_sweep_killed_again_and_again_keeps_its_runs_and_resumes(tmp_path: Pat
 def test_a_second_sweep_is_refused_and_a_stale_lock_is_taken_over(tmp_path: Path) -> None:
     out = tmp_path / "sweep.h5"
     log = tmp_path / "err.txt"
-    first = start(_sweep_cmd(out, jobs=1), log)
+
+    # a first sweep long enough (≈ 60 runs) to still be writing while the checks run, even on
+    # a loaded machine; the rerun below computes only what it left
+    def many(jobs: int) -> list[str]:
+        return ubfmpc("sweep", str(EXP2), "--estimators", "ubf", "--seeds", "0:30",
+                      "--out", str(out), "--jobs", str(jobs), *sets(LONGER))  # fmt: skip
+
+    first = start(many(1), log)
     try:
         wait_for_text(log, "to run", first)
-        second = subprocess.run(
-            _sweep_cmd(out, jobs=1), capture_output=True, text=True, timeout=120
-        )
+        second = subprocess.run(many(1), capture_output=True, text=True, timeout=120)
         assert second.returncode == 2
         assert f"being written by another ubfmpc sweep (pid {first.pid})" in second.stderr
         _no_traceback(second.stderr)
         # the archive is locked by libhdf5 while the sweep writes: readers are told so
         show = runner.invoke(app, ["show", str(out)])
         assert show.exit_code == 2 and "locked by another process" in show.stderr
-        assert finished_while_writing(out) < N_GRID  # polling past the lock still works
+        assert finished_while_writing(out) < 60  # polling past the lock still works
         signal_group(first, signal.SIGKILL)  # a power cut: the lock file stays behind
         first.wait(timeout=60)
     finally:
         signal_group(first, signal.SIGKILL)
     assert out.with_name("sweep.h5.lock").exists()
     kept = _check_archive(out)
-    rerun = subprocess.run(_sweep_cmd(out, jobs=2), capture_output=True, text=True, timeout=300)
+    rerun = subprocess.run(many(2), capture_output=True, text=True, timeout=300)
     assert rerun.returncode == 0, rerun.stderr
-    assert f"{len(kept)} already done, {N_GRID - len(kept)} computed" in rerun.stderr
+    assert f"{len(kept)} already done, {60 - len(kept)} computed" in rerun.stderr
     assert not out.with_name("sweep.h5.lock").exists()
 
 
