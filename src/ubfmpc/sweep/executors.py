@@ -172,8 +172,7 @@ def check_dask_address(address: str) -> None:
     m = re.fullmatch(r"(tcp|tls|ucx|ws|wss)://([^:/\s]+|\[[0-9a-fA-F:]+\]):(\d{1,5})", address)
     if m is None or not 0 < int(m.group(3)) < 65536:
         raise SweepError(
-            f"--dask {address!r:.60}: expected `local` or a scheduler address like "
-            "tcp://host:8786"
+            f"--dask {address!r:.60}: expected `local` or a scheduler address like tcp://host:8786"
         )
 
 
