@@ -219,7 +219,7 @@ def _summary_table(cfg: Config, result: RunResult, metrics: dict) -> None:
         err.print(
             "note: the paper publishes neither the robot's dimensions nor Ts, the turning points "
             "or the timing; ours were chosen so that the RMSE lands in Table I's magnitude — "
-            "compare magnitudes, not digits (docs/model.md)",
+            "compare magnitudes, not digits (docs/reproduction.md)",
             highlight=False,
         )
     if cfg.reference.stop_at is not None and not np.all(np.isfinite(metrics["hold_p2p"])):
