@@ -25,8 +25,8 @@ test: $(STAMP)  ## the whole test suite
 	$(PY) -m pytest -q -n $(JOBS)
 
 lint: $(STAMP)
-	$(PY) -m ruff check src tests benchmarks
-	$(PY) -m ruff format --check src tests benchmarks
+	$(PY) -m ruff check src tests benchmarks examples
+	$(PY) -m ruff format --check src tests benchmarks examples
 
 type: $(STAMP)
 	$(PY) -m mypy
