@@ -96,8 +96,19 @@ def group_metrics(
     return {k: sorted(v, key=lambda sv: sv[0]) for k, v in out.items()}
 
 
-#: Keys in which a run may differ from the paper's settings and still be one of the paper's runs.
-PAPER_FREE_KEYS = ("seed", "name", "estimator.kind", "estimator.ubf.update", "controller.cost")
+#: Keys in which a run may differ from the paper's settings and still be one of the paper's runs:
+#: the replicate and its label, the estimator and the cost (Table I's columns), and the
+#: numerical method of a solver that computes the same minimiser (the MPC's QR or Riccati,
+#: WIN's LP solver).
+PAPER_FREE_KEYS = (
+    "seed",
+    "name",
+    "estimator.kind",
+    "estimator.ubf.update",
+    "controller.cost",
+    "controller.solver",
+    "estimator.win.solver",
+)
 
 
 @functools.cache
