@@ -152,6 +152,17 @@ ROWS: tuple[Row, ...] = (
     Row("loop", "  mean of Σ parts", "loop_win_incf_step_mean_s", "ms"),
     Row("loop", "  wall time / steps", "loop_win_incf_wall_per_step_s", "ms"),
     Row("loop", "  real-time factor at Ts = 10 ms", "loop_win_incf_rtf", ""),
+    Row("loop", "controller N = 40 (QR), 1 BLAS thread, 2-job load", "threads_one_s", "µs"),
+    Row("loop", "controller N = 40 (QR), 2 BLAS threads, 2-job load", "threads_two_s", "µs"),
+    Row(
+        "loop",
+        "  1 thread / 2 threads",
+        "threads_ratio",
+        "x",
+        "<=",
+        1.0,
+        note="a run's default: single-threaded BLAS",
+    ),
     Row("cli", "ubfmpc --help start-up", "help_s", "s", "<=", 0.5),
     Row("cli", "ubfmpc run configs/exp1.yaml, end to end", "run_exp1_s", "s", "<=", 3.0),
     Row(
@@ -299,6 +310,13 @@ def collect(
             figures[f"loop_{case}_wall_per_step_s"] = fig["wall_per_step_s"]
             figures[f"loop_{case}_rtf"] = fig["real_time_factor"]
 
+    def threads() -> None:
+        r = bench_closed_loop.threads_under_load()
+        figures["threads_one_s"] = r["one_thread_s"]
+        figures["threads_two_s"] = r["two_threads_s"]
+        figures["threads_ratio"] = r["ratio"]
+        details["threads_under_load"] = r
+
     def cli() -> None:
         h = bench_cli.help_startup(reps.help, 1)
         figures["help_s"] = h.median_s
@@ -329,6 +347,7 @@ def collect(
     ]
     if not skip_closed_loop:
         plan.append(("closed loop (UBF & InCF, WIN & InCF)", closed_loop))
+        plan.append(("BLAS threads under a 2-job load", threads))
     if not skip_cli:
         plan.append(("ubfmpc --help and ubfmpc run", cli))
         plan.append(("ubfmpc report of a 1000-run archive", report_scale))

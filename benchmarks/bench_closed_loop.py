@@ -58,6 +58,37 @@ def run(overrides: tuple[str, ...] = (), cases: dict[str, tuple[str, str]] | Non
     return out
 
 
+def threads_under_load(horizon: int = 40, loaders: int = 2) -> dict[str, float]:
+    """The controller's median step (condensed QR at N = ``horizon``, UBF & InCF, Exp. I)
+    with the run's own single-threaded BLAS against two BLAS threads (what a user gets with
+    ``OPENBLAS_NUM_THREADS=2``), while ``loaders`` busy processes load the cores — a 2-job
+    sweep's neighbours."""
+    import os
+    import subprocess
+    import sys
+
+    from threadpoolctl import threadpool_limits
+
+    cfg = load(EXP1, (f"controller.horizon={horizon}", "controller.solver=qr"))
+    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(loaders)]
+    try:
+        one = run_experiment(cfg)
+        os.environ["OPENBLAS_NUM_THREADS"] = "2"  # the user's setting: the run leaves it alone
+        try:
+            with threadpool_limits(limits=2, user_api="blas"):
+                two = run_experiment(cfg)
+        finally:
+            del os.environ["OPENBLAS_NUM_THREADS"]
+    finally:
+        for p in busy:
+            p.kill()
+            p.wait()
+    med = {k: float(np.median(r.timing["controller"][: r.steps - 1])) for k, r in
+           (("one", one), ("two", two))}  # fmt: skip
+    return {"one_thread_s": med["one"], "two_threads_s": med["two"],
+            "ratio": med["one"] / med["two"]}  # fmt: skip
+
+
 if __name__ == "__main__":
     for name, fig in run().items():
         print(name, {k: round(v, 6) for k, v in fig.items()})
