@@ -40,6 +40,11 @@ class SpringMass:
         return self.A @ x + self.B @ u
 
 
+class WrongShapes(SpringMass):
+    def linear_like(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.A, self.B.T  # B_c of shape (1, 2), not (2, 1)
+
+
 class NoDerivative:
     state_names, input_names, output_names = ("a",), ("u",), ("y",)
     C = np.eye(1)
@@ -120,6 +125,10 @@ def test_a_plant_of_a_test_file_goes_through_run_show_sweep_and_report(tmp_path:
         ({"plant": {"model": "test_plants:NoDerivative"}}, "lacks the method `derivative`"),
         ({"plant": {"model": "test_plants:SpringMass", "params": {"q": 1}}}, "rejected its params"),
         ({"plant": {"model": "pendulum2"}}, "unknown plant 'pendulum2'"),
+        (
+            {"plant": {"model": "test_plants:WrongShapes"}},
+            "(2, 2) and (2, 1), got (2, 2) and (1, 2)",
+        ),
     ],
 )
 def test_a_plant_that_cannot_be_built_is_one_config_error(

@@ -288,31 +288,21 @@ def metrics_table(runs: Sequence[Run]) -> pandas.DataFrame:
     ``rmse_y[x_TCP]`` by the plant's signal names when the run records them)."""
     import pandas as pd
 
+    from .metrics import component_names
+
     rows = []
     for r in runs:
         row: dict[str, Any] = {"run_id": r.run_id, "status": r.status}
         row.update(
             {k: json.dumps(v) if isinstance(v, list) else v for k, v in flatten(r.config).items()}
         )
-        names = _component_names(r)
         for key, value in r.metrics.items():
             arr = np.atleast_1d(np.asarray(value))
             if np.ndim(value) == 0:
                 row[key] = arr[0].item()
                 continue
-            labels = names.get(key) or [str(i) for i in range(arr.size)]
-            for label, v in zip(labels, arr.tolist(), strict=False):
+            labels = component_names(key, r.plant, arr.size)
+            for label, v in zip(labels, arr.tolist(), strict=True):
                 row[f"{key}[{label}]"] = v
         rows.append(row)
     return pd.DataFrame(rows)
-
-
-def _component_names(r: Run) -> dict[str, list[str]]:
-    info = r._info.plant if r._info is not None else (r._result.plant if r._result else None)
-    if info is None:
-        return {}
-    by_size = {"rmse_y": info.output_names, "rmse_y_true": info.output_names,
-               "hold_p2p": info.output_names, "hold_std": info.output_names,
-               "rmse_x_hat": info.state_names, "enclosure_rate": info.state_names,
-               "du_rms": info.input_names}  # fmt: skip
-    return {k: list(v) for k, v in by_size.items()}

@@ -21,7 +21,8 @@ import numpy as np
 from .api import Run, load
 from .archive import ArchiveError
 from .config import flatten, varying_keys
-from .report.study import COMPONENTS, ci95
+from .metrics import component_names
+from .report.study import ci95
 
 
 @dataclass(frozen=True)
@@ -67,11 +68,7 @@ def config_differences(sides: Sequence[Side]) -> dict[str, list[str]]:
 
 def _values(run: Run, metric: str) -> tuple[np.ndarray, list[str]]:
     arr = np.ravel(np.asarray(run.metrics[metric], dtype=float))
-    names_attr = COMPONENTS.get(metric)
-    names = list(getattr(run.plant, names_attr)) if names_attr else []
-    return arr, names if len(names) == arr.size else [
-        str(i) for i in range(arr.size)
-    ] if arr.size > 1 else [""]
+    return arr, component_names(metric, run.plant, arr.size)
 
 
 def _mean(values: Sequence[float]) -> float:

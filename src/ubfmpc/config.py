@@ -43,7 +43,7 @@ from .estimators import make_estimator
 from .estimators.base import EstimatorSettings
 from .loop import LoopSetup
 from .mpc import MPCSettings, make_mpc
-from .plants import PlantInfo, add_search_path, fingerprint, make_plant
+from .plants import PlantInfo, add_search_path, fingerprint, make_plant, shape_problems
 from .reference import Reference, build_reference
 
 
@@ -424,7 +424,8 @@ class Config(_Model):
 
 def _domain_problems(plant: Any, cfg: Config) -> list[str]:
     """Turning points, the straight segments between them (19 inner points each) and x0
-    checked by the plant's ``check_output`` and ``check`` hooks (the robot's workspace)."""
+    checked by the plant's ``check_output`` and ``check`` hooks (the robot's workspace), and
+    the shapes ``linear_like`` and ``derivative`` return at x0."""
     problems: list[str] = []
     check_output = getattr(plant, "check_output", None)
     pts = np.asarray(cfg.reference.points, dtype=float)
@@ -451,6 +452,16 @@ def _domain_problems(plant: Any, cfg: Config) -> list[str]:
             check(np.asarray(cfg.plant.x0, dtype=float))
         except ValueError as exc:
             problems.append(f"plant.x0: expected a state in the plant's domain, {exc}")
+    if not problems:  # the dynamics at x0 return what the contract says
+        try:
+            problems += [
+                f"plant.model: {p}"
+                for p in shape_problems(plant, np.asarray(cfg.plant.x0, dtype=float))
+            ]
+        except Exception as exc:  # the user's dynamics failed at x0
+            problems.append(
+                f"plant.model: its dynamics fail at plant.x0: {type(exc).__name__}: {exc}"
+            )
     return problems
 
 

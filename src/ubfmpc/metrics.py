@@ -10,6 +10,38 @@ from __future__ import annotations
 import numpy as np
 
 from .loop import TIMING_PARTS, RunResult
+from .plants.base import PlantInfo
+
+#: The vector figures of merit and the plant signals their components belong to (the
+#: PlantInfo attribute holding their names).
+COMPONENTS: dict[str, str] = {
+    "rmse_y": "output_names",
+    "rmse_y_true": "output_names",
+    "hold_p2p": "output_names",
+    "hold_std": "output_names",
+    "rmse_x_hat": "state_names",
+    "enclosure_rate": "state_names",
+    "du_rms": "input_names",
+}
+
+
+def is_scalar(metric: str) -> bool:
+    """True for the figures of merit that are one number (events, step times, real-time
+    factor)."""
+    return metric in ("empty_events", "step_median", "step_p99", "real_time_factor") or (
+        metric.startswith("timing_") and metric.endswith(("_median", "_p99"))
+    )
+
+
+def component_names(metric: str, plant: PlantInfo, size: int) -> list[str]:
+    """Labels of the ``size`` components of ``metric``: the plant's signal names for the
+    metrics of :data:`COMPONENTS`, else indices; ``[""]`` for one number."""
+    attr = COMPONENTS.get(metric)
+    names = list(getattr(plant, attr)) if attr else []
+    if len(names) == size:
+        return names
+    return [str(i) for i in range(size)] if size > 1 else [""]
+
 
 #: Seconds of settling after the hold starts before Experiment II's hold statistics.
 HOLD_SETTLING = 1.0

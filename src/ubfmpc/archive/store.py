@@ -19,6 +19,7 @@ import numpy as np
 
 from ubfmpc import __version__
 from ubfmpc.loop import RunResult
+from ubfmpc.metrics import COMPONENTS, is_scalar
 
 from .identity import Provenance, utc_now
 from .layout import (
@@ -202,27 +203,18 @@ def _read_metrics(group: Any) -> dict[str, MetricValue]:
     return out
 
 
-#: The vector figures of merit and the plant size each has.
-_METRIC_SIZES = {"rmse_y": "ny", "rmse_y_true": "ny", "hold_p2p": "ny", "hold_std": "ny",
-                 "rmse_x_hat": "n", "enclosure_rate": "n", "du_rms": "nu"}  # fmt: skip
-
-
 def _check_metrics(metrics: Mapping[str, Any], plant: Any) -> None:
     """Every metric numeric, the vector ones of the run's own sizes; ValueError otherwise."""
     for name, value in metrics.items():
         arr = np.asarray(value)
         if arr.dtype.kind not in "fiubc":
             raise ValueError(f"metric {name} has dtype {arr.dtype}, not a number")
-        scalar = name in ("empty_events", "step_median", "step_p99", "real_time_factor") or (
-            name.startswith("timing_") and name.endswith(("_median", "_p99"))
-        )
-        if scalar and arr.ndim != 0:
+        if is_scalar(name) and arr.ndim != 0:
             raise ValueError(f"metric {name} has shape {arr.shape}, not a single number")
-        size = _METRIC_SIZES.get(name)
-        if size is not None and arr.shape != (getattr(plant, size),):
-            raise ValueError(
-                f"metric {name} has shape {arr.shape}, not ({getattr(plant, size)},) ({size})"
-            )
+        attr = COMPONENTS.get(name)
+        if attr is not None and arr.shape != (len(getattr(plant, attr)),):
+            want = len(getattr(plant, attr))
+            raise ValueError(f"metric {name} has shape {arr.shape}, not ({want},) ({attr})")
 
 
 def _check_shapes(shapes: Mapping[str, tuple[int, ...]], plant: Any) -> None:
@@ -236,9 +228,9 @@ def _check_shapes(shapes: Mapping[str, tuple[int, ...]], plant: Any) -> None:
 
 def _damaged(rid: str, reason: str) -> StoredRun:
     """The listing of a run that cannot be read: status ``"damaged"``, the reason as error."""
-    from ubfmpc.plants.base import PlantInfo as Info
+    from ubfmpc.plants.base import PlantInfo
 
-    none = Info("?", (), (), (), (), (), (), np.zeros((0, 0)))
+    none = PlantInfo.unknown()
     prov = Provenance(git_commit="unknown", git_dirty=False, versions={}, host="")
     return StoredRun(run_id=rid, name="?", status="damaged", error=reason, estimator="?",
                      cost="?", seed=-1, steps=0, config_sha256="", started_utc="",

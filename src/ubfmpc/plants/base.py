@@ -138,6 +138,11 @@ class PlantInfo:
         return np.flatnonzero(np.any(self.C != 0.0, axis=0))
 
     @classmethod
+    def unknown(cls, name: str = "?") -> PlantInfo:
+        """The record of a plant that could not be read or built: no signals, sizes 0."""
+        return cls(name, (), (), (), (), (), (), np.zeros((0, 0)))
+
+    @classmethod
     def of(cls, plant: Any, name: str) -> PlantInfo:
         """The record of ``plant`` (named ``name``); :class:`ValueError` if it breaks the
         contract (all problems in one message)."""

@@ -20,20 +20,10 @@ import numpy as np
 
 from ..archive import StoredRun
 from ..config import flatten, schema_order, varying_keys
+from ..metrics import component_names
 
 #: Keys that never make an axis: replicates and labels.
 NOT_AXES = ("seed", "name")
-
-#: Vector figures of merit and the plant names their components are labelled by.
-COMPONENTS = {
-    "rmse_y": "output_names",
-    "rmse_y_true": "output_names",
-    "hold_p2p": "output_names",
-    "hold_std": "output_names",
-    "rmse_x_hat": "state_names",
-    "enclosure_rate": "state_names",
-    "du_rms": "input_names",
-}
 
 
 def ci95(values: Sequence[float]) -> float:
@@ -91,12 +81,6 @@ def find_study(runs: Sequence[StoredRun]) -> Study:
     return Study(axes, {k: sorted(groups[k], key=lambda r: r.seed) for k in ordered})
 
 
-def _components(run: StoredRun, metric: str, size: int) -> list[str]:
-    names_attr = COMPONENTS.get(metric)
-    names = list(getattr(run.plant, names_attr)) if names_attr else []
-    return names if len(names) == size else [str(i) for i in range(size)] if size > 1 else [""]
-
-
 def study_rows(study: Study) -> list[dict[str, Any]]:
     """The tidy table: one row per group × metric × component with one column per axis (its
     dotted key), ``metric``, ``component`` (a state/output/input name, empty for a scalar),
@@ -107,7 +91,7 @@ def study_rows(study: Study) -> list[dict[str, Any]]:
         metrics = [m for m in runs[0].metrics if all(m in r.metrics for r in runs)]
         for metric in metrics:
             values = np.array([np.ravel(np.asarray(r.metrics[metric], dtype=float)) for r in runs])
-            for i, component in enumerate(_components(runs[0], metric, values.shape[1])):
+            for i, component in enumerate(component_names(metric, runs[0].plant, values.shape[1])):
                 col = values[:, i]
                 finite = col[np.isfinite(col)]
                 rows.append({

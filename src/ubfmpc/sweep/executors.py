@@ -46,7 +46,7 @@ def failed_result(task: Task, error: str) -> RunResult:
     try:
         info = make_plant(cfg["plant"]["model"], cfg["plant"]["params"])[1]
     except Exception:  # the worker could not even build the plant: record no sizes
-        info = PlantInfo(str(cfg["plant"]["model"]), (), (), (), (), (), (), np.zeros((0, 0)))
+        info = PlantInfo.unknown(str(cfg["plant"]["model"]))
     n, nu, ny = info.n, info.nu, info.ny
     e = np.zeros((0,))
     return RunResult(
