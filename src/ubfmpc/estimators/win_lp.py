@@ -123,6 +123,61 @@ def _row(code, s, n, ny, M, At, bt, yt, xbar, Ct, kap, pmid, phw, buf):
 
 
 @njit(cache=True)
+def _row_weights(slot, n, ny, kap, phw):
+    """(t, h) of a row in slot ``slot``: |g·ξ − c| ≤ tθ + h (see :func:`_row`)."""
+    if slot < n:
+        return 1.0, 0.0
+    if slot < n + ny:
+        return kap[slot - n], 0.0
+    if slot < 2 * n + ny:
+        return 0.0, phw[slot - n - ny]
+    return 0.0, BIG
+
+
+@njit(cache=True)
+def _residuals(s, k, M, n, ny, data, xbar, z, gz, d, gd, with_d):
+    """g_j·z − c_j into ``gz`` and (``with_d``) g_j·d into ``gd`` for every row of the window
+    s … k, indexed by local code (τ − s)·R + slot; the same sums as over :func:`_row`'s
+    coefficients, block by block (≈ (n² + n·ny)·(k − s + 1) multiply-adds)."""
+    At, bt, yt, Ct, _kap, pmid, _phw = data
+    R = 3 * n + ny
+    for tau in range(s, k + 1):
+        b = tau % (M + 1)
+        base = n * (tau - s)
+        lc0 = (tau - s) * R
+        if tau > s:  # ξ_{τ,i} − (Ã ξ_{τ−1})_i − b̃_i
+            for i in range(n):
+                g = -bt[b, i]
+                gv = 0.0
+                for j in range(n):
+                    g += -At[b, i, j] * z[base - n + j]
+                    if with_d:
+                        gv += -At[b, i, j] * d[base - n + j]
+                gz[lc0 + i] = g + z[base + i]
+                if with_d:
+                    gd[lc0 + i] = gv + d[base + i]
+        if tau >= 1:  # (C̃ ξ_τ)_l − ỹ_l
+            for m in range(ny):
+                g = -yt[b, m]
+                gv = 0.0
+                for j in range(n):
+                    g += Ct[m, j] * z[base + j]
+                    if with_d:
+                        gv += Ct[m, j] * d[base + j]
+                gz[lc0 + n + m] = g
+                if with_d:
+                    gd[lc0 + n + m] = gv
+        for i in range(n):
+            if tau == 0 and s == 0:  # ξ_{0,i} − mid_i
+                gz[lc0 + n + ny + i] = -pmid[i] + z[base + i]
+                if with_d:
+                    gd[lc0 + n + ny + i] = d[base + i]
+            gz[lc0 + 2 * n + ny + i] = -xbar[b, i] + z[base + i]  # artificial: ξ − ξ̄
+            if with_d:
+                gd[lc0 + 2 * n + ny + i] = d[base + i]
+
+
+@njit(cache=True)
 def _row_start(code, s, n, ny):
     """First block column of row ``code`` (nondecreasing along sorted codes)."""
     R = 3 * n + ny
@@ -305,6 +360,50 @@ def _tsolve(cvec, ncol, has_theta, ws, ct, y):
 
 
 @njit(cache=True)
+def _tsolve_eta(cvec, ncol, has_theta, ws, ct, y, eta, P):
+    """y = F_t⁻ᵀ c for the basis after t row replacements: F_tᵀ = F_0ᵀ E_1 ⋯ E_t (see
+    :func:`_push_eta`), so y = E_t⁻¹ ⋯ E_1⁻¹ F_0⁻ᵀ c, E⁻¹x: x_q ← x_q/α_q, x_r −= α_r x_q."""
+    eta_q, eta_a, neta = eta
+    _tsolve(cvec, ncol, has_theta, ws, ct, y)
+    for i in range(neta[0]):
+        q = eta_q[i]
+        yq = y[q] / eta_a[i, q]
+        for r in range(P):
+            y[r] -= eta_a[i, r] * yq
+        y[q] = yq
+
+
+@njit(cache=True)
+def _fsolve_eta(rhs, ncol, has_theta, ws, w, z, eta, P, tmp):
+    """z = F_t⁻¹ rhs = F_0⁻¹ E_1⁻ᵀ ⋯ E_t⁻ᵀ rhs; E⁻ᵀx: x_q ← (x_q − Σ_{r≠q} α_r x_r)/α_q."""
+    eta_q, eta_a, neta = eta
+    tmp[:P] = rhs[:P]
+    for i in range(neta[0] - 1, -1, -1):
+        q = eta_q[i]
+        acc = tmp[q]
+        for r in range(P):
+            if r != q:
+                acc -= eta_a[i, r] * tmp[r]
+        tmp[q] = acc / eta_a[i, q]
+    _fsolve(tmp, ncol, has_theta, ws, w, z)
+
+
+@njit(cache=True)
+def _push_eta(eta, q, alpha, P):
+    """Record the replacement of basis slot q by a row with α = F_{t−1}⁻ᵀ F_new (pool-row
+    index): F_tᵀ = F_{t−1}ᵀ E_t, E_t = I + (α − e_q) e_qᵀ (the product form of the basis
+    update); False when the file is full (then the basis is refactorised)."""
+    eta_q, eta_a, neta = eta
+    t = neta[0]
+    if t >= eta_q.shape[0]:
+        return False
+    eta_q[t] = q
+    eta_a[t, :P] = alpha[:P]
+    neta[0] = t + 1
+    return True
+
+
+@njit(cache=True)
 def _sort_rows(code, sign, prio, P):
     """Sort the first P pool entries by (code, sign)."""
     key = code[:P] * 2 + (sign[:P] > 0)
@@ -328,6 +427,25 @@ def _compact(code, sign, prio, used, P, q, q_code, q_sign):
             m += 1
     _sort_rows(code, sign, prio, m)
     return m
+
+
+@njit(cache=True)
+def _replace_row(code, sign, prio, used, P, q, q_code, q_sign, eta, alpha):
+    """Basis slot q takes row (q_code, q_sign): in place with an eta (→ P), or, when the eta
+    file is full, compacted for a new factorisation (→ −count)."""
+    if _push_eta(eta, q, alpha, P):
+        code[q], sign[q], prio[q] = q_code, q_sign, 0
+        return P
+    return -_compact(code, sign, prio, used, P, q, q_code, q_sign)
+
+
+MAX_ETA = 64
+"""Row replacements between two factorisations of a basis."""
+
+
+def _eta_file(Pmax: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(q, α, count) of up to MAX_ETA row replacements of bases with up to Pmax pool rows."""
+    return np.zeros(MAX_ETA, np.int64), np.zeros((MAX_ETA, Pmax)), np.zeros(1, np.int64)
 
 
 @njit(cache=True)
@@ -366,6 +484,7 @@ def _exists(tau, slot, s, n, ny):
 @njit(cache=True)
 def _primal_ratio(
     s, k, M, n, ny, data, xbar, has_theta, theta, z, q, delta, sign, P, ws, inb, skip, rhs, wv, d,
+    eta, tmp, gz, gd,
 ):  # fmt: skip
     """Phase 1's step: along the edge B d = δ e_q, the first row to become active.
 
@@ -373,16 +492,16 @@ def _primal_ratio(
     Harris's two passes (bounds relaxed by FEAS_TOL, then the largest rate). Rows in the
     basis, skipped rows and artificial rows do not block. Returns (code, side) or (−1, 0).
     """
-    At, bt, yt, Ct, kap, pmid, phw = data
-    buf = ws[10]
+    kap, phw = data[4], data[6]
     R = 3 * n + ny
     ncol = n * (k - s + 1)
     nloc = (k - s + 1) * R
     rhs[:P] = 0.0
     rhs[q] = delta * sign[q]  # F d = δ σ_q e_q
-    _fsolve(rhs, ncol, has_theta, ws, wv, d)
+    _fsolve_eta(rhs, ncol, has_theta, ws, wv, d, eta, P, tmp)
     dth = d[ncol] if has_theta else 0.0
     rtol = RATIO_TOL * np.max(np.abs(d[: ncol + 1 if has_theta else ncol]))
+    _residuals(s, k, M, n, ny, data, xbar, z, gz, d, gd, True)
     best_t, best_rate, j_code, j_sign = np.inf, 0.0, -1, 0
     for pass_ in range(2):
         for lc_ in range(nloc):
@@ -390,17 +509,12 @@ def _primal_ratio(
             slot = lc_ - (lc_ // R) * R
             if skip[lc_] or slot >= 2 * n + ny or not _exists(tau, slot, s, n, ny):
                 continue
-            lo_j, length, t, c, h = _row(
-                tau * R + slot, s, n, ny, M, At, bt, yt, xbar, Ct, kap, pmid, phw, buf
-            )
-            g, gd = -c, 0.0
-            for a in range(length):
-                g += buf[a] * z[lo_j + a]
-                gd += buf[a] * d[lo_j + a]
+            t, h = _row_weights(slot, n, ny, kap, phw)
+            g = gz[lc_]
             for sg in (-1, 1):
                 if inb[lc_, 1 if sg > 0 else 0]:
                     continue
-                rate = sg * gd - t * dth
+                rate = sg * gd[lc_] - t * dth
                 if rate <= rtol:
                     continue
                 slack = max(h + t * theta - sg * g, 0.0)
@@ -414,7 +528,7 @@ def _primal_ratio(
 @njit(cache=True)
 def solve_window_lp(
     s, k, M, n, ny, data, xbar, has_theta, theta_1, theta_2, obj_col, obj_sign,
-    bcode, bsign, nb, spare, nspare, z, max_iter, phase_1,
+    bcode, bsign, nb, spare, nspare, z, max_iter, phase_1, ws, eta,
 ):  # fmt: skip
     """One window LP from the basis ``bcode, bsign`` (``nb[0]`` rows); returns (status, its).
 
@@ -431,12 +545,16 @@ def solve_window_lp(
     and all rows (box LP: after bound flipping for the new objective). ``spare``: rows the
     factorisation may take besides the basis (at lower priority). On return the basis arrays
     hold the final basis and z its vertex.
+
+    ``ws`` (:func:`_workspace`, sized for the full window) and ``eta`` (:func:`_eta_file`)
+    are the caller's, reused across calls. The basis is factorised once (again only after a
+    change of Stiefel's sides or when the eta file is full); each pivot replaces one row in
+    place and appends one eta (:func:`_push_eta`).
     """
     At, bt, yt, Ct, kap, pmid, phw = data
     ncol = n * (k - s + 1)
     N = ncol + 1 if has_theta else ncol
     R = 3 * n + ny
-    ws = _workspace(N, nspare, n)
     Pmax = ws[0].shape[0]
     used, buf = ws[4], ws[10]
     code = np.zeros(Pmax, np.int64)
@@ -455,20 +573,26 @@ def solve_window_lp(
     else:
         cvec[obj_col] = obj_sign
     rhs, wv, y, alpha = np.zeros(Pmax), np.zeros(Pmax), np.zeros(Pmax), np.zeros(Pmax)
+    tmp, alpha_f = np.zeros(Pmax), np.zeros(Pmax)
     ct, ap, d = np.zeros(N), np.zeros(N), np.zeros(N)
     cen, hw, tt = np.zeros(Pmax), np.zeros(Pmax), np.zeros(Pmax)
     nloc = (k - s + 1) * R
     inb = np.zeros((nloc, 2), np.bool_)  # (local code, side) in the basis
     skip = np.zeros(nloc, np.bool_)  # phase 1: rows violated at its start
+    gz, gd = np.zeros(nloc), np.zeros(nloc)  # residuals g·z − c and rates g·d of every row
     phase = 1 if phase_1 > 0 else 2
     theta_b = theta_1 if phase == 1 else theta_2
     first = True  # phase 1 has not yet marked the rows it skips
     signfix = True  # phase 2 has not yet set the sides
     it = 0
+    need_factor = True
     while True:
-        status, P = _factor(code, sign, prio, P, ncol, has_theta, s, n, ny, M, data, xbar, ws)
-        if status != OPTIMAL:
-            return status, it
+        if need_factor:
+            status, P = _factor(code, sign, prio, P, ncol, has_theta, s, n, ny, M, data, xbar, ws)
+            if status != OPTIMAL:
+                return status, it
+            eta[2][0] = 0
+            need_factor = False
         for r in range(P):
             if used[r]:
                 _lo, _len, t, c, h = _row(
@@ -477,7 +601,7 @@ def solve_window_lp(
                 if phase == 1 and code[r] - (code[r] // R) * R >= 2 * n + ny:
                     h = 0.0  # phase 1: an artificial row pins ξ_j at ξ̄_j
                 cen[r], hw[r], tt[r] = c, h, t
-        _tsolve(cvec, ncol, has_theta, ws, ct, y)  # λ = F⁻ᵀc, μ = σλ
+        _tsolve_eta(cvec, ncol, has_theta, ws, ct, y, eta, P)  # λ = F⁻ᵀc, μ = σλ
         if signfix and phase == 2:
             signfix = False
             if has_theta and phase_1 == 0:  # sides σ = ε sign λ (Stiefel), ε: the larger θ
@@ -493,6 +617,7 @@ def solve_window_lp(
                         sign[r] = sg
                 if flip:  # the θ column of F holds −σt: factorise again
                     P = _compact(code, sign, prio, used, P, -1, 0, 0)
+                    need_factor = True
                     continue
             elif not has_theta:  # bound flipping: σ = sign λ makes μ = σλ ≥ 0
                 for r in range(P):
@@ -502,7 +627,7 @@ def solve_window_lp(
         for r in range(P):
             extra = 0.0 if has_theta else tt[r] * theta_b
             rhs[r] = sign[r] * (hw[r] + extra) + cen[r]
-        _fsolve(rhs, ncol, has_theta, ws, wv, z)
+        _fsolve_eta(rhs, ncol, has_theta, ws, wv, z, eta, P, tmp)
         theta = z[ncol] if has_theta else theta_b
         inb[:, :] = False
         for r in range(P):
@@ -511,18 +636,14 @@ def solve_window_lp(
         if phase == 1:
             if first:  # the rows violated at the start of phase 1 wait for phase 2
                 first = False
+                _residuals(s, k, M, n, ny, data, xbar, z, gz, d, gd, False)
                 for lc_ in range(nloc):
                     tau = s + lc_ // R
                     slot = lc_ - (lc_ // R) * R
                     skip[lc_] = False
                     if _exists(tau, slot, s, n, ny) and slot < 2 * n + ny:
-                        lo_j, length, t, c, h = _row(
-                            tau * R + slot, s, n, ny, M, At, bt, yt, xbar, Ct, kap, pmid, phw, buf
-                        )
-                        g = -c
-                        for a in range(length):
-                            g += buf[a] * z[lo_j + a]
-                        skip[lc_] = abs(g) - t * theta - h > FEAS_TOL
+                        t, h = _row_weights(slot, n, ny, kap, phw)
+                        skip[lc_] = abs(gz[lc_]) - t * theta - h > FEAS_TOL
             # the row to leave: an artificial one, else (phase_1 = 2) the most negative μ
             q, delta = -1, 0.0
             for r in range(P):
@@ -567,28 +688,40 @@ def solve_window_lp(
                     rhs,
                     wv,
                     d,
+                    eta,
+                    tmp,
+                    gz,
+                    gd,
                 )
                 if j_code >= 0:
                     break
                 delta = -delta
             if j_code < 0:
                 return INFEASIBLE, it
-            P = _compact(code, sign, prio, used, P, q, j_code, j_sign)
+            lo_p, length, t, c, h = _row(
+                j_code, s, n, ny, M, At, bt, yt, xbar, Ct, kap, pmid, phw, buf
+            )
+            ap[:] = 0.0
+            for a in range(length):
+                ap[lo_p + a] = buf[a]
+            if has_theta:
+                ap[ncol] = -j_sign * t
+            _tsolve_eta(ap, ncol, has_theta, ws, ct, alpha_f, eta, P)
+            P = _replace_row(code, sign, prio, used, P, q, j_code, j_sign, eta, alpha_f)
+            need_factor = P < 0
+            P = abs(P)
             continue
         # phase 2: the most violated inequality
         best_v, best_code, best_sign = FEAS_TOL, -1, 0
+        _residuals(s, k, M, n, ny, data, xbar, z, gz, d, gd, False)
         for lc_ in range(nloc):
             tau = s + lc_ // R
             slot = lc_ - (lc_ // R) * R
             if not _exists(tau, slot, s, n, ny):
                 continue
             code_j = tau * R + slot
-            lo_j, length, t, c, h = _row(
-                code_j, s, n, ny, M, At, bt, yt, xbar, Ct, kap, pmid, phw, buf
-            )
-            g = -c
-            for a in range(length):
-                g += buf[a] * z[lo_j + a]
+            t, h = _row_weights(slot, n, ny, kap, phw)
+            g = gz[lc_]
             viol = abs(g) - t * theta - h
             sg = 1 if g > 0 else -1
             if viol > best_v and not inb[lc_, 1 if sg > 0 else 0]:
@@ -614,7 +747,8 @@ def solve_window_lp(
             ap[lo_p + a] = buf[a]
         if has_theta:
             ap[ncol] = -best_sign * t
-        _tsolve(ap, ncol, has_theta, ws, ct, alpha)
+        _tsolve_eta(ap, ncol, has_theta, ws, ct, alpha, eta, P)
+        alpha_f[:P] = alpha[:P]
         amax, mumax = 0.0, 0.0
         for r in range(P):
             alpha[r] *= sign[r] * best_sign
@@ -633,7 +767,9 @@ def solve_window_lp(
         for r in range(P):  # pass 2: the largest pivot within that step
             if alpha[r] > atol and max(y[r], 0.0) / alpha[r] <= tmax and alpha[r] > qa:
                 q, qa = r, alpha[r]
-        P = _compact(code, sign, prio, used, P, q, best_code, best_sign)
+        P = _replace_row(code, sign, prio, used, P, q, best_code, best_sign, eta, alpha_f)
+        need_factor = P < 0
+        P = abs(P)
 
 
 class DualWindow:
@@ -668,6 +804,8 @@ class DualWindow:
         self.counts = np.zeros((n_lp, 1), np.int64)
         self.centres = np.zeros((n_lp, M + 1, n))
         self.z = np.zeros(n * (M + 1) + 1)
+        self.ws = _workspace(self.z.size, ny, n)
+        self.eta = _eta_file(self.ws[0].shape[0])
         self.reset()
 
     @property
@@ -728,7 +866,7 @@ class DualWindow:
         status, _ = solve_window_lp(
             s, k, M, n, ny, self.data, self.centres[lp], lp == 0, theta_1, theta_2,
             obj_col, obj_sign, self.codes[lp], self.sides[lp], self.counts[lp], spare,
-            spare.size, self.z, MAX_ITER_PER_COLUMN * ncol, phase_1,
+            spare.size, self.z, MAX_ITER_PER_COLUMN * ncol, phase_1, self.ws, self.eta,
         )  # fmt: skip
         if status == OPTIMAL:
             blocks = np.arange(s, k + 1) % (M + 1)
