@@ -123,15 +123,27 @@ def _row(code, s, n, ny, M, At, bt, yt, xbar, Ct, kap, pmid, phw, buf):
 
 
 @njit(cache=True)
-def _row_weights(slot, n, ny, kap, phw):
-    """(t, h) of a row in slot ``slot``: |g·ξ − c| ≤ tθ + h (see :func:`_row`)."""
-    if slot < n:
-        return 1.0, 0.0
-    if slot < n + ny:
-        return kap[slot - n], 0.0
-    if slot < 2 * n + ny:
-        return 0.0, phw[slot - n - ny]
-    return 0.0, BIG
+def _row_constants(s, k, M, n, ny, data, xbar, ex, tl, cl, hl):
+    """For every local code (τ − s)·R + slot of the window s … k: whether the row exists
+    (``ex``, :func:`_exists`) and its t, c, h (|g·ξ − c| ≤ tθ + h, as :func:`_row`), so the
+    loops over rows index arrays instead of calling a function with the data per row."""
+    bt, yt, kap, pmid, phw = data[1], data[2], data[4], data[5], data[6]
+    R = 3 * n + ny
+    for tau in range(s, k + 1):
+        b = tau % (M + 1)
+        lc0 = (tau - s) * R
+        for slot in range(R):
+            lc = lc0 + slot
+            ex[lc] = _exists(tau, slot, s, n, ny)
+            if slot < n:
+                tl[lc], cl[lc], hl[lc] = 1.0, bt[b, slot], 0.0
+            elif slot < n + ny:
+                tl[lc], cl[lc], hl[lc] = kap[slot - n], yt[b, slot - n], 0.0
+            elif slot < 2 * n + ny:
+                i = slot - n - ny
+                tl[lc], cl[lc], hl[lc] = 0.0, pmid[i], phw[i]
+            else:
+                tl[lc], cl[lc], hl[lc] = 0.0, xbar[b, slot - 2 * n - ny], BIG
 
 
 @njit(cache=True)
@@ -199,12 +211,12 @@ def _factor(pool_code, pool_sign, pool_prio, P, ncol, has_theta, s, n, ny, M, da
     """
     At, bt, yt, Ct, kap, pmid, phw = data
     V, lo, hi, tv, used, piv, op_r, op_p, op_l, nops, buf, live = ws
-    W = V.shape[1]
+    W = V.shape[1] - 1  # a mask: the width is a power of two
     for r in range(P):
         code = pool_code[r]
         lo_r, length, t, _c, _h = _row(code, s, n, ny, M, At, bt, yt, xbar, Ct, kap, pmid, phw, buf)
         for j in range(length):
-            V[r, (lo_r + j) % W] = buf[j]
+            V[r, (lo_r + j) & W] = buf[j]
         lo[r] = lo_r
         hi[r] = lo_r + length - 1
         tv[r] = -pool_sign[r] * t if has_theta else 0.0  # F row (g_j, −σ_j t_j)
@@ -221,7 +233,7 @@ def _factor(pool_code, pool_sign, pool_prio, P, ncol, has_theta, s, n, ny, M, da
         for a in range(nlive):
             r = live[a]
             if lo[r] <= j <= hi[r]:
-                v = abs(V[r, j % W])
+                v = abs(V[r, j & W])
                 if v > best_v:
                     best, best_v = r, v
         if best_v < PIVOT_TOL:  # rank repair: an artificial row ξ_j ∈ ξ̄_j ± BIG
@@ -231,7 +243,7 @@ def _factor(pool_code, pool_sign, pool_prio, P, ncol, has_theta, s, n, ny, M, da
             pool_code[P] = tau * (3 * n + ny) + 2 * n + ny + (j % n)
             pool_sign[P] = 1
             pool_prio[P] = 0
-            V[P, j % W] = 1.0
+            V[P, j & W] = 1.0
             lo[P] = j
             hi[P] = j
             tv[P] = 0.0
@@ -244,7 +256,7 @@ def _factor(pool_code, pool_sign, pool_prio, P, ncol, has_theta, s, n, ny, M, da
             for a in range(nlive):
                 r = live[a]
                 if lo[r] <= j <= hi[r]:
-                    v = abs(V[r, j % W])
+                    v = abs(V[r, j & W])
                     if v >= THRESHOLD * best_v and (
                         best < 0
                         or pool_prio[r] < pool_prio[best]
@@ -254,7 +266,7 @@ def _factor(pool_code, pool_sign, pool_prio, P, ncol, has_theta, s, n, ny, M, da
         p = best
         used[p] = True
         piv[j] = p
-        vp = V[p, j % W]
+        vp = V[p, j & W]
         hp = hi[p]
         m = 0
         for a in range(nlive):
@@ -262,19 +274,19 @@ def _factor(pool_code, pool_sign, pool_prio, P, ncol, has_theta, s, n, ny, M, da
             if r == p:
                 continue
             if lo[r] <= j <= hi[r]:
-                vr = V[r, j % W]
-                V[r, j % W] = 0.0
+                vr = V[r, j & W]
+                V[r, j & W] = 0.0
                 lo[r] = j + 1
                 if vr != 0.0:
                     lr = vr / vp
                     if hp > hi[r]:
-                        if hp - lo[r] >= W:
+                        if hp - lo[r] > W:  # the span would exceed the width W + 1
                             return SINGULAR, P
                         for col in range(hi[r] + 1, hp + 1):
-                            V[r, col % W] = 0.0
+                            V[r, col & W] = 0.0
                         hi[r] = hp
                     for col in range(j + 1, hp + 1):
-                        V[r, col % W] -= lr * V[p, col % W]
+                        V[r, col & W] -= lr * V[p, col & W]
                     tv[r] -= lr * tv[p]
                     op_r[k_ops] = r
                     op_p[k_ops] = p
@@ -319,7 +331,7 @@ def _factor(pool_code, pool_sign, pool_prio, P, ncol, has_theta, s, n, ny, M, da
 def _fsolve(rhs, ncol, has_theta, ws, w, z):
     """z = F⁻¹ rhs (rhs indexed by pool row; ``w`` a work copy): ops, then back substitution."""
     V, hi, tv, piv, op_r, op_p, op_l, nops = ws[0], ws[2], ws[3], ws[5], ws[6], ws[7], ws[8], ws[9]
-    W = V.shape[1]
+    W = V.shape[1] - 1  # a mask: the width is a power of two
     w[:] = rhs
     for a in range(nops[0]):  # w_r −= l w_p in elimination order
         w[op_r[a]] -= op_l[a] * w[op_p[a]]
@@ -332,24 +344,24 @@ def _fsolve(rhs, ncol, has_theta, ws, w, z):
         p = piv[j]
         acc = w[p] - tv[p] * zt
         for col in range(j + 1, hi[p] + 1):
-            acc -= V[p, col % W] * z[col]
-        z[j] = acc / V[p, j % W]
+            acc -= V[p, col & W] * z[col]
+        z[j] = acc / V[p, j & W]
 
 
 @njit(cache=True)
 def _tsolve(cvec, ncol, has_theta, ws, ct, y):
     """y = F⁻ᵀ c (y indexed by pool row, 0 off the basis): Uᵀν = c, then y = Eᵀν."""
     V, hi, tv, piv, op_r, op_p, op_l, nops = ws[0], ws[2], ws[3], ws[5], ws[6], ws[7], ws[8], ws[9]
-    W = V.shape[1]
+    W = V.shape[1] - 1  # a mask: the width is a power of two
     N = ncol + 1 if has_theta else ncol
     ct[:N] = cvec[:N]
     y[:] = 0.0
     for j in range(ncol):
         p = piv[j]
-        nu = ct[j] / V[p, j % W]
+        nu = ct[j] / V[p, j & W]
         y[p] = nu
         for col in range(j + 1, hi[p] + 1):
-            ct[col] -= V[p, col % W] * nu
+            ct[col] -= V[p, col & W] * nu
         if has_theta:
             ct[ncol] -= tv[p] * nu
     if has_theta:
@@ -450,9 +462,9 @@ def _eta_file(Pmax: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 @njit(cache=True)
 def _workspace(N, nspare, n):
-    """Arrays of one LP solve (pool rows ≤ 2N + nspare + 2, circular row width 8n + 2)."""
+    """Arrays of one LP solve (pool rows ≤ 2N + nspare + 2, circular row width ≥ 8n + 2)."""
     Pmax = 2 * N + nspare + 2
-    W = 8 * n + 2
+    W = 1 << int(np.ceil(np.log2(8 * n + 2)))  # ≥ 8n + 2, a power of two (index by mask)
     return (
         np.zeros((Pmax, W)),  # V: row values, circular over columns
         np.zeros(Pmax, np.int64),  # lo: first column a row may be nonzero in
@@ -484,7 +496,7 @@ def _exists(tau, slot, s, n, ny):
 @njit(cache=True)
 def _primal_ratio(
     s, k, M, n, ny, data, xbar, has_theta, theta, z, q, delta, sign, P, ws, inb, skip, rhs, wv, d,
-    eta, tmp, gz, gd,
+    eta, tmp, gz, gd, ex, tl, hl,
 ):  # fmt: skip
     """Phase 1's step: along the edge B d = δ e_q, the first row to become active.
 
@@ -492,7 +504,6 @@ def _primal_ratio(
     Harris's two passes (bounds relaxed by FEAS_TOL, then the largest rate). Rows in the
     basis, skipped rows and artificial rows do not block. Returns (code, side) or (−1, 0).
     """
-    kap, phw = data[4], data[6]
     R = 3 * n + ny
     ncol = n * (k - s + 1)
     nloc = (k - s + 1) * R
@@ -507,9 +518,9 @@ def _primal_ratio(
         for lc_ in range(nloc):
             tau = s + lc_ // R
             slot = lc_ - (lc_ // R) * R
-            if skip[lc_] or slot >= 2 * n + ny or not _exists(tau, slot, s, n, ny):
+            if skip[lc_] or slot >= 2 * n + ny or not ex[lc_]:
                 continue
-            t, h = _row_weights(slot, n, ny, kap, phw)
+            t, h = tl[lc_], hl[lc_]
             g = gz[lc_]
             for sg in (-1, 1):
                 if inb[lc_, 1 if sg > 0 else 0]:
@@ -580,6 +591,9 @@ def solve_window_lp(
     inb = np.zeros((nloc, 2), np.bool_)  # (local code, side) in the basis
     skip = np.zeros(nloc, np.bool_)  # phase 1: rows violated at its start
     gz, gd = np.zeros(nloc), np.zeros(nloc)  # residuals g·z − c and rates g·d of every row
+    ex = np.zeros(nloc, np.bool_)
+    tl, cl, hl = np.zeros(nloc), np.zeros(nloc), np.zeros(nloc)
+    _row_constants(s, k, M, n, ny, data, xbar, ex, tl, cl, hl)
     phase = 1 if phase_1 > 0 else 2
     theta_b = theta_1 if phase == 1 else theta_2
     first = True  # phase 1 has not yet marked the rows it skips
@@ -595,12 +609,11 @@ def solve_window_lp(
             need_factor = False
         for r in range(P):
             if used[r]:
-                _lo, _len, t, c, h = _row(
-                    code[r], s, n, ny, M, At, bt, yt, xbar, Ct, kap, pmid, phw, buf
-                )
+                lc = code[r] - s * R
+                h = hl[lc]
                 if phase == 1 and code[r] - (code[r] // R) * R >= 2 * n + ny:
                     h = 0.0  # phase 1: an artificial row pins ξ_j at ξ̄_j
-                cen[r], hw[r], tt[r] = c, h, t
+                cen[r], hw[r], tt[r] = cl[lc], h, tl[lc]
         _tsolve_eta(cvec, ncol, has_theta, ws, ct, y, eta, P)  # λ = F⁻ᵀc, μ = σλ
         if signfix and phase == 2:
             signfix = False
@@ -641,9 +654,8 @@ def solve_window_lp(
                     tau = s + lc_ // R
                     slot = lc_ - (lc_ // R) * R
                     skip[lc_] = False
-                    if _exists(tau, slot, s, n, ny) and slot < 2 * n + ny:
-                        t, h = _row_weights(slot, n, ny, kap, phw)
-                        skip[lc_] = abs(gz[lc_]) - t * theta - h > FEAS_TOL
+                    if ex[lc_] and slot < 2 * n + ny:
+                        skip[lc_] = abs(gz[lc_]) - tl[lc_] * theta - hl[lc_] > FEAS_TOL
             # the row to leave: an artificial one, else (phase_1 = 2) the most negative μ
             q, delta = -1, 0.0
             for r in range(P):
@@ -692,6 +704,9 @@ def solve_window_lp(
                     tmp,
                     gz,
                     gd,
+                    ex,
+                    tl,
+                    hl,
                 )
                 if j_code >= 0:
                     break
@@ -717,10 +732,10 @@ def solve_window_lp(
         for lc_ in range(nloc):
             tau = s + lc_ // R
             slot = lc_ - (lc_ // R) * R
-            if not _exists(tau, slot, s, n, ny):
+            if not ex[lc_]:
                 continue
             code_j = tau * R + slot
-            t, h = _row_weights(slot, n, ny, kap, phw)
+            t, h = tl[lc_], hl[lc_]
             g = gz[lc_]
             viol = abs(g) - t * theta - h
             sg = 1 if g > 0 else -1
@@ -739,7 +754,7 @@ def solve_window_lp(
             return ITERATIONS, it
         it += 1
         # α = B⁻ᵀa_p = σ_p σ_B F⁻ᵀF_p: the entering row in terms of the basis rows
-        lo_p, length, t, c, h = _row(
+        lo_p, length, t, _c, _h = _row(
             best_code, s, n, ny, M, At, bt, yt, xbar, Ct, kap, pmid, phw, buf
         )
         ap[:] = 0.0
