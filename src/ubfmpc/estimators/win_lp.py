@@ -713,7 +713,7 @@ def solve_window_lp(
                 delta = -delta
             if j_code < 0:
                 return INFEASIBLE, it
-            lo_p, length, t, c, h = _row(
+            lo_p, length, t, _c, _h = _row(
                 j_code, s, n, ny, M, At, bt, yt, xbar, Ct, kap, pmid, phw, buf
             )
             ap[:] = 0.0
