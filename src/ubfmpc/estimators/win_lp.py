@@ -787,6 +787,142 @@ def solve_window_lp(
         P = abs(P)
 
 
+@njit(cache=True)
+def _cold_basis(codes, sides, counts, lp, s, k, n, ny):
+    """The prior (s = 0) or artificial rows of x_s and every transition of the window."""
+    R = 3 * n + ny
+    first = (n + ny if s == 0 else 2 * n + ny) + s * R
+    m = 0
+    for i in range(n):
+        codes[lp, m], sides[lp, m] = first + i, 1
+        m += 1
+    for tau in range(s + 1, k + 1):
+        for i in range(n):
+            codes[lp, m], sides[lp, m] = tau * R + i, 1
+            m += 1
+    counts[lp, 0] = m
+
+
+@njit(cache=True)
+def _carry(codes, sides, counts, centres, At, bt, lp, s, k, theta, n, ny, M):
+    """Drop the rows of the time that left (τ < s, and the transitions into s), add the
+    n transitions into k on side +1; the centre of block k is that vertex's ξ_k."""
+    R = 3 * n + ny
+    kept = 0
+    for a in range(counts[lp, 0]):
+        tau, slot = codes[lp, a] // R, codes[lp, a] % R
+        if tau > s or (tau == s and slot >= n):
+            codes[lp, kept], sides[lp, kept] = codes[lp, a], sides[lp, a]
+            kept += 1
+    for i in range(n):
+        codes[lp, kept + i], sides[lp, kept + i] = k * R + i, 1
+    counts[lp, 0] = kept + n
+    b, bp = k % (M + 1), (k - 1) % (M + 1)
+    for i in range(n):  # ξ_k = Ãξ_{k−1} + b̃ + θ (side +1)
+        acc = 0.0
+        for j in range(n):
+            acc += At[b, i, j] * centres[lp, bp, j]
+        centres[lp, b, i] = acc + bt[b, i] + theta
+
+
+@njit(cache=True)
+def _lp(lp, s, k, M, n, ny, data, codes, sides, counts, centres, z, ws, eta, t1, t2, phase_1):
+    """Solve LP ``lp`` of the window s … k into ``z``; its vertex becomes its centre."""
+    R = 3 * n + ny
+    ncol = n * (k - s + 1)
+    nspare = ny if lp == 0 else 0
+    spare = np.empty(nspare, np.int64)
+    for a in range(nspare):
+        spare[a] = k * R + n + a
+    obj_col = ncol - n + (lp - 1) // 2
+    obj_sign = 1.0 if lp % 2 == 1 else -1.0
+    status, _ = solve_window_lp(
+        s, k, M, n, ny, data, centres[lp], lp == 0, t1, t2, obj_col, obj_sign, codes[lp],
+        sides[lp], counts[lp], spare, nspare, z, MAX_ITER_PER_COLUMN * ncol, phase_1, ws, eta,
+    )  # fmt: skip
+    if status == OPTIMAL:
+        for tau in range(s, k + 1):
+            b = tau % (M + 1)
+            for i in range(n):
+                centres[lp, b, i] = z[n * (tau - s) + i]
+    return status
+
+
+@njit(cache=True)
+def _solve_step(
+    k, M, n, ny, data, codes, sides, counts, centres, z, ws, eta, cold, theta_prev,
+    theta_b_prev, inflation, floor, ends,
+):  # fmt: skip
+    """All LPs of the window ending at k in one call: the min-θ LP, then the 2n box LPs (each
+    from its basis of the previous step, or the cold basis; a failed warm start is retried
+    cold). Fills ``ends`` (scaled units: max in row 0, min in row 1); → (status, θ*, θ_b)."""
+    s = max(0, k - M)
+    At, bt = data[0], data[1]
+    for lp in range(2 * n + 1):
+        if cold:
+            _cold_basis(codes, sides, counts, lp, s, k, n, ny)
+        else:
+            th = theta_prev if lp == 0 else theta_b_prev
+            _carry(codes, sides, counts, centres, At, bt, lp, s, k, th, n, ny, M)
+    status = _lp(
+        0, s, k, M, n, ny, data, codes, sides, counts, centres, z, ws, eta, 0.0, 0.0, 2 - 2 * cold
+    )
+    if status != OPTIMAL and not cold:
+        _cold_basis(codes, sides, counts, 0, s, k, n, ny)
+        status = _lp(
+            0, s, k, M, n, ny, data, codes, sides, counts, centres, z, ws, eta, 0.0, 0.0, 0
+        )
+    if status != OPTIMAL:
+        return status, 0.0, 0.0
+    theta = max(z[n * (k - s + 1)], 0.0)
+    theta_b = (1.0 + inflation) * theta + floor
+    for lp in range(1, 2 * n + 1):
+        status = _lp(
+            lp,
+            s,
+            k,
+            M,
+            n,
+            ny,
+            data,
+            codes,
+            sides,
+            counts,
+            centres,
+            z,
+            ws,
+            eta,
+            theta_b_prev,
+            theta_b,
+            1 - cold,
+        )
+        if status != OPTIMAL and not cold:
+            _cold_basis(codes, sides, counts, lp, s, k, n, ny)
+            status = _lp(
+                lp,
+                s,
+                k,
+                M,
+                n,
+                ny,
+                data,
+                codes,
+                sides,
+                counts,
+                centres,
+                z,
+                ws,
+                eta,
+                theta_b_prev,
+                theta_b,
+                0,
+            )
+        if status != OPTIMAL:
+            return status, 0.0, 0.0
+        ends[(lp - 1) % 2, (lp - 1) // 2] = z[n * (k - s) + (lp - 1) // 2]
+    return OPTIMAL, theta, theta_b
+
+
 class DualWindow:
     """The books of the dual-simplex WIN: the window's data in a ring, one basis per LP.
 
@@ -835,34 +971,6 @@ class DualWindow:
         self.theta_b = 0.0
         self.cold = True
 
-    def _cold_basis(self, lp: int, s: int, k: int) -> None:
-        """The prior (s = 0) or artificial rows of x_s and every transition of the window."""
-        n, ny, R = self.n, self.ny, self.R
-        first = np.arange(n) + (n + ny if s == 0 else 2 * n + ny) + s * R
-        trans = (np.arange(s + 1, k + 1)[:, None] * R + np.arange(n)[None, :]).ravel()
-        rows = np.r_[first, trans]
-        self.codes[lp, : rows.size] = rows
-        self.sides[lp, : rows.size] = 1
-        self.counts[lp, 0] = rows.size
-
-    def _carry(self, lp: int, s: int, k: int, theta: float) -> None:
-        """Drop the rows of the time that left (τ < s, and the transitions into s), add the
-        n transitions into k on side +1; the centre of block k is that vertex's ξ_k."""
-        n, R, M = self.n, self.R, self.M
-        m = int(self.counts[lp, 0])
-        codes, sides = self.codes[lp, :m], self.sides[lp, :m]
-        tau, slot = codes // R, codes % R
-        keep = (tau > s) | ((tau == s) & (slot >= n))
-        kept = int(keep.sum())
-        self.codes[lp, :kept] = codes[keep]
-        self.sides[lp, :kept] = sides[keep]
-        self.codes[lp, kept : kept + n] = k * R + np.arange(n)
-        self.sides[lp, kept : kept + n] = 1
-        self.counts[lp, 0] = kept + n
-        b, bp = k % (M + 1), (k - 1) % (M + 1)
-        c = self.centres[lp]
-        c[b] = self.At[b] @ c[bp] + self.bt[b] + theta  # ξ_k = Ãξ_{k−1} + b̃ + θ (side +1)
-
     def push(self, k: int, A: np.ndarray, Bu: np.ndarray, y: np.ndarray) -> None:
         """Store the data of time k: Ã_{k−1}, B_{k−1}u_{k−1}/ρ̄ and κ y_k/r̄."""
         b = k % (self.M + 1)
@@ -871,53 +979,19 @@ class DualWindow:
         self.bt[b] = Bu / rho
         self.yt[b] = self.kap * y / self.r
 
-    def _lp(self, lp: int, s: int, k: int, theta_1: float, theta_2: float, phase_1: int) -> int:
-        """Solve LP ``lp`` of the window s … k into ``self.z``; its vertex becomes its centre."""
-        n, ny, M, R = self.n, self.ny, self.M, self.R
-        ncol = n * (k - s + 1)
-        spare = k * R + n + np.arange(ny) if lp == 0 else np.empty(0, np.int64)
-        obj_col = ncol - n + (lp - 1) // 2
-        obj_sign = 1.0 if lp % 2 == 1 else -1.0
-        status, _ = solve_window_lp(
-            s, k, M, n, ny, self.data, self.centres[lp], lp == 0, theta_1, theta_2,
-            obj_col, obj_sign, self.codes[lp], self.sides[lp], self.counts[lp], spare,
-            spare.size, self.z, MAX_ITER_PER_COLUMN * ncol, phase_1, self.ws, self.eta,
-        )  # fmt: skip
-        if status == OPTIMAL:
-            blocks = np.arange(s, k + 1) % (M + 1)
-            self.centres[lp, blocks] = self.z[:ncol].reshape(-1, n)
-        return int(status)
-
     def solve(self, k: int, inflation: float, floor: float, warm: bool) -> tuple | None:
         """θ* and the window-end box (x_lo, x_hi) of the window ending at k, or None if an LP
         failed (after a retry from the cold basis). ``warm=False``: always the cold basis."""
-        n, M = self.n, self.M
-        s = max(0, k - M)
         cold = self.cold or not warm
-        for lp in range(2 * n + 1):
-            if cold:
-                self._cold_basis(lp, s, k)
-            else:
-                self._carry(lp, s, k, self.theta if lp == 0 else self.theta_b)
-        status = self._lp(0, s, k, 0.0, 0.0, 0 if cold else 2)
-        if status != OPTIMAL and not cold:
-            self._cold_basis(0, s, k)
-            status = self._lp(0, s, k, 0.0, 0.0, 0)
+        ends = np.empty((2, self.n))
+        status, theta, theta_b = _solve_step(
+            k, self.M, self.n, self.ny, self.data, self.codes, self.sides, self.counts,
+            self.centres, self.z, self.ws, self.eta, cold, self.theta, self.theta_b,
+            inflation, floor, ends,
+        )  # fmt: skip
         if status != OPTIMAL:
             self.cold = True
             return None
-        theta = max(float(self.z[n * (k - s + 1)]), 0.0)
-        theta_b = (1.0 + inflation) * theta + floor
-        ends = np.empty((2, n))
-        for lp in range(1, 2 * n + 1):
-            status = self._lp(lp, s, k, self.theta_b, theta_b, 0 if cold else 1)
-            if status != OPTIMAL and not cold:
-                self._cold_basis(lp, s, k)
-                status = self._lp(lp, s, k, self.theta_b, theta_b, 0)
-            if status != OPTIMAL:
-                self.cold = True
-                return None
-            i, side = (lp - 1) // 2, (lp - 1) % 2
-            ends[side, i] = self.z[n * (k - s) + i] * self.rho[i]
         self.theta, self.theta_b, self.cold = theta, theta_b, False
+        ends *= self.rho
         return theta, ends[1], ends[0]
