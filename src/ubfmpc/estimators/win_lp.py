@@ -864,62 +864,28 @@ def _solve_step(
         else:
             th = theta_prev if lp == 0 else theta_b_prev
             _carry(codes, sides, counts, centres, At, bt, lp, s, k, th, n, ny, M)
-    status = _lp(
-        0, s, k, M, n, ny, data, codes, sides, counts, centres, z, ws, eta, 0.0, 0.0, 2 - 2 * cold
-    )
-    if status != OPTIMAL and not cold:
-        _cold_basis(codes, sides, counts, 0, s, k, n, ny)
-        status = _lp(
-            0, s, k, M, n, ny, data, codes, sides, counts, centres, z, ws, eta, 0.0, 0.0, 0
-        )
-    if status != OPTIMAL:
-        return status, 0.0, 0.0
-    theta = max(z[n * (k - s + 1)], 0.0)
-    theta_b = (1.0 + inflation) * theta + floor
-    for lp in range(1, 2 * n + 1):
-        status = _lp(
-            lp,
-            s,
-            k,
-            M,
-            n,
-            ny,
-            data,
-            codes,
-            sides,
-            counts,
-            centres,
-            z,
-            ws,
-            eta,
-            theta_b_prev,
-            theta_b,
-            1 - cold,
-        )
-        if status != OPTIMAL and not cold:
-            _cold_basis(codes, sides, counts, lp, s, k, n, ny)
+    theta, theta_b = 0.0, 0.0
+    for lp in range(2 * n + 1):
+        warm_phase = 2 if lp == 0 else 1  # phase 1 of a carried basis (see solve_window_lp)
+        t1, t2 = (0.0, 0.0) if lp == 0 else (theta_b_prev, theta_b)
+        status = OPTIMAL
+        for attempt in range(2):  # a failed warm start is retried from the cold basis
+            if attempt == 1:
+                if cold or status == OPTIMAL:
+                    break
+                _cold_basis(codes, sides, counts, lp, s, k, n, ny)
+            phase_1 = 0 if cold or attempt == 1 else warm_phase
             status = _lp(
-                lp,
-                s,
-                k,
-                M,
-                n,
-                ny,
-                data,
-                codes,
-                sides,
-                counts,
-                centres,
-                z,
-                ws,
-                eta,
-                theta_b_prev,
-                theta_b,
-                0,
-            )
+                lp, s, k, M, n, ny, data, codes, sides, counts, centres, z, ws, eta, t1, t2,
+                phase_1,
+            )  # fmt: skip
         if status != OPTIMAL:
             return status, 0.0, 0.0
-        ends[(lp - 1) % 2, (lp - 1) // 2] = z[n * (k - s) + (lp - 1) // 2]
+        if lp == 0:
+            theta = max(z[n * (k - s + 1)], 0.0)
+            theta_b = (1.0 + inflation) * theta + floor
+        else:
+            ends[(lp - 1) % 2, (lp - 1) // 2] = z[n * (k - s) + (lp - 1) // 2]
     return OPTIMAL, theta, theta_b
 
 
