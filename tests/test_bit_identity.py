@@ -30,6 +30,8 @@ RECORDED = {
     ("kf", "discrete"): "9ff3dc7ee655175d57ddac4e2b48d6a16f6b09bb8b2ca59805ca27ca896df3c8",
 }
 VARIANTS = {"paper": [], "joint": ["estimator.ubf.update=joint"], "discrete": DISCRETE}
+HIGHS = ["estimator.win.solver=highs"]
+"""WIN's runs of 0.1 used HiGHS (the default LP solver then); its hashes pin that path."""
 
 
 def _digest(r: RunResult) -> str:
@@ -43,6 +45,7 @@ def _digest(r: RunResult) -> str:
 @pytest.mark.parametrize(("estimator", "variant"), list(RECORDED))
 def test_robot_runs_are_bit_identical_to_the_recorded_ones(estimator: str, variant: str) -> None:
     cfg = load_config(
-        "configs/exp2.yaml", [*SHORT, f"estimator.kind={estimator}", *VARIANTS[variant]]
+        "configs/exp2.yaml",
+        [*SHORT, f"estimator.kind={estimator}", *VARIANTS[variant], *HIGHS],
     )
     assert _digest(run_experiment(cfg)) == RECORDED[(estimator, variant)]

@@ -211,7 +211,7 @@ def test_a_run_limits_blas_to_one_thread_unless_the_user_set_it(monkeypatch) -> 
 
 
 def test_a_cold_kernel_cache_is_detected_and_said(tmp_path, monkeypatch) -> None:
-    """The first run on a machine compiles the kernels (≈ 20 s): the command line says so
+    """The first run on a machine compiles the kernels (≈ 50 s): the command line says so
     instead of sitting silently at step 0; a warm cache says nothing."""
     from typer.testing import CliRunner
 

@@ -171,7 +171,7 @@ assert h.getModelStatus() == highspy.HighsModelStatus.kOptimal
 from ubfmpc.estimators import EstimatorSettings
 from ubfmpc.estimators.win import WIN
 s = EstimatorSettings(rho=np.full(2, 1e-3), r=np.full(1, 1e-2), prior_lo=-np.ones(2),
-                      prior_hi=np.ones(2), C=np.eye(1, 2), win_window=3)
+                      prior_hi=np.ones(2), C=np.eye(1, 2), win_window=3, win_solver="highs")
 win = WIN(s)
 x = np.zeros(2)
 for k in range(8):

@@ -144,7 +144,7 @@ def _samples(max_samples: int | None) -> dict[str, int]:
 
 
 def _note_cold_cache() -> None:
-    """Say so when the first run on this machine will compile the numba kernels (≈ 20 s)."""
+    """Say so when the first run on this machine will compile the numba kernels (≈ 50 s)."""
     from .kernels import COLD_CACHE_NOTE, cache_is_warm
 
     if not cache_is_warm():

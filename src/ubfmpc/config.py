@@ -242,10 +242,10 @@ class UBFSpec(_Model):
 
 class WINSpec(_Model):
     window: StrictInt = Field(20, ge=1, description="M: the window holds M+1 samples [-]")
-    solver: Literal["highs", "dual"] = Field(
-        "highs",
-        description="LP solver of the window: highs (the reference), or dual (our banded dual "
-        "simplex: exact, slower today)",
+    solver: Literal["dual", "highs"] = Field(
+        "dual",
+        description="LP solver of the window: dual (our dual simplex on the window's banded "
+        "basis: exact to ≈1e-7 of the box, ≈3× faster) or highs (HiGHS, the reference)",
     )
 
 

@@ -1,9 +1,9 @@
 """The numba-compiled kernels: whether the on-disk cache already holds them, and warming it.
 
-The robot's model, the RK4 plant, the matrix exponential, the UBF's interval steps and the
-Riccati MPC are compiled with ``numba.njit(cache=True)``. The first run on a machine compiles
-them (≈ 20 s); later processes load them from ``__pycache__`` beside the sources. The command
-line says so before a run with a cold cache, and ``make`` warms the cache at setup
+The robot's model, the RK4 plant, the matrix exponential, the UBF's interval steps, the WIN's
+dual simplex and the Riccati MPC are compiled with ``numba.njit(cache=True)``. The first run on
+a machine compiles them (≈ 50 s, 30 s of it the dual simplex); later processes load them from
+``__pycache__`` beside the sources. The command line says so before a run with a cold cache, and ``make`` warms the cache at setup
 (``python -m ubfmpc.kernels``), so no first run sits silently at step 0.
 """
 
@@ -18,13 +18,13 @@ from pathlib import Path
 from typing import Any
 
 #: What the command line says before a run whose kernels are not cached yet.
-COLD_CACHE_NOTE = "compiling the numerical kernels (first run on this machine only, ≈ 20 s)"
+COLD_CACHE_NOTE = "compiling the numerical kernels (first run on this machine only, ≈ 50 s)"
 
 
 def _kernels() -> list[Any]:
     """The kernels every robot run needs (numba dispatchers)."""
     from . import discretize
-    from .estimators import ubf
+    from .estimators import ubf, win_lp
     from .plants import pkm4rrr
 
     return [
@@ -33,6 +33,7 @@ def _kernels() -> list[Any]:
         pkm4rrr._rk4,
         discretize._zoh,
         ubf._time_update,
+        win_lp._solve_step,
     ]
 
 
@@ -69,7 +70,11 @@ def warm() -> float:
     started = time.perf_counter()
     short = ["reference.points=[[0,0,0],[0.01,0,0]]", "reference.segment_time=0.1",
              "reference.lead_in=0.02", "reference.tail=0.02", "reference.dwell=0.0"]  # fmt: skip
-    for extra in (["estimator.kind=ubf"], ["estimator.kind=kf", "controller.horizon=12"]):
+    for extra in (
+        ["estimator.kind=ubf"],
+        ["estimator.kind=kf", "controller.horizon=12"],
+        ["estimator.kind=win", "estimator.win.window=3"],
+    ):
         run_experiment(validate_config(apply_overrides({}, [*short, *extra]), "<warm-up>"))
     return time.perf_counter() - started
 

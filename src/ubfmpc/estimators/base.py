@@ -48,8 +48,9 @@ class EstimatorSettings:
     on_empty : what the UBF does with an empty box ∩ strip (docs/estimators.md §2.6):
         ``"inflate_r"``, ``"skip"`` or ``"raise"``.
     win_window : WIN window length M; the window holds M+1 samples.
-    win_solver : how WIN solves its LPs: ``"highs"`` (HiGHS models, the reference) or
-        ``"dual"`` (the dual simplex on the window's banded basis, ``estimators.win_lp``).
+    win_solver : how WIN solves its LPs: ``"dual"`` (the default: our dual simplex on the
+        window's banded basis, ``estimators.win_lp``) or ``"highs"`` (HiGHS models, the
+        reference).
 
     Arrays are copied to float arrays and checked on construction.
     """
@@ -62,7 +63,7 @@ class EstimatorSettings:
     ubf_update: str = "paper"
     on_empty: str = "inflate_r"
     win_window: int = 20
-    win_solver: str = "highs"
+    win_solver: str = "dual"
 
     def __post_init__(self) -> None:
         C = np.array(self.C, dtype=float)
