@@ -372,17 +372,23 @@ def _tsolve(cvec, ncol, has_theta, ws, ct, y):
 
 
 @njit(cache=True)
-def _tsolve_eta(cvec, ncol, has_theta, ws, ct, y, eta, P):
-    """y = F_t⁻ᵀ c for the basis after t row replacements: F_tᵀ = F_0ᵀ E_1 ⋯ E_t (see
-    :func:`_push_eta`), so y = E_t⁻¹ ⋯ E_1⁻¹ F_0⁻ᵀ c, E⁻¹x: x_q ← x_q/α_q, x_r −= α_r x_q."""
+def _apply_etas(y, eta, first, P):
+    """y ← E_t⁻¹ ⋯ E_{first+1}⁻¹ y, E⁻¹x: x_q ← x_q/α_q, x_r −= α_r x_q (r ≠ q)."""
     eta_q, eta_a, neta = eta
-    _tsolve(cvec, ncol, has_theta, ws, ct, y)
-    for i in range(neta[0]):
+    for i in range(first, neta[0]):
         q = eta_q[i]
         yq = y[q] / eta_a[i, q]
         for r in range(P):
             y[r] -= eta_a[i, r] * yq
         y[q] = yq
+
+
+@njit(cache=True)
+def _tsolve_eta(cvec, ncol, has_theta, ws, ct, y, eta, P):
+    """y = F_t⁻ᵀ c for the basis after t row replacements: F_tᵀ = F_0ᵀ E_1 ⋯ E_t (see
+    :func:`_push_eta`), so y = E_t⁻¹ ⋯ E_1⁻¹ F_0⁻ᵀ c."""
+    _tsolve(cvec, ncol, has_theta, ws, ct, y)
+    _apply_etas(y, eta, 0, P)
 
 
 @njit(cache=True)
@@ -392,11 +398,11 @@ def _fsolve_eta(rhs, ncol, has_theta, ws, w, z, eta, P, tmp):
     tmp[:P] = rhs[:P]
     for i in range(neta[0] - 1, -1, -1):
         q = eta_q[i]
-        acc = tmp[q]
+        acc = 0.0
         for r in range(P):
-            if r != q:
-                acc -= eta_a[i, r] * tmp[r]
-        tmp[q] = acc / eta_a[i, q]
+            acc += eta_a[i, r] * tmp[r]
+        acc -= eta_a[i, q] * tmp[q]  # Σ_{r≠q} α_r x_r
+        tmp[q] = (tmp[q] - acc) / eta_a[i, q]
     _fsolve(tmp, ncol, has_theta, ws, w, z)
 
 
@@ -600,8 +606,11 @@ def solve_window_lp(
     signfix = True  # phase 2 has not yet set the sides
     it = 0
     need_factor = True
+    lam = np.zeros(Pmax)  # λ = F⁻ᵀc of the current basis (pool-row index)
+    lam_etas = -1  # etas applied to lam; −1: not computed for this factorisation
     while True:
         if need_factor:
+            lam_etas = -1
             status, P = _factor(code, sign, prio, P, ncol, has_theta, s, n, ny, M, data, xbar, ws)
             if status != OPTIMAL:
                 return status, it
@@ -614,7 +623,12 @@ def solve_window_lp(
                 if phase == 1 and code[r] - (code[r] // R) * R >= 2 * n + ny:
                     h = 0.0  # phase 1: an artificial row pins ξ_j at ξ̄_j
                 cen[r], hw[r], tt[r] = cl[lc], h, tl[lc]
-        _tsolve_eta(cvec, ncol, has_theta, ws, ct, y, eta, P)  # λ = F⁻ᵀc, μ = σλ
+        if lam_etas < 0:  # λ = F⁻ᵀc, μ = σλ
+            _tsolve_eta(cvec, ncol, has_theta, ws, ct, lam, eta, P)
+        else:  # the etas since: λ ← E⁻¹λ (the same operations as a solve from scratch)
+            _apply_etas(lam, eta, lam_etas, P)
+        lam_etas = eta[2][0]
+        y[:P] = lam[:P]
         if signfix and phase == 2:
             signfix = False
             if has_theta and phase_1 == 0:  # sides σ = ε sign λ (Stiefel), ε: the larger θ
