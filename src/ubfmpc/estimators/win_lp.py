@@ -125,8 +125,9 @@ def _row(code, s, n, ny, M, At, bt, yt, xbar, Ct, kap, pmid, phw, buf):
 @njit(cache=True)
 def _row_constants(s, k, M, n, ny, data, xbar, ex, tl, cl, hl):
     """For every local code (τ − s)·R + slot of the window s … k: whether the row exists
-    (``ex``, :func:`_exists`) and its t, c, h (|g·ξ − c| ≤ tθ + h, as :func:`_row`), so the
-    loops over rows index arrays instead of calling a function with the data per row."""
+    (``ex``: 0 no (:func:`_exists`), 1 yes, 2 an artificial row) and its t, c, h
+    (|g·ξ − c| ≤ tθ + h, as :func:`_row`), so that the loops over rows index arrays instead of
+    calling a function with the data per row."""
     bt, yt, kap, pmid, phw = data[1], data[2], data[4], data[5], data[6]
     R = 3 * n + ny
     for tau in range(s, k + 1):
@@ -134,7 +135,7 @@ def _row_constants(s, k, M, n, ny, data, xbar, ex, tl, cl, hl):
         lc0 = (tau - s) * R
         for slot in range(R):
             lc = lc0 + slot
-            ex[lc] = _exists(tau, slot, s, n, ny)
+            ex[lc] = (2 if slot >= 2 * n + ny else 1) if _exists(tau, slot, s, n, ny) else 0
             if slot < n:
                 tl[lc], cl[lc], hl[lc] = 1.0, bt[b, slot], 0.0
             elif slot < n + ny:
@@ -522,9 +523,7 @@ def _primal_ratio(
     best_t, best_rate, j_code, j_sign = np.inf, 0.0, -1, 0
     for pass_ in range(2):
         for lc_ in range(nloc):
-            tau = s + lc_ // R
-            slot = lc_ - (lc_ // R) * R
-            if skip[lc_] or slot >= 2 * n + ny or not ex[lc_]:
+            if skip[lc_] or ex[lc_] != 1:  # artificial rows (ex = 2) do not block
                 continue
             t, h = tl[lc_], hl[lc_]
             g = gz[lc_]
@@ -538,7 +537,7 @@ def _primal_ratio(
                 if pass_ == 0:  # Harris: the step with the bounds relaxed by FEAS_TOL
                     best_t = min(best_t, (slack + FEAS_TOL) / rate)
                 elif slack / rate <= best_t and rate > best_rate:
-                    best_rate, j_code, j_sign = rate, tau * R + slot, sg
+                    best_rate, j_code, j_sign = rate, s * R + lc_, sg
     return j_code, j_sign
 
 
@@ -597,7 +596,7 @@ def solve_window_lp(
     inb = np.zeros((nloc, 2), np.bool_)  # (local code, side) in the basis
     skip = np.zeros(nloc, np.bool_)  # phase 1: rows violated at its start
     gz, gd = np.zeros(nloc), np.zeros(nloc)  # residuals g·z − c and rates g·d of every row
-    ex = np.zeros(nloc, np.bool_)
+    ex = np.zeros(nloc, np.int64)
     tl, cl, hl = np.zeros(nloc), np.zeros(nloc), np.zeros(nloc)
     _row_constants(s, k, M, n, ny, data, xbar, ex, tl, cl, hl)
     phase = 1 if phase_1 > 0 else 2
@@ -665,10 +664,8 @@ def solve_window_lp(
                 first = False
                 _residuals(s, k, M, n, ny, data, xbar, z, gz, d, gd, False)
                 for lc_ in range(nloc):
-                    tau = s + lc_ // R
-                    slot = lc_ - (lc_ // R) * R
                     skip[lc_] = False
-                    if ex[lc_] and slot < 2 * n + ny:
+                    if ex[lc_] == 1:
                         skip[lc_] = abs(gz[lc_]) - tl[lc_] * theta - hl[lc_] > FEAS_TOL
             # the row to leave: an artificial one, else (phase_1 = 2) the most negative μ
             q, delta = -1, 0.0
@@ -744,11 +741,9 @@ def solve_window_lp(
         best_v, best_code, best_sign = FEAS_TOL, -1, 0
         _residuals(s, k, M, n, ny, data, xbar, z, gz, d, gd, False)
         for lc_ in range(nloc):
-            tau = s + lc_ // R
-            slot = lc_ - (lc_ // R) * R
-            if not ex[lc_]:
+            if ex[lc_] == 0:
                 continue
-            code_j = tau * R + slot
+            code_j = s * R + lc_
             t, h = tl[lc_], hl[lc_]
             g = gz[lc_]
             viol = abs(g) - t * theta - h
