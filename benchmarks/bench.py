@@ -108,7 +108,7 @@ ROWS: tuple[Row, ...] = (
     *(Row(**row) for row in bench_mpc.HORIZON_ROWS),
     Row("estimator", "UBF paper step", "est_ubf_paper_s", "µs", "<=", 20e-6),
     Row("estimator", "UBF joint step", "est_ubf_joint_s", "µs", "<=", 1e-3),
-    Row("estimator", "WIN step (M = 20)", "est_win_m20_s", "µs", "<=", 3e-3),
+    Row("estimator", "WIN step (M = 20, default solver)", "est_win_m20_s", "µs", "<=", 1e-3),
     *(
         Row(
             "estimator",
@@ -168,7 +168,8 @@ ROWS: tuple[Row, ...] = (
     Row(
         "cli", "ubfmpc run configs/exp1.yaml, peak RSS", "run_exp1_maxrss_bytes", "MB", "<=", 250e6
     ),
-    Row("cli", "make paper sweep, 80 runs, --jobs 2", "sweep_paper_s", "s", "<=", 180.0),
+    Row("cli", "make paper: sweep (80 runs, --jobs 2) + report", "sweep_paper_s", "s", "<=", 60.0),
+    Row("cli", "  of which the report", "sweep_paper_report_s", "s"),
     Row(
         "cli",
         "  Σ of the 80 runs' own wall times",
@@ -333,11 +334,18 @@ def collect(
         details["report_1000"] = {"timing": t.as_dict(), "maxrss": rss, "bytes_per_run": per_run}
 
     def sweep() -> None:
-        t, rss, by_kind = bench_cli.paper_sweep(jobs=2)
+        t, report_s, rss, by_kind = bench_cli.paper_sweep(jobs=2)
         figures["sweep_paper_s"] = t.median_s
+        figures["sweep_paper_report_s"] = report_s
         figures["sweep_paper_maxrss_bytes"] = float(rss)
         figures["sweep_paper_run_wall_sum_s"] = sum(d["wall_s"] for d in by_kind.values())
-        details["sweep"] = {"timing": t.as_dict(), "maxrss": rss, "jobs": 2, "runs": by_kind}
+        details["sweep"] = {
+            "timing": t.as_dict(),
+            "report_s": report_s,
+            "maxrss": rss,
+            "jobs": 2,
+            "runs": by_kind,
+        }
 
     plan: list[tuple[str, Callable[[], None]]] = [
         ("recording (exp1, UBF & InCF)", record),

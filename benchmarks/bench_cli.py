@@ -4,8 +4,8 @@
 - ``run``: ``ubfmpc run configs/exp1.yaml --out <tmp>`` — wall time end to end (simulation,
   archive, figures, summary) and peak memory, the child's max RSS from ``os.wait4``;
 - ``sweep``: ``ubfmpc sweep configs/paper.yaml --jobs 2 --out <tmp>/sweep.h5`` — the 80 runs of
-  ``make paper`` from an empty archive; its max RSS is the largest of the process and its
-  waited-for workers.
+  ``make paper`` from an empty archive, then ``ubfmpc report`` of that archive (timed apart and
+  together); the max RSS is the largest of the processes and their waited-for workers.
 
 Every wall time goes through ``bench_harness.median_time``; each call gets a fresh output
 directory so no run is skipped as already done.
@@ -16,6 +16,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 from bench_harness import ROOT, Timing, median_time
@@ -67,10 +68,10 @@ def run_exp1(reps: int = 3, warmup: int = 1) -> tuple[Timing, int]:
     )
 
 
-def paper_sweep(jobs: int = 2) -> tuple[Timing, int, dict[str, dict[str, float]]]:
-    """Wall time and peak RSS of the paper sweep (80 runs) with ``jobs`` processes, from an
-    empty archive, and the runs' own wall times summed by experiment & estimator (where the
-    sweep's time goes)."""
+def paper_sweep(jobs: int = 2) -> tuple[Timing, float, int, dict[str, dict[str, float]]]:
+    """Wall time of the paper sweep (80 runs) with ``jobs`` processes from an empty archive and
+    its report together, the report's share [s], the peak RSS, and the runs' own wall times
+    summed by experiment & estimator (where the sweep's time goes)."""
     from ubfmpc.archive import list_runs
 
     by_kind: dict[str, dict[str, float]] = {}
@@ -80,16 +81,22 @@ def paper_sweep(jobs: int = 2) -> tuple[Timing, int, dict[str, dict[str, float]]
         return [str(UBFMPC), "sweep", "configs/paper.yaml", "--jobs", str(jobs), "--out", str(out)]
 
     rss = [0]
+    report_s = [0.0]
 
     def call(i: int) -> None:
         with tempfile.TemporaryDirectory(prefix="ubfmpc-bench-") as tmp:
             rss[0] = max(rss[0], run_child(args(Path(tmp))))
+            started = time.perf_counter()
+            report = [str(UBFMPC), "report", str(Path(tmp) / "sweep.h5"), "--out", tmp]
+            rss[0] = max(rss[0], run_child(report))
+            report_s[0] = time.perf_counter() - started
             for r in list_runs(Path(tmp) / "sweep.h5"):
                 d = by_kind.setdefault(f"{r.name}-{r.estimator}", {"runs": 0, "wall_s": 0.0})
                 d["runs"] += 1
                 d["wall_s"] += r.wall_s
 
-    return median_time(call, reps=1), rss[0], by_kind
+    timing = median_time(call, reps=1)
+    return timing, report_s[0], rss[0], by_kind
 
 
 #: The archive of the report at scale, cached between benchmark runs (≈ 255 MB).

@@ -3,8 +3,9 @@
 The robot's model, the RK4 plant, the matrix exponential, the UBF's interval steps, the WIN's
 dual simplex and the Riccati MPC are compiled with ``numba.njit(cache=True)``. The first run on
 a machine compiles them (≈ 50 s, 30 s of it the dual simplex); later processes load them from
-``__pycache__`` beside the sources. The command line says so before a run with a cold cache, and ``make`` warms the cache at setup
-(``python -m ubfmpc.kernels``), so no first run sits silently at step 0.
+``__pycache__`` beside the sources. The command line says so before a run with a cold cache,
+and ``make`` warms the cache at setup (``python -m ubfmpc.kernels``), so no first run sits
+silently at step 0.
 """
 
 from __future__ import annotations

@@ -411,10 +411,16 @@ def _fsolve_eta(rhs, ncol, has_theta, ws, w, z, eta, P, tmp):
 def _push_eta(eta, q, alpha, P):
     """Record the replacement of basis slot q by a row with α = F_{t−1}⁻ᵀ F_new (pool-row
     index): F_tᵀ = F_{t−1}ᵀ E_t, E_t = I + (α − e_q) e_qᵀ (the product form of the basis
-    update); False when the file is full (then the basis is refactorised)."""
+    update); False when the file is full or the pivot α_q is below PIVOT_TOL·max(1, max|α|)
+    (a nearly singular update): then the basis is refactorised, with rank repair."""
     eta_q, eta_a, neta = eta
     t = neta[0]
     if t >= eta_q.shape[0]:
+        return False
+    amax = 1.0
+    for r in range(P):
+        amax = max(amax, abs(alpha[r]))
+    if abs(alpha[q]) < PIVOT_TOL * amax:
         return False
     eta_q[t] = q
     eta_a[t, :P] = alpha[:P]
