@@ -45,9 +45,9 @@ of its measurement rows.
   LPs restarts from the basis the same LP ended with one step earlier (the ring keeps a time
   at its place, so that basis is nearly optimal: typically 0–2 simplex iterations).
 
-With ``settings.win_solver = "dual"`` the same LPs are solved by :class:`win_lp.DualWindow`
-instead (a dual simplex on the window's banded basis, numba; see ``win_lp``); the estimate and
-the fallback are the same.
+With ``settings.win_solver = "dual"`` (the default) the same LPs are solved by
+:class:`win_lp.DualWindow` instead of the two HiGHS models (a dual simplex on the window's banded
+basis, numba; see ``win_lp``); the estimate and the fallback are the same.
 """
 
 from __future__ import annotations

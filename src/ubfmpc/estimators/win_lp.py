@@ -56,7 +56,11 @@ consecutive blocks of n columns; the θ column is a dense border), factorised by
 elimination with threshold partial pivoting on a *pool* of candidate rows (:func:`_factor`):
 a column without a pivot gets an artificial row (rank repair), a row left over at the end is
 dependent and dropped. With band width w ≈ 2n a factorisation costs O(N w²) and a solve
-O(N w): linear in the window length M.
+O(N w): linear in the window length M. A basis is factorised once per LP; each pivot replaces
+one row in place and appends an eta (the product form of the update, :func:`_push_eta`), so a
+pivot costs two solves, O(N w + t N) after t updates, instead of a factorisation.
+:func:`_solve_step` runs a whole step — the carry of every basis, the min-θ LP, the 2n box LPs
+and their retries — in one compiled call.
 
 Row codes: ``code = τ·R + slot`` with R = 3n + ny; slots [0, n) transition into τ, [n, n+ny)
 measurement, [n+ny, 2n+ny) prior, [2n+ny, 3n+ny) artificial. Sorting by code sorts by time.
