@@ -333,50 +333,6 @@ def _factor(pool_code, pool_sign, pool_prio, P, ncol, has_theta, s, n, ny, M, da
 
 
 @njit(cache=True)
-def _fsolve(rhs, ncol, has_theta, ws, w, z):
-    """z = F⁻¹ rhs (rhs indexed by pool row; ``w`` a work copy): ops, then back substitution."""
-    V, hi, tv, piv, op_r, op_p, op_l, nops = ws[0], ws[2], ws[3], ws[5], ws[6], ws[7], ws[8], ws[9]
-    W = V.shape[1] - 1  # a mask: the width is a power of two
-    w[:] = rhs
-    for a in range(nops[0]):  # w_r −= l w_p in elimination order
-        w[op_r[a]] -= op_l[a] * w[op_p[a]]
-    zt = 0.0
-    if has_theta:
-        p = piv[ncol]
-        zt = w[p] / tv[p]
-        z[ncol] = zt
-    for j in range(ncol - 1, -1, -1):  # U z = w
-        p = piv[j]
-        acc = w[p] - tv[p] * zt
-        for col in range(j + 1, hi[p] + 1):
-            acc -= V[p, col & W] * z[col]
-        z[j] = acc / V[p, j & W]
-
-
-@njit(cache=True)
-def _tsolve(cvec, ncol, has_theta, ws, ct, y):
-    """y = F⁻ᵀ c (y indexed by pool row, 0 off the basis): Uᵀν = c, then y = Eᵀν."""
-    V, hi, tv, piv, op_r, op_p, op_l, nops = ws[0], ws[2], ws[3], ws[5], ws[6], ws[7], ws[8], ws[9]
-    W = V.shape[1] - 1  # a mask: the width is a power of two
-    N = ncol + 1 if has_theta else ncol
-    ct[:N] = cvec[:N]
-    y[:] = 0.0
-    for j in range(ncol):
-        p = piv[j]
-        nu = ct[j] / V[p, j & W]
-        y[p] = nu
-        for col in range(j + 1, hi[p] + 1):
-            ct[col] -= V[p, col & W] * nu
-        if has_theta:
-            ct[ncol] -= tv[p] * nu
-    if has_theta:
-        p = piv[ncol]
-        y[p] = ct[ncol] / tv[p]
-    for a in range(nops[0] - 1, -1, -1):  # y_p −= l y_r in reverse order
-        y[op_p[a]] -= op_l[a] * y[op_r[a]]
-
-
-@njit(cache=True)
 def _apply_etas(y, eta, first, P):
     """y ← E_t⁻¹ ⋯ E_{first+1}⁻¹ y, E⁻¹x: x_q ← x_q/α_q, x_r −= α_r x_q (r ≠ q)."""
     eta_q, eta_a, neta = eta
@@ -390,25 +346,62 @@ def _apply_etas(y, eta, first, P):
 
 @njit(cache=True)
 def _tsolve_eta(cvec, ncol, has_theta, ws, ct, y, eta, P):
-    """y = F_t⁻ᵀ c for the basis after t row replacements: F_tᵀ = F_0ᵀ E_1 ⋯ E_t (see
-    :func:`_push_eta`), so y = E_t⁻¹ ⋯ E_1⁻¹ F_0⁻ᵀ c."""
-    _tsolve(cvec, ncol, has_theta, ws, ct, y)
+    """y = F_t⁻ᵀ c for the basis after t row replacements (y indexed by pool row, 0 off the
+    basis). F_tᵀ = F_0ᵀ E_1 ⋯ E_t (see :func:`_push_eta`), so y = E_t⁻¹ ⋯ E_1⁻¹ F_0⁻ᵀ c, and
+    F_0⁻ᵀ c is Uᵀν = c, then y = Eᵀν. (The solves read the factors straight from ``ws``: a
+    call per array would cost more in reference counting than the arithmetic.)"""
+    V, hi, tv, piv, op_r, op_p, op_l, nops = ws[0], ws[2], ws[3], ws[5], ws[6], ws[7], ws[8], ws[9]
+    W = V.shape[1] - 1  # a mask: the width is a power of two
+    N = ncol + 1 if has_theta else ncol
+    for j in range(N):
+        ct[j] = cvec[j]
+    for r in range(P):
+        y[r] = 0.0
+    for j in range(ncol):
+        p = piv[j]
+        nu = ct[j] / V[p, j & W]
+        y[p] = nu
+        for col in range(j + 1, hi[p] + 1):
+            ct[col] -= V[p, col & W] * nu
+        if has_theta:
+            ct[ncol] -= tv[p] * nu
+    if has_theta:
+        p = piv[ncol]
+        y[p] = ct[ncol] / tv[p]
+    for a in range(nops[0] - 1, -1, -1):  # y_p −= l y_r in reverse order
+        y[op_p[a]] -= op_l[a] * y[op_r[a]]
     _apply_etas(y, eta, 0, P)
 
 
 @njit(cache=True)
-def _fsolve_eta(rhs, ncol, has_theta, ws, w, z, eta, P, tmp):
-    """z = F_t⁻¹ rhs = F_0⁻¹ E_1⁻ᵀ ⋯ E_t⁻ᵀ rhs; E⁻ᵀx: x_q ← (x_q − Σ_{r≠q} α_r x_r)/α_q."""
+def _fsolve_eta(rhs, ncol, has_theta, ws, w, z, eta, P):
+    """z = F_t⁻¹ rhs = F_0⁻¹ E_1⁻ᵀ ⋯ E_t⁻ᵀ rhs (rhs indexed by pool row; ``w`` a work copy);
+    E⁻ᵀx: x_q ← (x_q − Σ_{r≠q} α_r x_r)/α_q; then F_0⁻¹: the ops, then back substitution."""
+    V, hi, tv, piv, op_r, op_p, op_l, nops = ws[0], ws[2], ws[3], ws[5], ws[6], ws[7], ws[8], ws[9]
+    W = V.shape[1] - 1  # a mask: the width is a power of two
     eta_q, eta_a, neta = eta
-    tmp[:P] = rhs[:P]
+    for r in range(P):
+        w[r] = rhs[r]
     for i in range(neta[0] - 1, -1, -1):
         q = eta_q[i]
         acc = 0.0
         for r in range(P):
-            acc += eta_a[i, r] * tmp[r]
-        acc -= eta_a[i, q] * tmp[q]  # Σ_{r≠q} α_r x_r
-        tmp[q] = (tmp[q] - acc) / eta_a[i, q]
-    _fsolve(tmp, ncol, has_theta, ws, w, z)
+            acc += eta_a[i, r] * w[r]
+        acc -= eta_a[i, q] * w[q]  # Σ_{r≠q} α_r x_r
+        w[q] = (w[q] - acc) / eta_a[i, q]
+    for a in range(nops[0]):  # w_r −= l w_p in elimination order
+        w[op_r[a]] -= op_l[a] * w[op_p[a]]
+    zt = 0.0
+    if has_theta:
+        p = piv[ncol]
+        zt = w[p] / tv[p]
+        z[ncol] = zt
+    for j in range(ncol - 1, -1, -1):  # U z = w
+        p = piv[j]
+        acc = w[p] - tv[p] * zt
+        for col in range(j + 1, hi[p] + 1):
+            acc -= V[p, col & W] * z[col]
+        z[j] = acc / V[p, j & W]
 
 
 @njit(cache=True)
@@ -513,7 +506,7 @@ def _exists(tau, slot, s, n, ny):
 @njit(cache=True)
 def _primal_ratio(
     s, k, M, n, ny, data, xbar, has_theta, theta, z, q, delta, sign, P, ws, inb, skip, rhs, wv, d,
-    eta, tmp, gz, gd, ex, tl, hl,
+    eta, gz, gd, ex, tl, hl,
 ):  # fmt: skip
     """Phase 1's step: along the edge B d = δ e_q, the first row to become active.
 
@@ -526,7 +519,7 @@ def _primal_ratio(
     nloc = (k - s + 1) * R
     rhs[:P] = 0.0
     rhs[q] = delta * sign[q]  # F d = δ σ_q e_q
-    _fsolve_eta(rhs, ncol, has_theta, ws, wv, d, eta, P, tmp)
+    _fsolve_eta(rhs, ncol, has_theta, ws, wv, d, eta, P)
     dth = d[ncol] if has_theta else 0.0
     rtol = RATIO_TOL * np.max(np.abs(d[: ncol + 1 if has_theta else ncol]))
     _residuals(s, k, M, n, ny, data, xbar, z, gz, d, gd, True)
@@ -599,7 +592,7 @@ def solve_window_lp(
     else:
         cvec[obj_col] = obj_sign
     rhs, wv, y, alpha = np.zeros(Pmax), np.zeros(Pmax), np.zeros(Pmax), np.zeros(Pmax)
-    tmp, alpha_f = np.zeros(Pmax), np.zeros(Pmax)
+    alpha_f = np.zeros(Pmax)
     ct, ap, d = np.zeros(N), np.zeros(N), np.zeros(N)
     cen, hw, tt = np.zeros(Pmax), np.zeros(Pmax), np.zeros(Pmax)
     nloc = (k - s + 1) * R
@@ -663,7 +656,7 @@ def solve_window_lp(
         for r in range(P):
             extra = 0.0 if has_theta else tt[r] * theta_b
             rhs[r] = sign[r] * (hw[r] + extra) + cen[r]
-        _fsolve_eta(rhs, ncol, has_theta, ws, wv, z, eta, P, tmp)
+        _fsolve_eta(rhs, ncol, has_theta, ws, wv, z, eta, P)
         theta = z[ncol] if has_theta else theta_b
         inb[:, :] = False
         for r in range(P):
@@ -722,7 +715,6 @@ def solve_window_lp(
                     wv,
                     d,
                     eta,
-                    tmp,
                     gz,
                     gd,
                     ex,
