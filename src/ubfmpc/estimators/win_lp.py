@@ -95,11 +95,13 @@ OPTIMAL, SINGULAR, INFEASIBLE, ITERATIONS, ARTIFICIAL = 0, 1, 2, 3, 4
 
 
 @njit(cache=True)
-def _row(code, s, n, ny, M, At, bt, yt, xbar, Ct, kap, pmid, phw, buf):
+def _row(code, s, n, ny, M, At, Ct, kap, buf):
     """Row ``code`` in the local columns of the window starting at time s.
 
-    Writes the coefficients into ``buf[:length]`` (columns ``lo … lo + length − 1``) and
-    returns ``(lo, length, t, c, h)``: the row reads |g·ξ − c| ≤ tθ + h.
+    Writes the coefficients g into ``buf[:length]`` (columns ``lo … lo + length − 1``) and
+    returns ``(lo, length, t)``: the row reads |g·ξ − c| ≤ tθ + h, with c and h those of
+    :func:`_row_constants` (called per row in the factorisation, so it takes only the arrays
+    it reads: each array argument costs a reference count).
     """
     R = 3 * n + ny
     tau = code // R
@@ -112,18 +114,16 @@ def _row(code, s, n, ny, M, At, bt, yt, xbar, Ct, kap, pmid, phw, buf):
         for j in range(slot):
             buf[n + j] = 0.0
         buf[n + slot] = 1.0
-        return base - n, n + slot + 1, 1.0, bt[b, slot], 0.0
+        return base - n, n + slot + 1, 1.0
     if slot < n + ny:  # (C̃ ξ_τ)_l ∈ ỹ_l ± κ_l θ
         m = slot - n
         for j in range(n):
             buf[j] = Ct[m, j]
-        return base, n, kap[m], yt[b, m], 0.0
+        return base, n, kap[m]
     buf[0] = 1.0
     if slot < 2 * n + ny:  # ξ_{0,i} ∈ prior
-        i = slot - n - ny
-        return base + i, 1, 0.0, pmid[i], phw[i]
-    i = slot - 2 * n - ny  # ξ_{τ,i} ∈ ξ̄_{τ,i} ± BIG
-    return base + i, 1, 0.0, xbar[b, i], BIG
+        return base + slot - n - ny, 1, 0.0
+    return base + slot - 2 * n - ny, 1, 0.0  # ξ_{τ,i} ∈ ξ̄_{τ,i} ± BIG
 
 
 @njit(cache=True)
@@ -214,12 +214,12 @@ def _factor(pool_code, pool_sign, pool_prio, P, ncol, has_theta, s, n, ny, M, da
     keeps the factors: ``piv[j]`` the pivot row of column j, the rows' values ``V`` in a
     circular buffer over columns, and the elimination ``row_r −= l·row_p`` as ops.
     """
-    At, bt, yt, Ct, kap, pmid, phw = data
+    At, Ct, kap = data[0], data[3], data[4]
     V, lo, hi, tv, used, piv, op_r, op_p, op_l, nops, buf, live = ws
     W = V.shape[1] - 1  # a mask: the width is a power of two
     for r in range(P):
         code = pool_code[r]
-        lo_r, length, t, _c, _h = _row(code, s, n, ny, M, At, bt, yt, xbar, Ct, kap, pmid, phw, buf)
+        lo_r, length, t = _row(code, s, n, ny, M, At, Ct, kap, buf)
         for j in range(length):
             V[r, (lo_r + j) & W] = buf[j]
         lo[r] = lo_r
@@ -570,7 +570,7 @@ def solve_window_lp(
     change of Stiefel's sides or when the eta file is full); each pivot replaces one row in
     place and appends one eta (:func:`_push_eta`).
     """
-    At, bt, yt, Ct, kap, pmid, phw = data
+    At, Ct, kap = data[0], data[3], data[4]
     ncol = n * (k - s + 1)
     N = ncol + 1 if has_theta else ncol
     R = 3 * n + ny
@@ -726,9 +726,7 @@ def solve_window_lp(
                 delta = -delta
             if j_code < 0:
                 return INFEASIBLE, it
-            lo_p, length, t, _c, _h = _row(
-                j_code, s, n, ny, M, At, bt, yt, xbar, Ct, kap, pmid, phw, buf
-            )
+            lo_p, length, t = _row(j_code, s, n, ny, M, At, Ct, kap, buf)
             ap[:] = 0.0
             for a in range(length):
                 ap[lo_p + a] = buf[a]
@@ -765,9 +763,7 @@ def solve_window_lp(
             return ITERATIONS, it
         it += 1
         # α = B⁻ᵀa_p = σ_p σ_B F⁻ᵀF_p: the entering row in terms of the basis rows
-        lo_p, length, t, _c, _h = _row(
-            best_code, s, n, ny, M, At, bt, yt, xbar, Ct, kap, pmid, phw, buf
-        )
+        lo_p, length, t = _row(best_code, s, n, ny, M, At, Ct, kap, buf)
         ap[:] = 0.0
         for a in range(length):
             ap[lo_p + a] = buf[a]
