@@ -70,6 +70,17 @@ def test_replay_dual_agrees_with_highs(replay) -> None:
             assert_close_to_box(got, want, a.x_lo, a.x_hi, base.rho, 1e-6, field)
 
 
+def _dense_lp(cost, A_ub, b_ub, bounds):
+    """``linprog`` to 1e-10 by HiGHS's dual simplex, or (when it gives up on this
+    ill-conditioned LP, ρ̄/r̄ = 1e-3) by its interior point with crossover."""
+    opts = {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10}
+    for method in ("highs-ds", "highs-ipm"):
+        res = linprog(cost, A_ub=A_ub, b_ub=b_ub, bounds=bounds, method=method, options=opts)
+        if res.status == 0:
+            return res
+    raise AssertionError(f"the dense reference LP failed: {res.message}")
+
+
 def window_lps(s: EstimatorSettings, data, k: int, M: int):
     """θ* and the window-end box of the window ending at k, from dense LPs (scipy HiGHS)."""
     n, ny = s.n, s.ny
@@ -101,17 +112,9 @@ def window_lps(s: EstimatorSettings, data, k: int, M: int):
     bounds = [(None, None)] * (n * W)
     if t0 == 0:
         bounds[:n] = list(zip(s.prior_lo, s.prior_hi, strict=True))
-    opts = {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10}
     # min θ: G x − θ tw ≤ c, −G x − θ tw ≤ −c
     A_ub = np.block([[G, -tw[:, None]], [-G, -tw[:, None]]])
-    res = linprog(
-        np.r_[np.zeros(n * W), 1.0],
-        A_ub=A_ub,
-        b_ub=np.r_[c, -c],
-        bounds=[*bounds, (0, None)],
-        method="highs",
-        options=opts,
-    )
+    res = _dense_lp(np.r_[np.zeros(n * W), 1.0], A_ub, np.r_[c, -c], [*bounds, (0, None)])
     theta = res.x[-1]
     theta_b = (1 + BOX_INFLATION) * theta + THETA_FLOOR
     lo, hi = np.empty(n), np.empty(n)
@@ -119,14 +122,7 @@ def window_lps(s: EstimatorSettings, data, k: int, M: int):
         for sign, out in ((1.0, lo), (-1.0, hi)):
             cost = np.zeros(n * W)
             cost[n * (W - 1) + i] = sign
-            r = linprog(
-                cost,
-                A_ub=np.r_[G, -G],
-                b_ub=np.r_[c + theta_b * tw, -c + theta_b * tw],
-                bounds=bounds,
-                method="highs",
-                options=opts,
-            )
+            r = _dense_lp(cost, np.r_[G, -G], np.r_[c + theta_b * tw, -c + theta_b * tw], bounds)
             out[i] = r.x[n * (W - 1) + i]
     return theta, lo, hi
 
@@ -141,3 +137,25 @@ def test_replay_dual_is_exact(replay) -> None:
         np.testing.assert_allclose(theta, ref_theta, rtol=1e-9, atol=1e-12)
         assert_close_to_box(est.x_lo, lo, lo, hi, base.rho, 1e-7, f"x_lo at k = {k}")
         assert_close_to_box(est.x_hi, hi, lo, hi, base.rho, 1e-7, f"x_hi at k = {k}")
+
+
+def test_dual_is_exact_at_the_paper_window_while_it_grows_and_slides(replay) -> None:
+    # The paper's M = 20 on the same recorded run (its window fills at k = 20 and slides past
+    # it): the dual (the default solver) against the dense LPs at the steps where HiGHS's
+    # warm-started models stop furthest from them (≈ 2e-5 of the box scale, k = 12 … 20).
+    res, base, _ = replay
+    M = 20
+    s = dataclasses.replace(base, win_window=M, win_solver="dual")
+    data = [(res.u[k], res.A[k], res.B[k], res.y[k + 1]) for k in range(res.n_steps - 1)]
+    assert len(data) > M + 10
+    win = WIN(s)
+    win.initial()
+    checked = (1, 12, 19, M, M + 1, M + 5, len(data))
+    for k, (u, A, B, y) in enumerate(data, start=1):
+        est = win.step(u, A, B, y)
+        assert est.events == 0
+        if k in checked:
+            ref_theta, lo, hi = window_lps(s, data, k, M)
+            np.testing.assert_allclose(win.theta, ref_theta, rtol=1e-9, atol=1e-12)
+            assert_close_to_box(est.x_lo, lo, lo, hi, s.rho, 1e-7, f"x_lo at k = {k}")
+            assert_close_to_box(est.x_hi, hi, lo, hi, s.rho, 1e-7, f"x_hi at k = {k}")
