@@ -152,11 +152,10 @@ def _row_constants(s, k, M, n, ny, data, xbar, ex, tl, cl, hl):
 
 
 @njit(cache=True)
-def _residuals(s, k, M, n, ny, data, xbar, z, gz, d, gd, with_d):
+def _residuals(s, k, M, n, ny, At, bt, yt, Ct, pmid, xbar, z, gz, d, gd, with_d):
     """g_j·z − c_j into ``gz`` and (``with_d``) g_j·d into ``gd`` for every row of the window
     s … k, indexed by local code (τ − s)·R + slot; the same sums as over :func:`_row`'s
     coefficients, block by block (≈ (n² + n·ny)·(k − s + 1) multiply-adds)."""
-    At, bt, yt, Ct, _kap, pmid, _phw = data
     R = 3 * n + ny
     for tau in range(s, k + 1):
         b = tau % (M + 1)
@@ -333,9 +332,8 @@ def _factor(pool_code, pool_sign, pool_prio, P, ncol, has_theta, s, n, ny, M, da
 
 
 @njit(cache=True)
-def _apply_etas(y, eta, first, P):
+def _apply_etas(y, eta_q, eta_a, neta, first, P):
     """y ← E_t⁻¹ ⋯ E_{first+1}⁻¹ y, E⁻¹x: x_q ← x_q/α_q, x_r −= α_r x_q (r ≠ q)."""
-    eta_q, eta_a, neta = eta
     for i in range(first, neta[0]):
         q = eta_q[i]
         yq = y[q] / eta_a[i, q]
@@ -345,12 +343,13 @@ def _apply_etas(y, eta, first, P):
 
 
 @njit(cache=True)
-def _tsolve_eta(cvec, ncol, has_theta, ws, ct, y, eta, P):
+def _tsolve_eta(
+    cvec, ncol, has_theta, V, hi, tv, piv, op_r, op_p, op_l, nops, ct, y, eta_q, eta_a, neta, P
+):
     """y = F_t⁻ᵀ c for the basis after t row replacements (y indexed by pool row, 0 off the
     basis). F_tᵀ = F_0ᵀ E_1 ⋯ E_t (see :func:`_push_eta`), so y = E_t⁻¹ ⋯ E_1⁻¹ F_0⁻ᵀ c, and
-    F_0⁻ᵀ c is Uᵀν = c, then y = Eᵀν. (The solves read the factors straight from ``ws``: a
-    call per array would cost more in reference counting than the arithmetic.)"""
-    V, hi, tv, piv, op_r, op_p, op_l, nops = ws[0], ws[2], ws[3], ws[5], ws[6], ws[7], ws[8], ws[9]
+    F_0⁻ᵀ c is Uᵀν = c, then y = Eᵀν. The factors (:func:`_factor`) and the eta file are
+    passed array by array: unpacking a tuple per call costs a reference count per array."""
     W = V.shape[1] - 1  # a mask: the width is a power of two
     N = ncol + 1 if has_theta else ncol
     for j in range(N):
@@ -370,16 +369,16 @@ def _tsolve_eta(cvec, ncol, has_theta, ws, ct, y, eta, P):
         y[p] = ct[ncol] / tv[p]
     for a in range(nops[0] - 1, -1, -1):  # y_p −= l y_r in reverse order
         y[op_p[a]] -= op_l[a] * y[op_r[a]]
-    _apply_etas(y, eta, 0, P)
+    _apply_etas(y, eta_q, eta_a, neta, 0, P)
 
 
 @njit(cache=True)
-def _fsolve_eta(rhs, ncol, has_theta, ws, w, z, eta, P):
+def _fsolve_eta(
+    rhs, ncol, has_theta, V, hi, tv, piv, op_r, op_p, op_l, nops, w, z, eta_q, eta_a, neta, P
+):
     """z = F_t⁻¹ rhs = F_0⁻¹ E_1⁻ᵀ ⋯ E_t⁻ᵀ rhs (rhs indexed by pool row; ``w`` a work copy);
     E⁻ᵀx: x_q ← (x_q − Σ_{r≠q} α_r x_r)/α_q; then F_0⁻¹: the ops, then back substitution."""
-    V, hi, tv, piv, op_r, op_p, op_l, nops = ws[0], ws[2], ws[3], ws[5], ws[6], ws[7], ws[8], ws[9]
     W = V.shape[1] - 1  # a mask: the width is a power of two
-    eta_q, eta_a, neta = eta
     for r in range(P):
         w[r] = rhs[r]
     for i in range(neta[0] - 1, -1, -1):
@@ -514,15 +513,20 @@ def _primal_ratio(
     Harris's two passes (bounds relaxed by FEAS_TOL, then the largest rate). Rows in the
     basis, skipped rows and artificial rows do not block. Returns (code, side) or (−1, 0).
     """
+    At, bt, yt, Ct, _kap, pmid, _phw = data
+    V, hi, tv, piv, op_r, op_p, op_l, nops = ws[0], ws[2], ws[3], ws[5], ws[6], ws[7], ws[8], ws[9]
+    eta_q, eta_a, neta = eta
     R = 3 * n + ny
     ncol = n * (k - s + 1)
     nloc = (k - s + 1) * R
     rhs[:P] = 0.0
     rhs[q] = delta * sign[q]  # F d = δ σ_q e_q
-    _fsolve_eta(rhs, ncol, has_theta, ws, wv, d, eta, P)
+    _fsolve_eta(
+        rhs, ncol, has_theta, V, hi, tv, piv, op_r, op_p, op_l, nops, wv, d, eta_q, eta_a, neta, P
+    )
     dth = d[ncol] if has_theta else 0.0
     rtol = RATIO_TOL * np.max(np.abs(d[: ncol + 1 if has_theta else ncol]))
-    _residuals(s, k, M, n, ny, data, xbar, z, gz, d, gd, True)
+    _residuals(s, k, M, n, ny, At, bt, yt, Ct, pmid, xbar, z, gz, d, gd, True)
     best_t, best_rate, j_code, j_sign = np.inf, 0.0, -1, 0
     for pass_ in range(2):
         for lc_ in range(nloc):
@@ -570,7 +574,9 @@ def solve_window_lp(
     change of Stiefel's sides or when the eta file is full); each pivot replaces one row in
     place and appends one eta (:func:`_push_eta`).
     """
-    At, Ct, kap = data[0], data[3], data[4]
+    At, bt, yt, Ct, kap, pmid, _phw = data
+    V, hi, tv, piv, op_r, op_p, op_l, nops = ws[0], ws[2], ws[3], ws[5], ws[6], ws[7], ws[8], ws[9]
+    eta_q, eta_a, neta = eta
     ncol = n * (k - s + 1)
     N = ncol + 1 if has_theta else ncol
     R = 3 * n + ny
@@ -626,9 +632,27 @@ def solve_window_lp(
                     h = 0.0  # phase 1: an artificial row pins ξ_j at ξ̄_j
                 cen[r], hw[r], tt[r] = cl[lc], h, tl[lc]
         if lam_etas < 0:  # λ = F⁻ᵀc, μ = σλ
-            _tsolve_eta(cvec, ncol, has_theta, ws, ct, lam, eta, P)
+            _tsolve_eta(
+                cvec,
+                ncol,
+                has_theta,
+                V,
+                hi,
+                tv,
+                piv,
+                op_r,
+                op_p,
+                op_l,
+                nops,
+                ct,
+                lam,
+                eta_q,
+                eta_a,
+                neta,
+                P,
+            )
         else:  # the etas since: λ ← E⁻¹λ (the same operations as a solve from scratch)
-            _apply_etas(lam, eta, lam_etas, P)
+            _apply_etas(lam, eta_q, eta_a, neta, lam_etas, P)
         lam_etas = eta[2][0]
         y[:P] = lam[:P]
         if signfix and phase == 2:
@@ -656,7 +680,25 @@ def solve_window_lp(
         for r in range(P):
             extra = 0.0 if has_theta else tt[r] * theta_b
             rhs[r] = sign[r] * (hw[r] + extra) + cen[r]
-        _fsolve_eta(rhs, ncol, has_theta, ws, wv, z, eta, P)
+        _fsolve_eta(
+            rhs,
+            ncol,
+            has_theta,
+            V,
+            hi,
+            tv,
+            piv,
+            op_r,
+            op_p,
+            op_l,
+            nops,
+            wv,
+            z,
+            eta_q,
+            eta_a,
+            neta,
+            P,
+        )
         theta = z[ncol] if has_theta else theta_b
         inb[:, :] = False
         for r in range(P):
@@ -665,7 +707,7 @@ def solve_window_lp(
         if phase == 1:
             if first:  # the rows violated at the start of phase 1 wait for phase 2
                 first = False
-                _residuals(s, k, M, n, ny, data, xbar, z, gz, d, gd, False)
+                _residuals(s, k, M, n, ny, At, bt, yt, Ct, pmid, xbar, z, gz, d, gd, False)
                 for lc_ in range(nloc):
                     skip[lc_] = False
                     if ex[lc_] == 1:
@@ -732,14 +774,32 @@ def solve_window_lp(
                 ap[lo_p + a] = buf[a]
             if has_theta:
                 ap[ncol] = -j_sign * t
-            _tsolve_eta(ap, ncol, has_theta, ws, ct, alpha_f, eta, P)
+            _tsolve_eta(
+                ap,
+                ncol,
+                has_theta,
+                V,
+                hi,
+                tv,
+                piv,
+                op_r,
+                op_p,
+                op_l,
+                nops,
+                ct,
+                alpha_f,
+                eta_q,
+                eta_a,
+                neta,
+                P,
+            )
             P = _replace_row(code, sign, prio, used, P, q, j_code, j_sign, eta, alpha_f)
             need_factor = P < 0
             P = abs(P)
             continue
         # phase 2: the most violated inequality
         best_v, best_code, best_sign = FEAS_TOL, -1, 0
-        _residuals(s, k, M, n, ny, data, xbar, z, gz, d, gd, False)
+        _residuals(s, k, M, n, ny, At, bt, yt, Ct, pmid, xbar, z, gz, d, gd, False)
         for lc_ in range(nloc):
             if ex[lc_] == 0:
                 continue
@@ -769,7 +829,25 @@ def solve_window_lp(
             ap[lo_p + a] = buf[a]
         if has_theta:
             ap[ncol] = -best_sign * t
-        _tsolve_eta(ap, ncol, has_theta, ws, ct, alpha, eta, P)
+        _tsolve_eta(
+            ap,
+            ncol,
+            has_theta,
+            V,
+            hi,
+            tv,
+            piv,
+            op_r,
+            op_p,
+            op_l,
+            nops,
+            ct,
+            alpha,
+            eta_q,
+            eta_a,
+            neta,
+            P,
+        )
         alpha_f[:P] = alpha[:P]
         amax, mumax = 0.0, 0.0
         for r in range(P):
