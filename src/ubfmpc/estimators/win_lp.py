@@ -426,12 +426,17 @@ def _push_eta(eta, q, alpha, P):
 
 @njit(cache=True)
 def _sort_rows(code, sign, prio, P):
-    """Sort the first P pool entries by (code, sign)."""
-    key = code[:P] * 2 + (sign[:P] > 0)
-    order = np.argsort(key, kind="mergesort")
-    code[:P] = code[:P][order]
-    sign[:P] = sign[:P][order]
-    prio[:P] = prio[:P][order]
+    """Sort the first P pool entries by (code, sign), stably, in place: an insertion sort, as a
+    pool is nearly sorted (a carried basis keeps its order and gains rows of the newest time;
+    a solved one holds a few rows replaced in place), so it costs O(P + inversions)."""
+    for a in range(1, P):
+        c, sg, pr = code[a], sign[a], prio[a]
+        key = 2 * c + (1 if sg > 0 else 0)
+        b = a - 1
+        while b >= 0 and 2 * code[b] + (1 if sign[b] > 0 else 0) > key:
+            code[b + 1], sign[b + 1], prio[b + 1] = code[b], sign[b], prio[b]
+            b -= 1
+        code[b + 1], sign[b + 1], prio[b + 1] = c, sg, pr
 
 
 @njit(cache=True)
