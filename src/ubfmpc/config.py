@@ -245,7 +245,7 @@ class WINSpec(_Model):
     solver: Literal["dual", "highs"] = Field(
         "dual",
         description="LP solver of the window: dual (our dual simplex on the window's banded "
-        "basis: exact to ≈1e-7 of the box, ≈3× faster) or highs (HiGHS, the reference)",
+        "basis: exact to ≈1e-7 of the box, 3–5× faster) or highs (HiGHS, the reference)",
     )
 
 
