@@ -572,7 +572,8 @@ def solve_window_lp(
     not lower cᵀz) up to the first blocking row; with ``phase_1`` = 2 it then leaves each row
     of negative multiplier until μ ≥ 0. *Phase 2* is the dual simplex with θ_b = ``theta_2``
     and all rows (box LP: after bound flipping for the new objective). ``spare``: rows the
-    factorisation may take besides the basis (at lower priority). On return the basis arrays
+    factorisation may take besides the basis (at lower priority), each on the side its
+    residual has at ``xbar``. On return the basis arrays
     hold the final basis and z its vertex.
 
     ``ws`` (:func:`_workspace`, sized for the full window) and ``eta`` (:func:`_eta_file`)
@@ -594,8 +595,15 @@ def solve_window_lp(
     P = nb[0]
     code[:P] = bcode[:P]
     sign[:P] = bsign[:P]
-    for a in range(nspare):  # side −1: a θ entry that does not cancel that of a +1 transition
-        code[P], sign[P], prio[P] = spare[a], -1, 1
+    for a in range(nspare):  # the side of its residual at the carried vertex ξ̄ (−10 % pivots)
+        sc = spare[a]
+        tau_a = sc // R
+        m = sc - tau_a * R - n
+        ba = tau_a % (M + 1)
+        res = -yt[ba, m]
+        for j in range(n):
+            res += Ct[m, j] * xbar[ba, j]
+        code[P], sign[P], prio[P] = sc, 1 if res > 0 else -1, 1
         P += 1
     _sort_rows(code, sign, prio, P)
     cvec = np.zeros(N)
@@ -1029,8 +1037,10 @@ class DualWindow:
         return 3 * self.n + self.ny
 
     def reset(self) -> None:
-        """Every LP's basis: the prior rows of x_0; no data; the previous θ, θ_b = 0."""
+        """Every LP's basis: the prior rows of x_0; no data, no vertices; the previous θ,
+        θ_b = 0 (nothing of an earlier run stays: the same data give the same estimates)."""
         self.counts[:] = 0
+        self.centres[:] = 0.0
         self.theta = 0.0
         self.theta_b = 0.0
         self.cold = True
