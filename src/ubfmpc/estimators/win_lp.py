@@ -782,106 +782,65 @@ def solve_window_lp(
                 delta = -delta
             if j_code < 0:
                 return INFEASIBLE, it
-            lo_p, length, t = _row(j_code, s, n, ny, M, At, Ct, kap, buf)
-            ap[:] = 0.0
-            for a in range(length):
-                ap[lo_p + a] = buf[a]
-            if has_theta:
-                ap[ncol] = -j_sign * t
-            _tsolve_eta(
-                ap,
-                ncol,
-                has_theta,
-                V,
-                hi,
-                tv,
-                piv,
-                op_r,
-                op_p,
-                op_l,
-                nops,
-                ct,
-                alpha_f,
-                eta_q,
-                eta_a,
-                neta,
-                P,
-            )
-            P = _replace_row(code, sign, prio, used, P, q, j_code, j_sign, eta, alpha_f)
-            need_factor = P < 0
-            P = abs(P)
-            continue
-        # phase 2: the most violated inequality
-        best_v, best_code, best_sign = FEAS_TOL, -1, 0
-        _residuals(s, k, M, n, ny, At, bt, yt, Ct, pmid, xbar, z, gz, d, gd, False)
-        for lc_ in range(nloc):
-            if ex[lc_] == 0:
-                continue
-            code_j = s * R + lc_
-            t, h = tl[lc_], hl[lc_]
-            g = gz[lc_]
-            viol = abs(g) - t * theta - h
-            sg = 1 if g > 0 else -1
-            if viol > best_v and not inb[lc_, 1 if sg > 0 else 0]:
-                best_v, best_code, best_sign = viol, code_j, sg
-        if best_code < 0:  # optimal
-            P = _compact(code, sign, prio, used, P, -1, 0, 0)
-            for r in range(P):  # an artificial bound may not be active at the optimum
-                if code[r] - (code[r] // R) * R >= 2 * n + ny:
-                    return ARTIFICIAL, it
-            nb[0] = P
-            bcode[:P] = code[:P]
-            bsign[:P] = sign[:P]
-            return OPTIMAL, it
-        if it >= max_iter:
-            return ITERATIONS, it
-        it += 1
-        # α = B⁻ᵀa_p = σ_p σ_B F⁻ᵀF_p: the entering row in terms of the basis rows
-        lo_p, length, t = _row(best_code, s, n, ny, M, At, Ct, kap, buf)
+            enter_code, enter_sign = j_code, j_sign
+        else:  # phase 2: the most violated inequality enters
+            best_v, best_code, best_sign = FEAS_TOL, -1, 0
+            _residuals(s, k, M, n, ny, At, bt, yt, Ct, pmid, xbar, z, gz, d, gd, False)
+            for lc_ in range(nloc):
+                if ex[lc_] == 0:
+                    continue
+                code_j = s * R + lc_
+                t, h = tl[lc_], hl[lc_]
+                g = gz[lc_]
+                viol = abs(g) - t * theta - h
+                sg = 1 if g > 0 else -1
+                if viol > best_v and not inb[lc_, 1 if sg > 0 else 0]:
+                    best_v, best_code, best_sign = viol, code_j, sg
+            if best_code < 0:  # optimal
+                P = _compact(code, sign, prio, used, P, -1, 0, 0)
+                for r in range(P):  # an artificial bound may not be active at the optimum
+                    if code[r] - (code[r] // R) * R >= 2 * n + ny:
+                        return ARTIFICIAL, it
+                nb[0] = P
+                bcode[:P] = code[:P]
+                bsign[:P] = sign[:P]
+                return OPTIMAL, it
+            if it >= max_iter:
+                return ITERATIONS, it
+            it += 1
+            enter_code, enter_sign = best_code, best_sign
+        # α = B⁻ᵀa_p = σ_p σ_B F⁻ᵀF_p: the entering row (g_p, −σ_p t_p) in terms of the basis rows
+        lo_p, length, t = _row(enter_code, s, n, ny, M, At, Ct, kap, buf)
         ap[:] = 0.0
         for a in range(length):
             ap[lo_p + a] = buf[a]
         if has_theta:
-            ap[ncol] = -best_sign * t
+            ap[ncol] = -enter_sign * t
         _tsolve_eta(
-            ap,
-            ncol,
-            has_theta,
-            V,
-            hi,
-            tv,
-            piv,
-            op_r,
-            op_p,
-            op_l,
-            nops,
-            ct,
-            alpha,
-            eta_q,
-            eta_a,
-            neta,
-            P,
-        )
-        alpha_f[:P] = alpha[:P]
-        amax, mumax = 0.0, 0.0
-        for r in range(P):
-            alpha[r] *= sign[r] * best_sign
-            y[r] *= sign[r]  # μ = σλ
-            amax = max(amax, alpha[r])
-            mumax = max(mumax, y[r])
-        if amax <= 0.0:
-            return INFEASIBLE, it
-        atol = RATIO_TOL * max(1.0, amax)
-        dtol = DUAL_TOL * max(1.0, mumax)
-        tmax = np.inf
-        for r in range(P):  # Harris, pass 1: the step with μ relaxed by dtol
-            if alpha[r] > atol:
-                tmax = min(tmax, (max(y[r], 0.0) + dtol) / alpha[r])
-        q, qa = -1, 0.0
-        for r in range(P):  # pass 2: the largest pivot within that step
-            if alpha[r] > atol and max(y[r], 0.0) / alpha[r] <= tmax and alpha[r] > qa:
-                q, qa = r, alpha[r]
-        P = _replace_row(code, sign, prio, used, P, q, best_code, best_sign, eta, alpha_f)
+            ap, ncol, has_theta, V, hi, tv, piv, op_r, op_p, op_l, nops, ct, alpha_f, eta_q, eta_a,
+            neta, P,
+        )  # fmt: skip
+        if phase == 2:  # the dual ratio test picks the row q to leave (phase 1 has its q)
+            alpha[:P] = alpha_f[:P]
+            amax, mumax = 0.0, 0.0
+            for r in range(P):
+                alpha[r] *= sign[r] * enter_sign
+                y[r] *= sign[r]  # μ = σλ
+                amax = max(amax, alpha[r])
+                mumax = max(mumax, y[r])
+            if amax <= 0.0:
+                return INFEASIBLE, it
+            atol = RATIO_TOL * max(1.0, amax)
+            dtol = DUAL_TOL * max(1.0, mumax)
+            tmax = np.inf
+            for r in range(P):  # Harris, pass 1: the step with μ relaxed by dtol
+                if alpha[r] > atol:
+                    tmax = min(tmax, (max(y[r], 0.0) + dtol) / alpha[r])
+            q, qa = -1, 0.0
+            for r in range(P):  # pass 2: the largest pivot within that step
+                if alpha[r] > atol and max(y[r], 0.0) / alpha[r] <= tmax and alpha[r] > qa:
+                    q, qa = r, alpha[r]
+        P = _replace_row(code, sign, prio, used, P, q, enter_code, enter_sign, eta, alpha_f)
         need_factor = P < 0
         P = abs(P)
 
@@ -1030,11 +989,6 @@ class DualWindow:
         self.ws = _workspace(self.z.size, ny, n)
         self.eta = _eta_file(self.ws[0].shape[0])
         self.reset()
-
-    @property
-    def R(self) -> int:
-        """Row slots per time block (transitions, measurements, prior, artificial)."""
-        return 3 * self.n + self.ny
 
     def reset(self) -> None:
         """Every LP's basis: the prior rows of x_0; no data, no vertices; the previous θ,
