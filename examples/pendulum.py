@@ -2,7 +2,7 @@
 
 Load it from a config with ``plant.model: "pendulum:Pendulum"`` (the config file's directory
 is on ``sys.path``, so this file beside ``pendulum.yaml`` is found); ``plant.params`` become the
-keyword arguments of ``Pendulum``. Plain numpy: no numba, no ubfmpc imports.
+keyword arguments of ``Pendulum``. Plain numpy, no numba; its picture is a ubfmpc ``Drawing``.
 
 Dynamics (θ from the downward vertical [rad], ω = θ̇ [rad/s], u the pivot torque [N·m]):
 
@@ -17,6 +17,8 @@ Run it:  ubfmpc run examples/pendulum.yaml
 from __future__ import annotations
 
 import numpy as np
+
+from ubfmpc.plants.drawing import Drawing, Line, Marks
 
 
 class Pendulum:
@@ -52,13 +54,11 @@ class Pendulum:
         if abs(x[0]) > 4 * np.pi:
             raise ValueError(f"the pendulum wound up more than two turns (θ = {x[0]:.3g} rad)")
 
-    def draw(self, ax, x: np.ndarray) -> None:  # type: ignore[no-untyped-def]
+    def drawing(self, x: np.ndarray) -> Drawing:
+        """The rod from the pivot to the bob at angle θ = x[0], in m."""
         tip = self.length * np.array([np.sin(x[0]), -np.cos(x[0])])
-        ax.plot([0, tip[0]], [0, tip[1]], color="k", lw=2)
-        ax.plot(*tip, "o", color="tab:orange", ms=10)
-        ax.plot(0, 0, "o", color="k", ms=4)
-        ax.set_aspect("equal")
-        ax.set_xlim(-1.2 * self.length, 1.2 * self.length)
-        ax.set_ylim(-1.2 * self.length, 1.2 * self.length)
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
+        return Drawing(
+            lines=(Line("rod", [[0.0, 0.0], tip]),),
+            marks=(Marks("pivot", [0.0, 0.0], "drive"), Marks("bob", tip, "tool")),
+            unit="m",
+        )

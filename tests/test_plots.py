@@ -182,14 +182,14 @@ def test_path_chosen_pose(run):
     np.testing.assert_allclose(_line(fig.axes[0], "tcp").get_xydata()[0], 1e3 * result.x[k, :2])
 
 
-def test_plot_robot_on_given_axes():
+def test_plot_drawing_of_the_robot_on_given_axes():
     params = PKMParams()
 
     fig = Figure()
     ax = fig.add_subplot()
     pose = np.array([0.02, -0.01, 0.05])
-    art = plots.plot_robot(ax, PKM(params), pose)
-    assert len(art["arms"]) == 4
+    art = plots.plot_drawing(ax, PKM(params).drawing(pose))
+    assert [f"arm{i}" in art for i in range(1, 5)] == [True] * 4
     np.testing.assert_allclose(
         art["platform"].get_xydata()[:4], _platform_joints_home(params, pose), atol=1e-12
     )

@@ -21,8 +21,9 @@ and optionally
 ``check_output(y)``
     Raise ``ValueError`` when the output y (a reference point) cannot be reached; the config
     checks every turning point and the segments between them with it.
-``draw(ax, x)``
-    Draw the plant at state x on a matplotlib axes (figures that need it are skipped without).
+``drawing(x) -> Drawing``
+    The plant at state x as data (:class:`~ubfmpc.plants.drawing.Drawing`: named polylines and
+    marks in the plane); ``ubfmpc.plots`` draws it (figures that need it are skipped without).
 ``step(x, u, Ts, substeps) -> x_next``
     The plant's own integration over one sampling period with u held (the robot's compiled
     RK4); plants without it get :func:`ubfmpc.discretize.rk4` over ``derivative``.
@@ -47,7 +48,7 @@ import numpy as np
 from ..discretize import rk4
 
 #: Optional members of the contract and what they must be.
-OPTIONAL_METHODS = ("check", "check_output", "draw", "step")
+OPTIONAL_METHODS = ("check", "check_output", "drawing", "step")
 
 
 @runtime_checkable
@@ -198,6 +199,11 @@ def contract_problems(plant: Any) -> list[str]:
     for method in OPTIONAL_METHODS:
         if getattr(plant, method, None) is not None and not callable(getattr(plant, method)):
             problems.append(f"`{method}` must be a method")
+    if callable(getattr(plant, "draw", None)) and getattr(plant, "drawing", None) is None:
+        problems.append(
+            "has `draw(ax, x)`, which ubfmpc no longer calls: return the picture as data from "
+            "`drawing(x)` instead (a ubfmpc.plants.drawing.Drawing, docs/plants.md)"
+        )
     bound = getattr(plant, "state_bound", None)
     if bound is not None and np.shape(bound) != (len(states),):
         problems.append(f"`state_bound` must have {len(states)} values")

@@ -20,17 +20,18 @@ dimensions are unpublished.
 
 :class:`PKM` keeps the plant contract of :mod:`ubfmpc.plants.base`: names and units, ``C``,
 ``linear_like``, ``derivative``, ``check`` (workspace and singular poses), ``check_output``,
-``draw``, its own compiled RK4 ``step``, the divergence bound ``state_bound`` and the defaults
+``drawing``, its own compiled RK4 ``step``, the divergence bound ``state_bound`` and the defaults
 of the robot-sized config keys (``defaults``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numba import njit
+
+from .drawing import Drawing, Line, Marks
 
 N_ARMS = 4
 #: Output matrix C = [I₃ 0₃] (paper Sec. IV-A): the measured outputs are the pose.
@@ -409,11 +410,32 @@ class PKM:
             done += k
         return x
 
-    def draw(self, ax: Any, x: np.ndarray) -> None:
-        """The wireframe at the pose ``x[:3]`` on a matplotlib axes, in mm (paper Fig. 2)."""
-        from ..plots import plot_robot
+    def drawing(self, x: np.ndarray) -> Drawing:
+        """The wireframe at the pose ``x[:3]`` as data, in m (paper Fig. 2).
 
-        plot_robot(ax, self, np.asarray(x, dtype=float)[:3], scale=1e3)
+        The square frame through the four drive axes ``A_i``; each arm ``arm<i>`` from ``A_i``
+        through its elbow ``E_i = A_i + l1 e(α_i)`` to the platform joint ``B_i = P + R(ψ) b_i``;
+        the platform, the polygon through the ``B_i``; the drives ``A_i``, the elbows, the
+        platform joints and the TCP as marks. Raises :class:`KinematicsError` if the pose is out
+        of reach.
+        """
+        y = np.asarray(x, dtype=float)[:3]
+        arm = self.arms(y)
+        A = self.A_pts
+        E = A + self.params.l1 * np.column_stack([np.cos(arm.alpha), np.sin(arm.alpha)])
+        B = y[:2] + arm.Rb
+        arms = [Line(f"arm{i + 1}", np.vstack([A[i], E[i], B[i]])) for i in range(A.shape[0])]
+        frame = Line("frame", np.vstack([A, A[:1]]), "frame")
+        return Drawing(
+            lines=(frame, *arms, Line("platform", B, "body")),
+            marks=(
+                Marks("drives", A, "drive", tuple(f"A{i + 1}" for i in range(A.shape[0]))),
+                Marks("elbows", E, "joint"),
+                Marks("joints", B, "joint"),
+                Marks("tcp", y[:2], "tool"),
+            ),
+            unit="m",
+        )
 
     def raise_for(self, code: int, arm: int, value: float, y: np.ndarray) -> None:
         """Turn a kernel status into :class:`KinematicsError` (no-op for ``OK``)."""

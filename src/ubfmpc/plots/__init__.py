@@ -11,19 +11,19 @@ mrad/s, torques in N·m, time in s. The paper's colours (Fig. 3–4 captions) ar
 Functions
 ---------
 plot_outputs, plot_tracking_error, plot_inputs, plot_estimate, plot_path : one run
-plot_robot : the 4-RRR wireframe on a given axes (paper Fig. 2, left)
+plot_drawing : a plant's drawing (the 4-RRR wireframe: paper Fig. 2, left) on a given axes
 plot_comparison_inputs, plot_comparison_outputs : several runs overlaid (paper Fig. 3, Fig. 4)
 save_run_figures : the five one-run figures as PNGs, each written atomically
 
 Modules: ``layout`` (colours, units, labels, margins), ``run`` (one run, any plant), ``robot``
-(the robot's drawing and any plant's ``draw``), ``compare`` (runs overlaid) and ``files``
+(any plant's ``drawing``, the robot's workspace and path), ``compare`` (runs overlaid) and ``files``
 (PNGs written atomically).
 """
 
 from .compare import hold_window, plot_comparison_inputs, plot_comparison_outputs, plot_overlay
 from .files import save_run_figures
 from .layout import DISPLAY_UNITS, DPI, PAPER_COLOURS, display, paper_colour, pretty
-from .robot import plot_path, plot_plant, plot_robot
+from .robot import plot_drawing, plot_path, plot_plant
 from .run import plot_estimate, plot_inputs, plot_outputs, plot_tracking_error
 
 __all__ = [
@@ -35,13 +35,13 @@ __all__ = [
     "paper_colour",
     "plot_comparison_inputs",
     "plot_comparison_outputs",
+    "plot_drawing",
     "plot_estimate",
     "plot_inputs",
     "plot_outputs",
     "plot_overlay",
     "plot_path",
     "plot_plant",
-    "plot_robot",
     "plot_tracking_error",
     "pretty",
     "save_run_figures",

@@ -54,7 +54,7 @@ def _write_png(rgba: memoryview, path: Path) -> None:
 def save_run_figures(result: RunResult, plant: Any, out_dir: str | Path, stem: str) -> list[Path]:
     """Write the one-run figures as ``<stem>-outputs.png``, ``-error``, ``-inputs``,
     ``-estimate`` and, for a plant that draws itself, ``-path`` (the robot: workspace and path,
-    paper Fig. 2) or ``-plant`` (its ``draw`` at the start and the end) into ``out_dir``
+    paper Fig. 2) or ``-plant`` (its ``drawing`` at the start and the end) into ``out_dir``
     (created if missing); returns their paths.
 
     ``plant`` is the run's plant object (``None``: no drawing).
@@ -69,7 +69,7 @@ def save_run_figures(result: RunResult, plant: Any, out_dir: str | Path, stem: s
     }
     if isinstance(plant, PKM):
         makers["path"] = lambda: plot_path(result, plant)
-    elif callable(getattr(plant, "draw", None)):
+    elif callable(getattr(plant, "drawing", None)):
         makers["plant"] = lambda: plot_plant(result, plant)
     paths = [out / f"{stem}-{kind}.png" for kind in makers]
     # Drawing stays in this thread (matplotlib is not thread-safe); only the PNG encoding,

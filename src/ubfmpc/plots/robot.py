@@ -1,5 +1,5 @@
-"""Drawings of a plant: the 4-RRR robot's wireframe and its workspace path (the paper's Fig. 2),
-and any plant's own ``draw``.
+"""Drawings of a plant: any plant's :class:`~ubfmpc.plants.drawing.Drawing` on an axes, the
+4-RRR robot's workspace and path (the paper's Fig. 2), a drawable plant at the start and end.
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from ..loop import RunResult
+from ..plants.drawing import Drawing
 from ..plants.pkm4rrr import PKM
 from .layout import (
     _AXES_TITLE,
@@ -27,99 +28,73 @@ from .layout import (
 )
 
 
-def plot_robot(
+def plot_drawing(
     ax: Axes,
-    pkm: PKM,
-    y: np.ndarray,
+    drawing: Drawing,
     *,
     scale: float = 1.0,
     colour: str = "k",
     alpha: float = 1.0,
     annotate: bool = True,
 ) -> dict[str, Any]:
-    """Draw the 4-RRR wireframe at pose ``y = [x_TCP, y_TCP, ψ]`` [m, m, rad] on ``ax``.
+    """Draw a plant's :class:`~ubfmpc.plants.drawing.Drawing` on ``ax``, coordinates × ``scale``
+    (1e3: m to mm), styled by role: a ``frame`` thin grey, a ``link`` thick in ``colour``, a
+    ``body`` closed and filled; ``drive`` marks open circles (labelled when ``annotate``),
+    ``joint`` marks dots, ``tool`` marks a cross.
 
-    The square frame through the four drive axes ``A_i``; each arm from ``A_i`` through the
-    elbow ``A_i + l1 e(α_i)`` to the platform joint ``B_i = P + R(ψ) b_i``; the platform as the
-    polygon through the four ``B_i``; drive axes as circles, elbows and joints as dots, the TCP
-    as a cross. Coordinates are multiplied by ``scale`` (1e3 for mm). Raises
-    :class:`~ubfmpc.pkm.KinematicsError` if the pose is out of reach.
-
-    Returns the artists by name: ``frame``, ``arms`` (list of 4), ``platform``, ``drives``,
-    ``elbows``, ``tcp`` (each Line2D carries the same name as gid).
+    Returns the artists by the parts' names (each Line2D carries its name as gid).
     """
-    y = np.asarray(y, dtype=float)
-    arm = pkm.arms(y)
-    l1 = pkm.params.l1
-    A = pkm.A_pts
-    E = A + l1 * np.column_stack([np.cos(arm.alpha), np.sin(arm.alpha)])
-    B = y[:2] + arm.Rb
     s = scale
     art: dict[str, Any] = {}
-    frame = np.vstack([A, A[:1]])
-    (art["frame"],) = ax.plot(
-        s * frame[:, 0], s * frame[:, 1], color="0.55", lw=1.0, ls="-", alpha=alpha, gid="frame"
-    )
-    art["arms"] = []
-    for i in range(A.shape[0]):
-        pts = np.vstack([A[i], E[i], B[i]])
-        (line,) = ax.plot(
-            s * pts[:, 0], s * pts[:, 1], color=colour, lw=2.0, alpha=alpha, gid=f"arm{i + 1}"
+    for line in drawing.lines:
+        xy = s * (np.vstack([line.xy, line.xy[:1]]) if line.role == "body" else line.xy)
+        if line.role == "body":
+            ax.fill(xy[:, 0], xy[:, 1], color="tab:orange", alpha=0.25 * alpha, lw=0)
+        style = _LINE_STYLE[line.role]
+        (art[line.name],) = ax.plot(
+            xy[:, 0], xy[:, 1], color=style.get("color", colour), alpha=alpha, gid=line.name,
+            **{k: v for k, v in style.items() if k != "color"},
+        )  # fmt: skip
+    for marks in drawing.marks:
+        xy = s * marks.xy
+        style = dict(_MARK_STYLE[marks.role])
+        if marks.role == "drive":
+            style["mec"] = colour
+        else:
+            style["color"] = colour
+        (art[marks.name],) = ax.plot(
+            xy[:, 0], xy[:, 1], ls="none", alpha=alpha, gid=marks.name, **style
         )
-        art["arms"].append(line)
-    poly = np.vstack([B, B[:1]])
-    ax.fill(s * poly[:, 0], s * poly[:, 1], color="tab:orange", alpha=0.25 * alpha, lw=0)
-    (art["platform"],) = ax.plot(
-        s * poly[:, 0], s * poly[:, 1], color=colour, lw=1.8, alpha=alpha, gid="platform"
-    )
-    (art["drives"],) = ax.plot(
-        s * A[:, 0],
-        s * A[:, 1],
-        ls="none",
-        marker="o",
-        ms=11,
-        mfc="white",
-        mec=colour,
-        mew=1.8,
-        alpha=alpha,
-        gid="drives",
-    )
-    (art["elbows"],) = ax.plot(
-        s * E[:, 0],
-        s * E[:, 1],
-        ls="none",
-        marker="o",
-        ms=4.5,
-        color=colour,
-        alpha=alpha,
-        gid="elbows",
-    )
-    ax.plot(s * B[:, 0], s * B[:, 1], ls="none", marker="o", ms=3.5, color=colour, alpha=alpha)
-    (art["tcp"],) = ax.plot(
-        [s * y[0]],
-        [s * y[1]],
-        ls="none",
-        marker="+",
-        ms=10,
-        mew=1.5,
-        color=colour,
-        alpha=alpha,
-        gid="tcp",
-    )
-    if annotate:
-        for i in range(A.shape[0]):
-            d = A[i] / np.linalg.norm(A[i])
-            ax.annotate(
-                _sub("A", i + 1),
-                s * A[i],
-                xytext=(12 * d[0], 12 * d[1]),
-                textcoords="offset points",
-                ha="center",
-                va="center",
-                fontsize="small",
-            )
+        if annotate:
+            centre = xy.mean(axis=0)
+            for p, label in zip(xy, marks.labels, strict=False):
+                d = p - centre
+                d = d / (np.linalg.norm(d) or 1.0)
+                ax.annotate(
+                    _label(label), p, xytext=(12 * d[0], 12 * d[1]), textcoords="offset points",
+                    ha="center", va="center", fontsize="small",
+                )  # fmt: skip
     ax.set_aspect("equal")
     return art
+
+
+#: How each role of a drawing's lines and marks is drawn (matplotlib keyword arguments).
+_LINE_STYLE: dict[str, dict[str, Any]] = {
+    "frame": {"color": "0.55", "lw": 1.0, "ls": "-"},
+    "link": {"lw": 2.0},
+    "body": {"lw": 1.8},
+}
+_MARK_STYLE: dict[str, dict[str, Any]] = {
+    "drive": {"marker": "o", "ms": 11, "mfc": "white", "mew": 1.8},
+    "joint": {"marker": "o", "ms": 4.5},
+    "tool": {"marker": "+", "ms": 10, "mew": 1.5},
+}
+
+
+def _label(text: str) -> str:
+    """``"A1"`` as A with subscript 1 (a trailing number becomes a subscript)."""
+    head = text.rstrip("0123456789")
+    return _sub(head, int(text[len(head) :])) if head != text else text
 
 
 def plot_path(result: RunResult, pkm: PKM, pose_index: int | None = None) -> Figure:
@@ -129,7 +104,7 @@ def plot_path(result: RunResult, pkm: PKM, pose_index: int | None = None) -> Fig
 
     The robot is drawn at the home pose ``x_0`` (``pose_index=None``) or at the true pose of
     step ``pose_index``; faint magenta outlines show the platform at the turning points.
-    Lines carry gids ``reference``, ``true`` and those of :func:`plot_robot`.
+    Lines carry gids ``reference``, ``true`` and the parts' names of ``PKM.drawing``.
     """
     fig = _fixed_figure(12.0, 6.4)
     ax_ws, ax_path = fig.subplots(1, 2)
@@ -140,10 +115,10 @@ def plot_path(result: RunResult, pkm: PKM, pose_index: int | None = None) -> Fig
     pts = _turning_points(result.w)
     for j, p in enumerate(pts):  # the platform at each turning point: shows the range of ψ
         q = _platform_joints(pkm, p)
-        q = np.vstack([q, q[:1]])
         ax_ws.plot(mm * q[:, 0], mm * q[:, 1], color="m", lw=0.8, alpha=0.35, gid="ghost",
                    label="platform at the turning points" if j == 0 else None)  # fmt: skip
-    art = plot_robot(ax_ws, pkm, pose, scale=mm)
+    drawing = pkm.drawing(pose)
+    plot_drawing(ax_ws, drawing, scale=mm)
     x_true = result.x[:n]
     for ax in (ax_ws, ax_path):
         ax.plot(
@@ -168,8 +143,7 @@ def plot_path(result: RunResult, pkm: PKM, pose_index: int | None = None) -> Fig
         ax.set_aspect("equal")
         ax.grid(True, alpha=0.3)
     # workspace limits: everything the wireframe draws, with a margin for the labels
-    drawn = np.vstack([np.column_stack(line.get_data()) for line in art["arms"]])
-    _square_limits(ax_ws, drawn, margin=0.1)
+    _square_limits(ax_ws, mm * np.vstack(drawing.extent()), margin=0.1)
     # detail limits: the path with a margin, so turning points are not on the frame
     both = mm * np.vstack([result.w[:, :2], x_true[np.all(np.isfinite(x_true), axis=1), :2]])
     _square_limits(ax_path, both, margin=0.12, minimum=10.0)
@@ -204,9 +178,9 @@ def plot_path(result: RunResult, pkm: PKM, pose_index: int | None = None) -> Fig
 
 
 def _platform_joints(pkm: PKM, y: np.ndarray) -> np.ndarray:
-    """B_i = P + R(ψ) b_i, (4, 2) [m], for the pose ``y`` (3,)."""
-    c, s = np.cos(y[2]), np.sin(y[2])
-    return y[:2] + pkm.b_body @ np.array([[c, s], [-s, c]])
+    """The closed platform outline B_1 … B_4, B_1, (5, 2) [m], at the pose ``y`` (3,)."""
+    B = pkm.drawing(y)["platform"].xy
+    return np.vstack([B, B[:1]])
 
 
 def _square_limits(ax: Axes, pts: np.ndarray, margin: float, minimum: float = 0.0) -> None:
@@ -242,12 +216,19 @@ def _point_labels(pts: np.ndarray) -> list[tuple[np.ndarray, str]]:
 
 
 def plot_plant(result: RunResult, plant: Any) -> Figure:
-    """The plant drawn by its own ``draw(ax, x)`` at the first and at the last recorded state."""
+    """The plant's own :class:`~ubfmpc.plants.drawing.Drawing` (``plant.drawing(x)``) at the
+    first and at the last recorded state, on equal axes with the same limits."""
     fig = _fixed_figure(10.0, 5.2)
     axes = fig.subplots(1, 2)
     n = _done(result)
-    for ax, k in zip(axes, (0, n - 1), strict=True):
-        plant.draw(ax, result.x[k])
+    steps = (0, n - 1)
+    drawings = [plant.drawing(result.x[k]) for k in steps]
+    corners = np.vstack([c for d in drawings for c in d.extent()])
+    for ax, k, drawing in zip(axes, steps, drawings, strict=True):
+        plot_drawing(ax, drawing)
+        _square_limits(ax, corners, margin=0.1, minimum=1e-9)
+        ax.set_xlabel(f"x [{drawing.unit}]")
+        ax.set_ylabel(f"y [{drawing.unit}]")
         ax.set_title(f"t = {result.t[k]:.2f} s", fontsize="medium")
     fig.suptitle(_title(result, "Plant"))
     _fit_margins(fig, [[axes[0]], [axes[1]]], top=_TITLE + _AXES_TITLE, bottom=_XLABEL)
