@@ -9,9 +9,9 @@ from __future__ import annotations
 
 from typing import Any
 
-__version__ = "0.2.0"
+from .version import __version__
 
-__all__ = ["Run", "config_of", "load", "metrics_table", "run"]
+__all__ = ["Run", "__version__", "config_of", "load", "metrics_table", "run"]
 
 
 def __getattr__(name: str) -> Any:

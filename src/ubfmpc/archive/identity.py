@@ -20,7 +20,7 @@ from typing import Any
 
 import h5py
 
-from ubfmpc import __version__
+from ubfmpc.version import __version__
 
 _GIT_TIMEOUT_S = 3.0
 

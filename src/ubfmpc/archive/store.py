@@ -17,9 +17,9 @@ from typing import Any, Literal
 import h5py
 import numpy as np
 
-from ubfmpc import __version__
 from ubfmpc.loop import RunResult
 from ubfmpc.metrics import COMPONENTS, is_scalar
+from ubfmpc.version import __version__
 
 from .identity import Provenance, utc_now
 from .layout import (

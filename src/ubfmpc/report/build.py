@@ -40,9 +40,9 @@ from typing import Any
 
 import numpy as np
 
-from .. import __version__
 from ..archive import Archive, ArchiveError, StoredRun
 from ..config import flatten
+from ..version import __version__
 from .claims import Claim, check_claims, claim_unknown_bounds
 from .figures import _make_figures, _save_figure
 from .groups import (
