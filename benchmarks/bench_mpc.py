@@ -56,6 +56,7 @@ import scipy.sparse as sp
 
 from bench_harness import Recording, Timing, median_time, record_closed_loop
 from ubfmpc.config import mpc_settings, reference_of
+from ubfmpc.estimators import Estimate
 from ubfmpc.mpc import (
     MPC,
     MPCSettings,
@@ -141,10 +142,12 @@ def stacked(s: MPCSettings, C: np.ndarray, problem: Problem) -> tuple[np.ndarray
 
 
 def solve_on(mpc: MPCSolver, problems: Sequence[Problem]) -> Callable[[int], object]:
-    """``fn(i)``: the controller step ``mpc.solve`` on problem i (cyclic)."""
+    """``fn(i)``: the controller step ``mpc.solve`` on problem i (cyclic), the estimates built
+    outside the timed call."""
+    ready = [(A, B, Estimate.point(x_hat), W) for A, B, x_hat, W in problems]
 
     def step(i: int) -> object:
-        return mpc.solve(*problems[i % len(problems)])
+        return mpc.solve(*ready[i % len(ready)])
 
     return step
 
@@ -181,7 +184,7 @@ def daqp_on(s: MPCSettings, C: np.ndarray, problems: Sequence[Problem]) -> Calla
 
     def solve(i: int) -> tuple:
         H, f = HF[i % len(HF)]
-        return daqp.solve(H, f, no_rows, no_bounds, no_bounds, sense)
+        return daqp.solve(H, f, Estimate.point(no_rows), no_bounds, no_bounds, sense)
 
     return solve
 
@@ -236,9 +239,11 @@ def _paper_horizon(
         solver_own.update(Px=Px_loop[k], q=q_loop[k])
         return solver_own.solve(raise_error=True)
 
+    estimates = [Estimate.point(x) for x in x_hat[:K]]
+
     def step_fixed(i: int) -> object:
         k = i % K
-        return mpc.solve(A0, B0, x_hat[k], W[k])
+        return mpc.solve(A0, B0, estimates[k], W[k])
 
     def pred(i: int) -> object:
         k = i % K
@@ -259,11 +264,11 @@ def _paper_horizon(
 
     # the three solvers agree on the same problem (relative to the largest |U|)
     k = K // 3
-    U_mpc = mpc.solve(*problems[k]).U
+    U_mpc = solve_on(mpc, problems)(k).U  # type: ignore[attr-defined]
     U_ls = np.linalg.lstsq(*loop[k], rcond=None)[0]
     res_loop = osqp_loop(k)
     res_q = osqp_q_only(k)
-    U_fixed = mpc.solve(A0, B0, x_hat[k], W[k]).U
+    U_fixed = mpc.solve(A0, B0, estimates[k], W[k]).U
     scale = float(np.abs(U_ls).max())
     checks: Checks = {
         "max_rel_diff_lstsq": float(np.abs(U_mpc - U_ls).max() / scale),
@@ -319,11 +324,11 @@ def _horizon_sweep(
 
         # every solver answers the same problem (relative to the largest |U| of the QR)
         i = len(problems) // 2
-        U_qr = solvers["qr"].solve(*problems[i]).U
+        U_qr = solve_on(solvers["qr"], problems)(i).U  # type: ignore[attr-defined]
         scale = float(np.abs(U_qr).max())
         x_daqp, _, exitflag, _ = daqp_solve(i)
         diffs = {
-            "riccati": solvers["riccati"].solve(*problems[i]).U - U_qr,
+            "riccati": solve_on(solvers["riccati"], problems)(i).U - U_qr,  # type: ignore[attr-defined]
             "daqp": x_daqp - U_qr,
             "osqp_loop": osqp_loop(i).x - U_qr,  # type: ignore[attr-defined]
         }

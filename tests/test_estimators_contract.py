@@ -65,7 +65,18 @@ def test_estimator_contract(kind: str, kw: dict) -> None:
     for a, b in zip(first, second, strict=True):
         for field in dataclasses.fields(Estimate):  # determinism: bit-identical
             va, vb = getattr(a, field.name), getattr(b, field.name)
-            np.testing.assert_array_equal(va, vb, err_msg=field.name)
+            if field.name == "set":  # a set: the same kind, the same arrays
+                assert type(va) is type(vb)
+                for pa, pb in zip(dataclasses.astuple(va), dataclasses.astuple(vb), strict=True):
+                    np.testing.assert_array_equal(pa, pb, err_msg=field.name)
+            else:
+                np.testing.assert_array_equal(va, vb, err_msg=field.name)
+        # the set: its hull is the recorded box, its support along ±e_i the box's edges
+        # (h(e_i) = max x_i over the set = the hull's upper edge), and it holds the centre
+        eye = np.eye(n)
+        np.testing.assert_allclose(a.set.support(eye), a.x_hi, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(-a.set.support(-eye), a.x_lo, rtol=0, atol=1e-12)
+        assert a.set.contains(a.x_hat, tol=1e-12) and a.set.hull().contains(a.x_hat, tol=1e-12)
         for v in (a.x_hat, a.x_lo, a.x_hi):
             assert v.shape == (n,) and np.all(np.isfinite(v))
         assert np.all(a.x_lo <= a.x_hat) and np.all(a.x_hat <= a.x_hi)

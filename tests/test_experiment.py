@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from ubfmpc.config import load_config, reference_of
+from ubfmpc.estimators import Estimate
 from ubfmpc.experiment import run_experiment
 from ubfmpc.loop import RunResult
 from ubfmpc.metrics import compute_metrics
@@ -154,7 +155,7 @@ def test_each_step_wires_the_loop_of_design_section_one() -> None:
         A, B = zoh(*robot.linear_like(r.x_hat[k]), cfg.sampling_period)
         np.testing.assert_array_equal(A, r.A[k])
         np.testing.assert_array_equal(B, r.B[k])
-        sol = mpc.solve(A, B, r.x_hat[k], ref.preview(k, cfg.controller.horizon))
+        sol = mpc.solve(A, B, Estimate.point(r.x_hat[k]), ref.preview(k, cfg.controller.horizon))
         np.testing.assert_array_equal(sol.u, r.u[k])
         np.testing.assert_array_equal(est.step(r.u[k], A, B, r.y[k + 1]).x_hat, r.x_hat[k + 1])
 
@@ -186,7 +187,9 @@ def test_the_mpc_solver_that_ran_is_recorded_and_archived(tmp_path) -> None:
     (stored,) = load(tmp_path / "r.h5")
     assert stored.result.mpc_solver == "riccati"
     assert run_experiment(load_config("configs/exp2.yaml", SHORT)).mpc_solver == "qr"
-    with pytest.raises(ConfigError, match=r"controller\.solver: riccati does not support u_max"):
+    with pytest.raises(
+        ConfigError, match=r"controller\.solver: riccati does not support input constraints"
+    ):
         load_config("configs/exp2.yaml", ["controller.solver=riccati", "controller.u_max=5"])
 
 

@@ -16,7 +16,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import lsq_linear
 
-from ubfmpc.mpc import MPC, MPCSettings, prediction_matrices
+from ubfmpc.estimators import Estimate
+from ubfmpc.mpc import MPC, InputBox, MPCSettings, prediction_matrices
 
 # ---------------------------------------------------------------------------------------------
 # systems
@@ -50,7 +51,7 @@ def robot_settings(q_dy: float, u_max: np.ndarray | None = None) -> MPCSettings:
         q_yw=np.ones(3),
         q_dy=np.full(3, q_dy),
         q_u=np.full(4, 1e-2),
-        u_max=u_max,
+        constraints=() if u_max is None else (InputBox.symmetric(u_max),),
     )
 
 
@@ -164,7 +165,7 @@ def test_increment_predictions_are_differences_of_output_predictions():
 @pytest.mark.parametrize(("label", "rho"), CASES)
 def test_qr_solution_equals_normal_equations_and_lstsq(label, rho, incf):
     A, B, C, s, x_hat, W = make_case(label, rho, incf)
-    sol = MPC(s, C, B.shape[1]).solve(A, B, x_hat, W)
+    sol = MPC(s, C, B.shape[1]).solve(A, B, Estimate.point(x_hat), W)
     A_st, b = stacked_reference(A, B, C, s, x_hat, W)
     U_ne = np.linalg.solve(A_st.T @ A_st, A_st.T @ b)
     U_ls = np.linalg.lstsq(A_st, b, rcond=None)[0]
@@ -180,7 +181,7 @@ def test_qr_solution_equals_normal_equations_and_lstsq(label, rho, incf):
 @pytest.mark.parametrize(("label", "rho"), CASES)
 def test_cz_norm_equals_cost_simulated_step_by_step(label, rho, incf):
     A, B, C, s, x_hat, W = make_case(label, rho, incf)
-    sol = MPC(s, C, B.shape[1]).solve(A, B, x_hat, W)
+    sol = MPC(s, C, B.shape[1]).solve(A, B, Estimate.point(x_hat), W)
     J_sim = cost_by_simulation(A, B, C, s, x_hat, W, sol.U)
     np.testing.assert_allclose(sol.J, J_sim, rtol=1e-9)
     # and it is the minimum: any perturbation costs more
@@ -221,7 +222,7 @@ def lqr_tracking(A, B, C, s: MPCSettings, x0, W) -> np.ndarray:
 @pytest.mark.parametrize(("label", "rho"), CASES)
 def test_stcf_equals_finite_horizon_lqr_tracking(label, rho):
     A, B, C, s, x_hat, W = make_case(label, rho, incf=False)
-    sol = MPC(s, C, B.shape[1]).solve(A, B, x_hat, W)
+    sol = MPC(s, C, B.shape[1]).solve(A, B, Estimate.point(x_hat), W)
     U_lqr = lqr_tracking(A, B, C, s, x_hat, W)
     scale = np.abs(U_lqr).max()
     np.testing.assert_allclose(sol.u, U_lqr[: B.shape[1]], rtol=0, atol=1e-8 * scale)
@@ -231,7 +232,7 @@ def test_stcf_equals_finite_horizon_lqr_tracking(label, rho):
 def test_incf_differs_from_lqr_tracking():
     """The LQR reference can fail: with Q_Δy ≠ 0 the MPC is no longer the tracking LQR."""
     A, B, C, s, x_hat, W = make_case("robot", None, incf=True)
-    sol = MPC(s, C, B.shape[1]).solve(A, B, x_hat, W)
+    sol = MPC(s, C, B.shape[1]).solve(A, B, Estimate.point(x_hat), W)
     assert not np.allclose(sol.u, lqr_tracking(A, B, C, s, x_hat, W)[:4], rtol=1e-3)
 
 
@@ -251,7 +252,7 @@ def test_qr_equals_lstsq_any_dimensions(n, ny, nu, N, rho, incf, seed):
     s = random_settings(rng, N, ny, nu, incf)
     x_hat, W = rng.standard_normal(n), rng.standard_normal((N, ny))
     mpc = MPC(s, C, nu)
-    sol = mpc.solve(A, B, x_hat, W)
+    sol = mpc.solve(A, B, Estimate.point(x_hat), W)
     A_st, b = stacked_reference(A, B, C, s, x_hat, W)
     U_ls = np.linalg.lstsq(A_st, b, rcond=None)[0]
     np.testing.assert_allclose(sol.U, U_ls, rtol=0, atol=1e-9 * max(1.0, np.abs(U_ls).max()))
@@ -260,8 +261,10 @@ def test_qr_equals_lstsq_any_dimensions(n, ny, nu, N, rho, incf, seed):
     )
     # the work buffers are reused: a second call with other data is not polluted by the first
     x2, W2 = rng.standard_normal(n), rng.standard_normal((N, ny))
-    sol2 = mpc.solve(A, B, x2, W2)
-    np.testing.assert_allclose(sol2.U, MPC(s, C, nu).solve(A, B, x2, W2).U, rtol=1e-13, atol=1e-13)
+    sol2 = mpc.solve(A, B, Estimate.point(x2), W2)
+    np.testing.assert_allclose(
+        sol2.U, MPC(s, C, nu).solve(A, B, Estimate.point(x2), W2).U, rtol=1e-13, atol=1e-13
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -272,9 +275,9 @@ def bounded_case(label, rho, incf, fraction):
     """A case whose bound is ``fraction`` of the largest unconstrained |u| of each input."""
     A, B, C, s, x_hat, W = make_case(label, rho, incf)
     nu = B.shape[1]
-    U = MPC(s, C, nu).solve(A, B, x_hat, W).U.reshape(-1, nu)
+    U = MPC(s, C, nu).solve(A, B, Estimate.point(x_hat), W).U.reshape(-1, nu)
     u_max = fraction * np.abs(U).max(axis=0)
-    sb = MPCSettings(s.horizon, s.q_yw, s.q_dy, s.q_u, u_max=u_max)
+    sb = MPCSettings(s.horizon, s.q_yw, s.q_dy, s.q_u, (InputBox.symmetric(u_max),))
     return A, B, C, s, sb, x_hat, W, u_max
 
 
@@ -283,7 +286,7 @@ def bounded_case(label, rho, incf, fraction):
 def test_bounded_solution_satisfies_kkt(label, rho, incf):
     A, B, C, _, sb, x_hat, W, u_max = bounded_case(label, rho, incf, fraction=0.4)
     nu = B.shape[1]
-    sol = MPC(sb, C, nu).solve(A, B, x_hat, W)
+    sol = MPC(sb, C, nu).solve(A, B, Estimate.point(x_hat), W)
     U_max = np.tile(u_max, sb.horizon)
     assert np.all(np.abs(sol.U) <= U_max)
     A_st, b = stacked_reference(A, B, C, sb, x_hat, W)
@@ -305,16 +308,16 @@ def test_bounded_solution_satisfies_kkt(label, rho, incf):
 
 def test_bounds_inside_return_the_unconstrained_solution_unchanged():
     A, B, C, s, sb, x_hat, W, _ = bounded_case("robot", None, True, fraction=1.5)
-    free = MPC(s, C, B.shape[1]).solve(A, B, x_hat, W)
-    bounded = MPC(sb, C, B.shape[1]).solve(A, B, x_hat, W)
+    free = MPC(s, C, B.shape[1]).solve(A, B, Estimate.point(x_hat), W)
+    bounded = MPC(sb, C, B.shape[1]).solve(A, B, Estimate.point(x_hat), W)
     np.testing.assert_array_equal(bounded.U, free.U)
     assert bounded.J == free.J
 
 
 def test_bounded_cost_is_not_below_the_unconstrained_cost():
     A, B, C, s, sb, x_hat, W, _ = bounded_case("unstable", 1.2, True, fraction=0.3)
-    free = MPC(s, C, B.shape[1]).solve(A, B, x_hat, W)
-    bounded = MPC(sb, C, B.shape[1]).solve(A, B, x_hat, W)
+    free = MPC(s, C, B.shape[1]).solve(A, B, Estimate.point(x_hat), W)
+    bounded = MPC(sb, C, B.shape[1]).solve(A, B, Estimate.point(x_hat), W)
     assert bounded.J > free.J
 
 
@@ -329,11 +332,12 @@ def test_bounded_cost_is_not_below_the_unconstrained_cost():
         dict(q_dy=np.ones(4)),
         dict(q_u=np.ones(3)),
         dict(horizon=0),
-        dict(u_max=np.array([1.0, 1.0, -1.0, 1.0])),
+        dict(constraints=(InputBox.symmetric(np.array([1.0, 1.0, -1.0, 1.0])),)),
+        dict(constraints=(InputBox(np.zeros(3), np.ones(3)),)),
     ],
 )
 def test_settings_of_the_wrong_shape_are_rejected(bad):
-    fields = dict(horizon=10, q_yw=np.ones(3), q_dy=np.ones(3), q_u=np.ones(4), u_max=None)
+    fields = dict(horizon=10, q_yw=np.ones(3), q_dy=np.ones(3), q_u=np.ones(4))
     fields.update(bad)
     C = np.hstack([np.eye(3), np.zeros((3, 3))])
     with pytest.raises(ValueError):

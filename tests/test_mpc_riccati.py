@@ -22,16 +22,19 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from test_mpc import cost_by_simulation, random_settings, random_system, robot_like_system
+from ubfmpc.estimators import Estimate
 from ubfmpc.mpc import (
     MPC,
     RICCATI_MIN_HORIZON,
     SOLVERS,
+    InputBox,
     MPCSettings,
     RiccatiMPC,
     make_mpc,
     prediction_matrices,
     solver_for,
     stacked_system,
+    support_problem,
 )
 from ubfmpc.mpc.base import SOLVER_NAMES
 
@@ -69,8 +72,8 @@ def test_riccati_equals_qr_and_lstsq(n, ny, nu, rho, incf, N):
     A, B, C = random_system(rng, n, ny, nu, rho)  # random B: (A, B) controllable, generically
     s = random_settings(rng, N, ny, nu, incf)
     x_hat, W = rng.standard_normal(n), rng.standard_normal((N, ny))
-    sol = RiccatiMPC(s, C, nu).solve(A, B, x_hat, W)
-    qr = MPC(s, C, nu).solve(A, B, x_hat, W)
+    sol = RiccatiMPC(s, C, nu).solve(A, B, Estimate.point(x_hat), W)
+    qr = MPC(s, C, nu).solve(A, B, Estimate.point(x_hat), W)
     U_ls, J_ls = lstsq_solution(A, B, C, s, x_hat, W)
     scale = np.abs(U_ls).max()
     assert_same_solution(sol, qr.U, qr.J, nu, scale)
@@ -87,8 +90,8 @@ def test_riccati_on_the_robot_double_integrator(incf):
     s = MPCSettings(N, np.ones(3), np.full(3, 3.0 if incf else 0.0), np.full(4, 1e-2))
     x_hat = np.concatenate([rng.uniform(-0.05, 0.05, 3), rng.uniform(-0.1, 0.1, 3)])
     W = rng.uniform(-0.05, 0.05, (N, 3))
-    sol = RiccatiMPC(s, C, 4).solve(A, B, x_hat, W)
-    qr = MPC(s, C, 4).solve(A, B, x_hat, W)
+    sol = RiccatiMPC(s, C, 4).solve(A, B, Estimate.point(x_hat), W)
+    qr = MPC(s, C, 4).solve(A, B, Estimate.point(x_hat), W)
     assert_same_solution(sol, qr.U, qr.J, 4, np.abs(qr.U).max())
 
 
@@ -108,7 +111,7 @@ def test_riccati_equals_lstsq_any_dimensions(n, ny, nu, N, rho, incf, seed):
     s = random_settings(rng, N, ny, nu, incf)
     x_hat, W = rng.standard_normal(n), rng.standard_normal((N, ny))
     mpc = RiccatiMPC(s, C, nu)
-    sol = mpc.solve(A, B, x_hat, W)
+    sol = mpc.solve(A, B, Estimate.point(x_hat), W)
     U_ls, J_ls = lstsq_solution(A, B, C, s, x_hat, W)
     assert_same_solution(sol, U_ls, J_ls, nu, max(1.0, np.abs(U_ls).max()))
     # J is eq. 13 along the simulated trajectory of U, not just a residual norm
@@ -118,8 +121,8 @@ def test_riccati_equals_lstsq_any_dimensions(n, ny, nu, N, rho, incf, seed):
     # the work arrays are reused: a second call with other data is not polluted by the first
     A2, B2, _ = random_system(rng, n, ny, nu, rho)
     x2, W2 = rng.standard_normal(n), rng.standard_normal((N, ny))
-    sol2 = mpc.solve(A2, B2, x2, W2)
-    fresh = RiccatiMPC(s, C, nu).solve(A2, B2, x2, W2)
+    sol2 = mpc.solve(A2, B2, Estimate.point(x2), W2)
+    fresh = RiccatiMPC(s, C, nu).solve(A2, B2, Estimate.point(x2), W2)
     np.testing.assert_array_equal(sol2.U, fresh.U)
     assert sol2.J == fresh.J
 
@@ -132,9 +135,9 @@ def test_a_singular_input_weight_is_reported_like_the_qr():
     s = MPCSettings(5, np.ones(2), np.ones(2), np.array([0.1, 0.0]))
     x_hat, W = rng.standard_normal(4), rng.standard_normal((5, 2))
     with pytest.raises(np.linalg.LinAlgError, match="singular"):
-        RiccatiMPC(s, C, 2).solve(A, B, x_hat, W)
+        RiccatiMPC(s, C, 2).solve(A, B, Estimate.point(x_hat), W)
     with pytest.raises(np.linalg.LinAlgError, match="singular"):
-        MPC(s, C, 2).solve(A, B, x_hat, W)
+        MPC(s, C, 2).solve(A, B, Estimate.point(x_hat), W)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -169,7 +172,7 @@ def test_riccati_replays_a_robot_run_like_the_qr(robot_run, N, incf, stride):
     u_qr, u_ri = np.empty((K, nu)), np.empty((K, nu))
     J_qr, J_ri = np.empty(K), np.empty(K)
     for i, k in enumerate(steps):
-        args = (result.A[k], result.B[k], result.x_hat[k], ref.preview(k, N))
+        args = (result.A[k], result.B[k], Estimate.point(result.x_hat[k]), ref.preview(k, N))
         a, b = qr.solve(*args), riccati.solve(*args)
         u_qr[i], u_ri[i], J_qr[i], J_ri[i] = a.u, b.u, a.J, b.J
     if cfg.controller.horizon == N and incf:
@@ -185,7 +188,8 @@ def test_riccati_replays_a_robot_run_like_the_qr(robot_run, N, incf, stride):
 
 
 def settings_with(N: int, solver: str = "auto", u_max: np.ndarray | None = None) -> MPCSettings:
-    return MPCSettings(N, np.ones(3), np.ones(3), np.full(4, 1e-2), u_max=u_max, solver=solver)
+    bounds = () if u_max is None else (InputBox.symmetric(u_max),)
+    return MPCSettings(N, np.ones(3), np.ones(3), np.full(4, 1e-2), bounds, solver=solver)
 
 
 C_ROBOT = np.hstack([np.eye(3), np.zeros((3, 3))])
@@ -223,8 +227,13 @@ def test_the_registry_holds_every_named_solver():
 
 def test_riccati_with_bounds_is_refused_with_a_clear_message():
     s = settings_with(40, "riccati", u_max=np.ones(4))
-    with pytest.raises(ValueError, match=r"does not support input bounds \(u_max\)"):
+    with pytest.raises(ValueError, match=r"riccati MPC solver does not support input constraints"):
         make_mpc(s, C_ROBOT, 4)
+    assert support_problem("riccati", s.constraints) == (
+        "riccati does not support input constraints; use solver: qr or auto"
+    )
+    assert support_problem("qr", s.constraints) is None
+    assert support_problem("auto", s.constraints) is None
 
 
 def test_an_unknown_solver_name_is_refused():
@@ -256,4 +265,6 @@ def test_riccati_rejects_data_of_the_wrong_shape(which):
     args = {"A": A, "B": B, "x_hat": np.zeros(6), "W": np.zeros((10, 3))}
     args[which] = np.zeros((*args[which].shape[:-1], args[which].shape[-1] - 1))
     with pytest.raises(ValueError, match="must have shapes"):
-        RiccatiMPC(settings_with(10), C, 4).solve(**args)
+        RiccatiMPC(settings_with(10), C, 4).solve(
+            args["A"], args["B"], Estimate.point(args["x_hat"]), args["W"]
+        )

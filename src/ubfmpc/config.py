@@ -42,7 +42,7 @@ from .discretize import discretizer
 from .estimators import make_estimator
 from .estimators.base import EstimatorSettings
 from .loop import LoopSetup
-from .mpc import MPCSettings, make_mpc
+from .mpc import Constraint, InputBox, MPCSettings, make_mpc, support_problem
 from .plants import PlantInfo, add_search_path, fingerprint, make_plant, shape_problems
 from .reference import Reference, build_reference
 
@@ -282,12 +282,15 @@ class Controller(_Model):
         "linear in N, no u_max; auto: riccati above N = 10 without u_max, else qr",
     )
 
+    def constraints(self) -> tuple[Constraint, ...]:
+        """The constraint values of this section (``u_max``: a symmetric input box)."""
+        return () if self.u_max is None else (InputBox.symmetric(self.u_max),)
+
     @model_validator(mode="after")
-    def _solver_supports_bounds(self) -> Controller:
-        if self.solver == "riccati" and self.u_max is not None:
-            raise ValueError(
-                "solver: riccati does not support u_max; use solver: qr (or auto) with bounds"
-            )
+    def _solver_supports_constraints(self) -> Controller:
+        problem = support_problem(self.solver, self.constraints())
+        if problem is not None:
+            raise ValueError(f"solver: {problem}")
         return self
 
 
@@ -791,7 +794,7 @@ def mpc_settings(cfg: Config, ny: int | None = None, nu: int | None = None) -> M
         q_yw=_diag(c.q_yw, ny),
         q_dy=q_dy,
         q_u=_diag(c.q_u, nu),
-        u_max=None if c.u_max is None else _diag(c.u_max, nu),
+        constraints=c.constraints(),
         solver=c.solver,
     )
 

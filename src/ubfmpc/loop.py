@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from .estimators import EmptyIntersectionError, Estimator
+from .estimators import EmptyIntersectionError, Estimate, Estimator
 from .mpc import MPCSolver
 from .plants import PlantInfo, state_bound, stepper
 from .reference import Reference
@@ -142,8 +142,9 @@ class LoopSetup:
     plant : a plant of the contract (:mod:`ubfmpc.plants.base`); info : its PlantInfo.
     reference : the sampled reference ``w`` (T, ny) and its preview.
     discretize : ``(A_c, B_c, Ts) → (A_k, B_k)``, ZOH or Euler (paper eq. 30).
-    mpc : the controller (``solve(A, B, x̂, W) → MPCSolution``, paper eq. 13–28; its
-        ``solver_name`` is recorded with the run).
+    mpc : the controller (``solve(A, B, estimate, W, u_prev) → MPCSolution``, paper
+        eq. 13–28; its ``solver_name`` is recorded with the run).
+    u_prev : (nu,) the input taken as applied before the first step, u_{−1} (None: zero).
     estimator : the state estimator (``initial()``, ``step(u, A, B, y)``).
     Ts : sampling period [s].
     x0 : (n,) the true initial state.
@@ -172,6 +173,7 @@ class LoopSetup:
     cost: str = ""
     seed: int = 0
     config_yaml: str = ""
+    u_prev: np.ndarray | None = None
 
 
 def simulate(
@@ -187,7 +189,8 @@ def simulate(
 
     1. ``x̂_k`` is the estimate after measuring ``y_k`` (k = 0: the prior centre);
     2. model update: ``A_k, B_k`` = discretised ``A_c(x̂_k), B_c(x̂_k)`` (eq. 30);
-    3. control: ``u_k`` by the MPC from ``x̂_k`` with ``A_k, B_k`` frozen, preview ``w_{k+1…k+N}``;
+    3. control: ``u_k`` by the MPC from the estimate at k (x̂_k and its set) and u_{k−1}, with
+       ``A_k, B_k`` frozen, preview ``w_{k+1…k+N}``;
     4. plant: ``x_{k+1}`` from ``x_k`` with ``u_k`` held (RK4 of eq. 29, or the linear-like
        discrete model at the true state), plus optional bounded process noise;
     5. measure: ``y_{k+1} = C x_{k+1} + n_{k+1}``, ``n ~ U(−r_true, r_true)``;
@@ -241,6 +244,7 @@ def simulate(
     x[0] = x_k
     y[0] = C @ x_k + rng.uniform(-r_true, r_true)
     est = estimator.initial()
+    u_prev = np.zeros(nu) if setup.u_prev is None else np.asarray(setup.u_prev, dtype=float)
     status, error, k = "complete", "", 0
     clock = time.perf_counter
     stage = "the estimator"  # which part of the loop a fault comes from (its message)
@@ -254,7 +258,8 @@ def simulate(
             _finite("the estimate's box x_lo", est.x_lo, k)
             _finite("the estimate's box x_hi", est.x_hi, k)
 
-            x_ctrl = x_k if state_feedback else est.x_hat
+            seen = Estimate.point(x_k) if state_feedback else est
+            x_ctrl = seen.x_hat
             what = "true state" if state_feedback else "estimate"
             stage = f"the model update at the {what}"
             t0 = clock()
@@ -264,7 +269,7 @@ def simulate(
             _finite("the discrete model B_k", B_k, k)
             stage = "the MPC"
             t1 = clock()
-            sol = mpc.solve(A_k, B_k, x_ctrl, ref.preview(k, N))  # step 3, eq. 24–28
+            sol = mpc.solve(A_k, B_k, seen, ref.preview(k, N), u_prev)  # step 3, eq. 24–28
             t2 = clock()
             A_rec[k], B_rec[k], u[k], cost[k] = A_k, B_k, sol.u, sol.J
             timing["model"][k], timing["controller"][k] = t1 - t0, t2 - t1
@@ -295,7 +300,7 @@ def simulate(
             est = estimator.step(sol.u, A_k, B_k, y_next)  # step 6
             t4 = clock()
             timing["plant"][k], timing["estimator"][k] = t3 - t2, t4 - t3  # plant: steps 4–5
-            x_k = x_next
+            x_k, u_prev = x_next, sol.u
             events[k + 1] = est.events
             if progress is not None:
                 progress(k)

@@ -19,6 +19,8 @@ from typing import Protocol
 
 import numpy as np
 
+from ubfmpc.sets import Box, ConvexSet
+
 UBF_UPDATES = ("paper", "joint")
 ON_EMPTY_POLICIES = ("inflate_r", "skip", "raise")
 WIN_SOLVERS = ("highs", "dual")
@@ -108,23 +110,39 @@ class EstimatorSettings:
 
 @dataclass(frozen=True)
 class Estimate:
-    """One estimator output.
+    """One estimator output: the point estimate and the estimator's set.
 
     Attributes
     ----------
     x_hat : (n,) point estimate.
-    x_lo, x_hi : (n,) the box [x_lo, x_hi]; it always contains ``x_hat``.
+    set : the estimator's set of states (:mod:`ubfmpc.sets`: the UBF's and WIN's box, the
+        Kalman filter's κσ ellipsoid); its hull always contains ``x_hat``.
     events : empty-intersection (UBF) or infeasible/failed-LP (WIN) events in this step.
     rho_hat : (n,) WIN only: the estimated bound θρ̄.
     r_hat : (ny,) WIN only: the estimated bound θr̄.
     """
 
     x_hat: np.ndarray
-    x_lo: np.ndarray
-    x_hi: np.ndarray
+    set: ConvexSet
     events: int
     rho_hat: np.ndarray | None = None
     r_hat: np.ndarray | None = None
+
+    @classmethod
+    def point(cls, x: np.ndarray) -> Estimate:
+        """The exact state ``x`` as an estimate (state feedback): the set is the point itself."""
+        x = np.asarray(x, dtype=float)
+        return cls(x, Box(x, x), 0)
+
+    @property
+    def x_lo(self) -> np.ndarray:
+        """(n,) lower edge of the set's interval hull (what the archive records)."""
+        return self.set.hull().lo
+
+    @property
+    def x_hi(self) -> np.ndarray:
+        """(n,) upper edge of the set's interval hull."""
+        return self.set.hull().hi
 
 
 class Estimator(Protocol):
@@ -151,4 +169,4 @@ def prior_estimate(
 ) -> Estimate:
     """The k = 0 estimate shared by all estimators: prior centre and prior box, no events."""
     lo, hi = settings.prior_lo.copy(), settings.prior_hi.copy()
-    return Estimate(0.5 * (lo + hi), lo, hi, 0, rho_hat, r_hat)
+    return Estimate(0.5 * (lo + hi), Box(lo, hi), 0, rho_hat, r_hat)

@@ -4,7 +4,8 @@ The uniform bounds become variances of the uniform distributions::
 
     Q = diag(ρ²/3),   R = diag(r²/3),   P_0 = diag(((x̄_0 − x̲_0)/2)²/3),   x̂_0 = prior centre.
 
-The box is x̂ ± 3σ with σ = sqrt(diag P) (it is not a guaranteed enclosure).
+The set is the 3σ ellipsoid (x − x̂)ᵀ P⁻¹ (x − x̂) ≤ 3², whose box is x̂ ± 3σ with
+σ = sqrt(diag P) (neither is a guaranteed enclosure).
 """
 
 from __future__ import annotations
@@ -12,9 +13,10 @@ from __future__ import annotations
 import numpy as np
 
 from ubfmpc.estimators.base import Estimate, EstimatorSettings, prior_estimate
+from ubfmpc.sets import Ellipsoid
 
 BOX_SIGMAS = 3.0
-"""Half-width of the reported box in standard deviations."""
+"""κ of the reported ellipsoid and box: half-widths in standard deviations."""
 
 
 def kf_predict(
@@ -60,5 +62,4 @@ class KF:
         """One cycle k−1 → k: predict with A_{k−1}, B_{k−1} u_{k−1}, then assimilate y_k."""
         x, P = kf_predict(self.x, self.P, A, B @ u_prev, self.Q)
         self.x, self.P = kf_update(x, P, self.settings.C, y, self.R)
-        band = BOX_SIGMAS * np.sqrt(np.maximum(np.diag(self.P), 0.0))
-        return Estimate(self.x.copy(), self.x - band, self.x + band, 0)
+        return Estimate(self.x.copy(), Ellipsoid(self.x.copy(), self.P.copy(), BOX_SIGMAS), 0)

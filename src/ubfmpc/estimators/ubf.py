@@ -43,6 +43,7 @@ from ubfmpc.estimators.base import (
     prior_estimate,
 )
 from ubfmpc.estimators.highs import quiet_highs, run_highs
+from ubfmpc.sets import Box as BoxSet
 
 FEAS_TOL = 1e-9
 """Relative feasibility tolerance: a box inverted by less than ``FEAS_TOL·(1 + |x|)`` is collapsed
@@ -52,7 +53,7 @@ INFLATE_MARGIN = 1e-9
 """After ``inflate_r`` the update is redone with λ*·(1 + INFLATE_MARGIN)·r, so that the
 intersection is not a degenerate point lost to rounding."""
 
-Box = tuple[np.ndarray, np.ndarray]
+Edges = tuple[np.ndarray, np.ndarray]  # (lo, hi) of a box, (n,) each
 
 
 # --------------------------------------------------------------------------- time update
@@ -73,7 +74,7 @@ def _time_update(lo, hi, A, Bu, rho):
 
 def ubf_time_update(
     lo: np.ndarray, hi: np.ndarray, A: np.ndarray, Bu: np.ndarray, rho: np.ndarray
-) -> Box:
+) -> Edges:
     """Interval-arithmetic time update, paper eq. (9)–(10), docs/estimators.md §2.4.
 
     Centre–radius form ``c⁺ = A c + B u``, ``d⁺ = |A| d + ρ``; this is exactly the bounding box
@@ -132,7 +133,7 @@ def _clip(lo, hi, idx, coef, y, r, tol):
     return _close(lo, hi, tol), lo, hi
 
 
-def _close_box(lo: np.ndarray, hi: np.ndarray, tol: float) -> Box | None:
+def _close_box(lo: np.ndarray, hi: np.ndarray, tol: float) -> Edges | None:
     """``None`` when the box is inverted beyond ``tol``; else the box with rounding-inverted
     coordinates collapsed to their midpoint (never an inverted box)."""
     lo, hi = np.array(lo, dtype=float), np.array(hi, dtype=float)
@@ -147,7 +148,7 @@ def clip_unit_rows(
     y: np.ndarray,
     r: np.ndarray,
     tol: float = FEAS_TOL,
-) -> Box | None:
+) -> Edges | None:
     """Closed-form data update for unit-row C (docs/estimators.md §2.5 case 1), paper eq. (11).
 
     Row k reads ``y_k − r_k ≤ coef_k x_{idx_k} ≤ y_k + r_k``, i.e. x_{idx_k} lies in
@@ -192,7 +193,7 @@ class BoxPolytopeBBox:
 
     def solve(
         self, d: np.ndarray, G: np.ndarray, a: np.ndarray, b: np.ndarray, F: np.ndarray
-    ) -> Box | None:
+    ) -> Edges | None:
         """``(min_P Fδ, max_P Fδ)``, each (rows of F,), or ``None`` when P is empty.
 
         Parameters: d (N,) ≥ 0 box radius; G (m, N); a, b (m,) row bounds; F (K, N).
@@ -249,7 +250,7 @@ def _bbox(
     r: np.ndarray,
     lp: BoxPolytopeBBox,
     tol: float,
-) -> Box | None:
+) -> Edges | None:
     """``c + bbox{F δ : −d ≤ δ ≤ d, s − r ≤ G δ ≤ s + r}``, or ``None`` when empty."""
     mm = lp.solve(d, G, s - r, s + r, F)
     if mm is None:
@@ -267,7 +268,7 @@ def ubf_data_update(
     lp: BoxPolytopeBBox | None = None,
     rows: tuple[np.ndarray, np.ndarray] | None = None,
     tol: float = FEAS_TOL,
-) -> Box | None:
+) -> Edges | None:
     """Data update, paper eq. (11), docs/estimators.md §2.5: bbox([lo, hi] ∩ {|y − C x| ≤ r}).
 
     Closed form for unit-row C (:func:`clip_unit_rows`; ``rows = unit_rows(C)`` may be passed
@@ -308,7 +309,7 @@ def ubf_joint_update(
     lp: BoxPolytopeBBox | None = None,
     rows: tuple[np.ndarray, np.ndarray] | None = None,
     tol: float = FEAS_TOL,
-) -> Box | None:
+) -> Edges | None:
     """Joint one-step update, docs/estimators.md §2.7: the bounding box of
 
         {A x + B u + ν : lo ≤ x ≤ hi, −ρ ≤ ν ≤ ρ, y − r ≤ C(A x + B u + ν) ≤ y + r},
@@ -381,7 +382,7 @@ class UBF:
         pred = ubf_time_update(self._lo, self._hi, A, Bu, s.rho)
         lp, rows, tol = self._lp, self._rows, self.tol
 
-        def solve(r: np.ndarray) -> Box | None:
+        def solve(r: np.ndarray) -> Edges | None:
             if s.ubf_update == "joint":
                 lo, hi = self._lo, self._hi
                 return ubf_joint_update(lo, hi, A, Bu, s.rho, s.C, y, r, lp=lp, rows=rows, tol=tol)
@@ -398,16 +399,16 @@ class UBF:
                 c, d, G = 0.5 * (pred[0] + pred[1]), 0.5 * (pred[1] - pred[0]), s.C
             box = self._on_empty(solve, pred, d, G, y - s.C @ c)
         self._lo, self._hi = box
-        return Estimate(0.5 * (box[0] + box[1]), box[0].copy(), box[1].copy(), events)
+        return Estimate(0.5 * (box[0] + box[1]), BoxSet(box[0].copy(), box[1].copy()), events)
 
     def _on_empty(
         self,
-        solve: Callable[[np.ndarray], Box | None],
-        pred: Box,
+        solve: Callable[[np.ndarray], Edges | None],
+        pred: Edges,
         d: np.ndarray,
         G: np.ndarray,
         residual: np.ndarray,
-    ) -> Box:
+    ) -> Edges:
         """Apply the ``on_empty`` policy (§2.6); the fallback of every policy is ``pred``."""
         s = self.settings
         if s.on_empty == "raise":

@@ -59,6 +59,7 @@ from ubfmpc.estimators.base import Estimate, EstimatorSettings, prior_estimate
 from ubfmpc.estimators.highs import HIGHS_THREADS, quiet_highs, run_highs
 from ubfmpc.estimators.ubf import ubf_time_update
 from ubfmpc.estimators.win_lp import DualWindow
+from ubfmpc.sets import Box
 
 INF = highspy.kHighsInf
 __all__ = ["BOX_INFLATION", "HIGHS_THREADS", "THETA_FLOOR", "WIN"]
@@ -301,15 +302,14 @@ class WIN:
         if solved is not None:
             theta, lo, hi = solved
             self.theta = theta
-            return Estimate(0.5 * (lo + hi), lo, hi, 0, theta * s.rho, theta * s.r)
+            return Estimate(0.5 * (lo + hi), Box(lo, hi), 0, theta * s.rho, theta * s.r)
         self.n_events += 1
         last = self._last
         lo, hi = ubf_time_update(last.x_lo, last.x_hi, A, Bu, self.theta * s.rho)
         x_hat = A @ last.x_hat + Bu
         return Estimate(
             x_hat,
-            np.minimum(lo, x_hat),
-            np.maximum(hi, x_hat),
+            Box(np.minimum(lo, x_hat), np.maximum(hi, x_hat)),
             1,
             self.theta * s.rho,
             self.theta * s.r,

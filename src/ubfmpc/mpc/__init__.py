@@ -7,25 +7,27 @@ optimal cost J); they agree to rounding. ``make_mpc(settings, C, nu)`` builds th
 
 - ``"qr"`` — :class:`MPC` (:mod:`ubfmpc.mpc.qr`), the paper's condensed square-root solution:
   one Householder QR of the stacked system [𝒜 | b] (eq. 24–28), O(N³). The reference solver.
-  Supports the symmetric input bounds ``u_max`` (extension, BVLS on R₁ U ≈ c₁).
+  Keeps input boxes (extension, BVLS on R₁ U ≈ c₁).
 - ``"riccati"`` — :class:`RiccatiMPC` (:mod:`ubfmpc.mpc.riccati`), a square-root Riccati
   recursion (backward sweep of QR-updated cost-to-go factors, forward pass), O(N) in the
-  horizon. No input bounds: with ``u_max`` set it raises ValueError.
-- ``"auto"`` — ``"riccati"`` when N > ``RICCATI_MIN_HORIZON`` and no ``u_max`` is set, else
-  ``"qr"``.
+  horizon. No constraints yet.
+- ``"auto"`` — ``"riccati"`` when N > ``RICCATI_MIN_HORIZON`` and it supports every constraint
+  of the settings, else ``"qr"``.
+
+What each solver keeps is its ``SUPPORTS`` (constraint types of :mod:`ubfmpc.mpc.constraints`);
+:func:`solver_for` and the solvers' own check read it, nothing else.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 
 from ubfmpc.mpc.base import MPCSettings, MPCSolution, MPCSolver
+from ubfmpc.mpc.constraints import Constraint, InputBox, unsupported
 from ubfmpc.mpc.qr import MPC, PredictionMatrices, prediction_matrices, stacked_system
 from ubfmpc.mpc.riccati import RiccatiMPC
 
-SOLVERS: dict[str, Callable[[MPCSettings, np.ndarray, int], MPCSolver]] = {
+SOLVERS: dict[str, type[MPC] | type[RiccatiMPC]] = {
     "qr": MPC,
     "riccati": RiccatiMPC,
 }
@@ -42,9 +44,25 @@ def solver_for(settings: MPCSettings) -> str:
     """The name of the solver ``make_mpc`` builds for ``settings`` (resolves ``"auto"``)."""
     if settings.solver != "auto":
         return settings.solver
-    if settings.u_max is None and int(settings.horizon) > RICCATI_MIN_HORIZON:
+    riccati_keeps_all = not unsupported(settings.constraints, RiccatiMPC.SUPPORTS)
+    if riccati_keeps_all and int(settings.horizon) > RICCATI_MIN_HORIZON:
         return "riccati"
     return "qr"
+
+
+def support_problem(solver: str, constraints: tuple[Constraint, ...]) -> str | None:
+    """Why ``solver`` (a key of :data:`SOLVERS`, or ``"auto"``) cannot keep ``constraints``, or
+    None when it can (``"auto"`` always can: it picks a solver that does)."""
+    if solver == "auto":
+        return None
+    missing = unsupported(constraints, SOLVERS[solver].SUPPORTS)
+    if not missing:
+        return None
+    able = [name for name, cls in SOLVERS.items() if not unsupported(constraints, cls.SUPPORTS)]
+    return (
+        f"{solver} does not support {', '.join(missing)} constraints; use solver: "
+        f"{' or '.join([*able, 'auto'])}"
+    )
 
 
 def make_mpc(settings: MPCSettings, C: np.ndarray, nu: int) -> MPCSolver:
@@ -61,7 +79,7 @@ def make_mpc(settings: MPCSettings, C: np.ndarray, nu: int) -> MPCSolver:
     Raises
     ------
     ValueError
-        Settings of the wrong sizes, or ``"riccati"`` with ``u_max``.
+        Settings of the wrong sizes, or constraints the named solver does not support.
     """
     return SOLVERS[solver_for(settings)](settings, C, nu)
 
@@ -70,6 +88,8 @@ __all__ = [
     "MPC",
     "RICCATI_MIN_HORIZON",
     "SOLVERS",
+    "Constraint",
+    "InputBox",
     "MPCSettings",
     "MPCSolution",
     "MPCSolver",
@@ -79,4 +99,5 @@ __all__ = [
     "prediction_matrices",
     "solver_for",
     "stacked_system",
+    "support_problem",
 ]

@@ -15,6 +15,9 @@ from typing import Protocol
 
 import numpy as np
 
+from ..estimators.base import Estimate
+from .constraints import Constraint, input_bounds, unsupported
+
 SOLVER_NAMES = ("auto", "qr", "riccati")  # "auto" and the keys of ubfmpc.mpc.SOLVERS
 
 
@@ -32,18 +35,18 @@ class MPCSettings:
         Diagonal of Q_Δy, the output-increment weight (all zeros: the standard cost StCF).
     q_u : ndarray, shape (nu,)
         Diagonal of Q_u, the input weight inside the norm ‖Q_u u‖².
-    u_max : ndarray, shape (nu,), optional
-        Symmetric input bound |u| ≤ u_max [N·m] on every step of the horizon (extension).
+    constraints : tuple of constraint values (:mod:`ubfmpc.mpc.constraints`)
+        Kept on every step of the horizon (extension beyond the paper); empty: none.
     solver : str
         ``"qr"`` (condensed QR, eq. 24–28), ``"riccati"`` (square-root Riccati recursion, linear
-        in N) or ``"auto"`` (chosen by :func:`ubfmpc.mpc.make_mpc` from N and u_max).
+        in N) or ``"auto"`` (chosen by :func:`ubfmpc.mpc.make_mpc` from N and the constraints).
     """
 
     horizon: int
     q_yw: np.ndarray
     q_dy: np.ndarray
     q_u: np.ndarray
-    u_max: np.ndarray | None = None
+    constraints: tuple[Constraint, ...] = ()
     solver: str = "auto"
 
     def __post_init__(self) -> None:
@@ -51,6 +54,7 @@ class MPCSettings:
             raise ValueError(
                 f"solver must be one of {', '.join(SOLVER_NAMES)}, got {self.solver!r}"
             )
+        object.__setattr__(self, "constraints", tuple(self.constraints))
 
 
 @dataclass(frozen=True)
@@ -73,15 +77,22 @@ class MPCSolution:
 
 
 class MPCSolver(Protocol):
-    """What the closed loop needs of a solver: its name, horizon, and one step."""
+    """What the closed loop needs of a solver: its name, horizon, the constraint types it
+    keeps (``SUPPORTS``), and one step.
 
+    ``solve(A, B, estimate, W, u_prev)``: A (n, n), B (n, nu) frozen over the horizon; the
+    estimate record at k (its ``x_hat`` starts the prediction; its ``set`` is there for
+    constraint tightening); W (N, ny) the reference preview w_{k+1} … w_{k+N}; u_prev (nu,) the
+    input applied at k − 1 (None: zero, as before the first step, u_{−1} = 0).
+    """
+
+    SUPPORTS: frozenset[type]
     solver_name: str  # the solver actually used: "qr" or "riccati"
     settings: MPCSettings
     N: int
 
-    def solve(
-        self, A: np.ndarray, B: np.ndarray, x_hat: np.ndarray, W: np.ndarray
-    ) -> MPCSolution: ...
+    def solve(self, A: np.ndarray, B: np.ndarray, estimate: Estimate, W: np.ndarray,
+              u_prev: np.ndarray | None = None) -> MPCSolution: ...  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -92,7 +103,7 @@ class CheckedSettings:
     q_yw: np.ndarray  # (ny,)
     q_dy: np.ndarray  # (ny,)
     q_u: np.ndarray  # (nu,)
-    u_max: np.ndarray | None  # (nu,) positive, or None
+    u_bounds: tuple[np.ndarray, np.ndarray] | None  # (lower, upper), (nu,) each, or None
 
     @property
     def incremental(self) -> bool:
@@ -100,8 +111,17 @@ class CheckedSettings:
         return bool(np.any(self.q_dy != 0.0))
 
 
-def check_settings(settings: MPCSettings, ny: int, nu: int) -> CheckedSettings:
-    """Validate ``settings`` against the sizes ny (from C) and nu; raise ValueError if wrong."""
+def check_settings(
+    settings: MPCSettings, ny: int, nu: int, solver: str, supports: frozenset[type]
+) -> CheckedSettings:
+    """Validate ``settings`` against the sizes ny (from C) and nu and against what the solver
+    called ``solver`` supports (its ``SUPPORTS``); raise ValueError if wrong."""
+    missing = unsupported(settings.constraints, supports)
+    if missing:
+        raise ValueError(
+            f"the {solver} MPC solver does not support {', '.join(missing)} constraints; use a "
+            "solver that does (ubfmpc.mpc.SOLVERS), or 'auto', which picks one"
+        )
     N = int(settings.horizon)
     q_yw = np.asarray(settings.q_yw, dtype=float).reshape(-1)
     q_dy = np.asarray(settings.q_dy, dtype=float).reshape(-1)
@@ -112,9 +132,5 @@ def check_settings(settings: MPCSettings, ny: int, nu: int) -> CheckedSettings:
         raise ValueError(f"q_yw and q_dy need {ny} values, got {q_yw.size} and {q_dy.size}")
     if q_u.shape != (nu,):
         raise ValueError(f"q_u needs {nu} values, got {q_u.size}")
-    u_max = None
-    if settings.u_max is not None:
-        u_max = np.asarray(settings.u_max, dtype=float).reshape(-1)
-        if u_max.shape != (nu,) or np.any(u_max <= 0.0):
-            raise ValueError(f"u_max needs {nu} positive values, got {settings.u_max!r}")
-    return CheckedSettings(N=N, q_yw=q_yw, q_dy=q_dy, q_u=q_u, u_max=u_max)
+    u_bounds = input_bounds(settings.constraints, nu)
+    return CheckedSettings(N=N, q_yw=q_yw, q_dy=q_dy, q_u=q_u, u_bounds=u_bounds)

@@ -19,7 +19,7 @@ found by one Householder QR of the augmented matrix ``[𝒜 | b]`` (eq. 25, 27�
 factor holds ``R₁`` and ``c₁`` (``R₁ U = c₁``) and, in its last diagonal entry, ``±‖c_z‖`` with
 ``J = ‖c_z‖²``. The move applied is ``u_k = M U``, the first ``n_u`` entries of U.
 
-Extension beyond the paper: optional symmetric torque bounds ``|u_{k+j}| ≤ u_max`` on every step
+Extension beyond the paper: optional input bounds ``lower ≤ u_{k+j} ≤ upper`` on every step
 of the horizon. The problem becomes a bounded least-squares problem with the same matrices. Since
 ``‖𝒜U − b‖² = ‖R₁U − c₁‖² + ‖c_z‖²`` for every U, it is solved on the small triangular system
 ``R₁ U ≈ c₁`` (Nn_u × Nn_u) by bounded-variable least squares (BVLS, ``scipy.optimize.lsq_linear``);
@@ -38,7 +38,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import lapack
 
+from ubfmpc.estimators.base import Estimate
 from ubfmpc.mpc.base import MPCSettings, MPCSolution, check_settings
+from ubfmpc.mpc.constraints import InputBox
 
 __all__ = [
     "MPC",
@@ -190,13 +192,16 @@ class MPC:
     """
 
     solver_name = "qr"
+    SUPPORTS: frozenset[type] = frozenset({InputBox})
 
     def __init__(self, settings: MPCSettings, C: np.ndarray, nu: int) -> None:
         C = np.array(C, dtype=float)
         ny, n = C.shape
-        chk = check_settings(settings, ny, nu)
+        chk = check_settings(settings, ny, nu, self.solver_name, self.SUPPORTS)
         N, q_yw, q_dy, q_u = chk.N, chk.q_yw, chk.q_dy, chk.q_u
-        self._U_max = None if chk.u_max is None else np.tile(chk.u_max, N)  # (N nu,)
+        self._U_bounds = None  # (U_lo, U_hi) (N nu,) each on U = (u_k, …, u_{k+N−1}), or None
+        if chk.u_bounds is not None:
+            self._U_bounds = (np.tile(chk.u_bounds[0], N), np.tile(chk.u_bounds[1], N))
         self.settings = settings
         self.C = C
         self.N, self.n, self.ny, self.nu = N, n, ny, nu
@@ -260,7 +265,8 @@ class MPC:
             self._s_bdy *= self._q_DY  # −Q_ΔY F_Δ x̂ (eq. 18, Δŷ_{k+1} = ŷ_{k+1} − C x̂_k)
         np.take(self._s, self._idx_T, out=self._aug.T, mode="clip")  # C-order view: fast gather
 
-    def solve(self, A: np.ndarray, B: np.ndarray, x_hat: np.ndarray, W: np.ndarray) -> MPCSolution:
+    def solve(self, A: np.ndarray, B: np.ndarray, estimate: Estimate, W: np.ndarray,
+              u_prev: np.ndarray | None = None) -> MPCSolution:  # fmt: skip
         """One MPC step: the minimiser of eq. 13 by QR of the stacked system (eq. 24–28).
 
         Parameters
@@ -269,10 +275,12 @@ class MPC:
             Discrete state matrix, frozen over the horizon.
         B : ndarray, shape (n, nu)
             Discrete input matrix, frozen over the horizon.
-        x_hat : ndarray, shape (n,)
-            State estimate x̂_k.
+        estimate : Estimate
+            The estimate at k; the prediction starts from its x̂_k.
         W : ndarray, shape (N, ny)
             Reference preview (w_{k+1}, …, w_{k+N}).
+        u_prev : ndarray, shape (nu,), optional
+            u_{k−1} (no constraint type of this solver reads it yet).
 
         Returns
         -------
@@ -280,7 +288,7 @@ class MPC:
             First move u_k [N·m], the sequence U and the cost J = ‖c_z‖².
         """
         nU = self.N * self.nu
-        self._fill(A, B, x_hat, W)
+        self._fill(A, B, estimate.x_hat, W)
         qr, _, _, info = self._geqrf(self._aug, lwork=self._lwork, overwrite_a=1)
         if info != 0:
             raise np.linalg.LinAlgError(f"dgeqrf failed (info = {info})")
@@ -291,16 +299,17 @@ class MPC:
         if info != 0:
             raise np.linalg.LinAlgError(f"R₁ is singular (dtrtrs info = {info})")
         J = float(qr[nU, nU] ** 2)  # J = ‖c_z‖² (eq. 28)
-        U_max = self._U_max
-        if U_max is not None and np.any(np.abs(U) > U_max):
-            U, J = _bounded_solve(np.triu(qr[:nU, :nU]), c1, U_max, J)
+        bounds = self._U_bounds
+        if bounds is not None and not np.all((bounds[0] <= U) & (bounds[1] >= U)):
+            U, J = _bounded_solve(np.triu(qr[:nU, :nU]), c1, bounds, J)
         return MPCSolution(u=U[: self.nu].copy(), U=U, J=J)
 
 
 def _bounded_solve(
-    R1: np.ndarray, c1: np.ndarray, U_max: np.ndarray, J_z: float
+    R1: np.ndarray, c1: np.ndarray, bounds: tuple[np.ndarray, np.ndarray], J_z: float
 ) -> tuple[np.ndarray, float]:
-    """Bounded least squares ``min ‖R₁U − c₁‖² + ‖c_z‖²`` s.t. ``|U| ≤ U_max`` (extension).
+    """Bounded least squares ``min ‖R₁U − c₁‖² + ‖c_z‖²`` s.t. ``U_lo ≤ U ≤ U_hi`` (extension),
+    ``bounds = (U_lo, U_hi)`` (N nu,) each.
 
     ``‖𝒜U − b‖² = ‖R₁U − c₁‖² + ‖c_z‖²`` holds for every U (Q is orthogonal), so the bounded
     problem on 𝒜 equals this small triangular one. Solved by BVLS (Stark & Parker).
@@ -313,7 +322,7 @@ def _bounded_solve(
     """
     from scipy.optimize import lsq_linear  # only with active bounds: kept off the start-up path
 
-    res = lsq_linear(R1, c1, bounds=(-U_max, U_max), method="bvls", tol=1e-12)
-    U = np.clip(res.x, -U_max, U_max)
+    res = lsq_linear(R1, c1, bounds=bounds, method="bvls", tol=1e-12)
+    U = np.clip(res.x, *bounds)
     r = R1 @ U - c1
     return U, float(r @ r + J_z)

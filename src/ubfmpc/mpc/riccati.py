@@ -35,7 +35,7 @@ u_i = −R_uu,i⁻¹ (R_ux,i x_i + r_u,i), x_{i+1} = A x_i + B u_i; and J = V_0(
 as the QR's ‖c_z‖² (eq. 28).
 
 R_uu,i is nonsingular when every q_u > 0 (Q_u is a block of D_u). There are no input bounds on
-this path; :func:`ubfmpc.mpc.make_mpc` sends a problem with ``u_max`` to the QR solver.
+this path (``SUPPORTS`` is empty); ``auto`` sends a constrained problem to the QR solver.
 
 The whole step (D from A, B, C, the two sweeps) runs in one numba kernel; the class keeps the
 weights and the work arrays built once per run.
@@ -46,6 +46,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ubfmpc.estimators.base import Estimate
 from ubfmpc.mpc.base import MPCSettings, MPCSolution, check_settings
 
 __all__ = ["RiccatiMPC"]
@@ -202,7 +203,7 @@ class RiccatiMPC:
     Parameters
     ----------
     settings : MPCSettings
-        ``u_max`` must be None (no bounds on this path); ``solver`` is not read here.
+        No constraints on this path (``SUPPORTS`` is empty); ``solver`` is not read here.
     C : ndarray, shape (ny, n)
         Output matrix, fixed within a run.
     nu : int
@@ -210,16 +211,12 @@ class RiccatiMPC:
     """
 
     solver_name = "riccati"
+    SUPPORTS: frozenset[type] = frozenset()
 
     def __init__(self, settings: MPCSettings, C: np.ndarray, nu: int) -> None:
         C = np.array(C, dtype=float)
         ny, n = C.shape
-        chk = check_settings(settings, ny, nu)
-        if chk.u_max is not None:
-            raise ValueError(
-                "the Riccati MPC solver does not support input bounds (u_max); "
-                "use solver='qr' (or 'auto', which picks qr when u_max is set)"
-            )
+        chk = check_settings(settings, ny, nu, self.solver_name, self.SUPPORTS)
         N, p = chk.N, nu + n
         self.settings = settings
         self.C = C
@@ -231,7 +228,8 @@ class RiccatiMPC:
         self._S = np.empty((n, n + 1))  # [S_i | s_i]
         self._shapes = ((n, n), (n, nu), (n,), (N, ny))  # A, B, x̂, W: the kernel trusts them
 
-    def solve(self, A: np.ndarray, B: np.ndarray, x_hat: np.ndarray, W: np.ndarray) -> MPCSolution:
+    def solve(self, A: np.ndarray, B: np.ndarray, estimate: Estimate, W: np.ndarray,
+              u_prev: np.ndarray | None = None) -> MPCSolution:  # fmt: skip
         """One MPC step: the minimiser of eq. 13 by the square-root Riccati recursion.
 
         Parameters
@@ -240,16 +238,19 @@ class RiccatiMPC:
             Discrete state matrix, frozen over the horizon.
         B : ndarray, shape (n, nu)
             Discrete input matrix, frozen over the horizon.
-        x_hat : ndarray, shape (n,)
-            State estimate x̂_k.
+        estimate : Estimate
+            The estimate at k; the recursion starts from its x̂_k.
         W : ndarray, shape (N, ny)
             Reference preview (w_{k+1}, …, w_{k+N}).
+        u_prev : ndarray, shape (nu,), optional
+            u_{k−1} (not read: this path keeps no constraints).
 
         Returns
         -------
         MPCSolution
             First move u_k [N·m], the sequence U and the optimal cost J = V_0(x̂_k).
         """
+        x_hat = estimate.x_hat
         shapes = (A.shape, B.shape, x_hat.shape, W.shape)
         if shapes != self._shapes:
             raise ValueError(f"A, B, x_hat, W must have shapes {self._shapes}, got {shapes}")

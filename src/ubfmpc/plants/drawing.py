@@ -84,21 +84,25 @@ class Drawing:
     def __post_init__(self) -> None:
         object.__setattr__(self, "lines", tuple(self.lines))
         object.__setattr__(self, "marks", tuple(self.marks))
-        names = tuple(p.name for p in (*self.lines, *self.marks))
+        names = tuple(p.name for p in self.parts())
         if len(set(names)) != len(names):
             raise ValueError(f"drawing: names must be unique, got {names}")
         if not names:
             raise ValueError("drawing: nothing to draw (no lines, no marks)")
         object.__setattr__(self, "_names", names)
 
+    def parts(self) -> tuple[Line | Marks, ...]:
+        """The lines, then the marks."""
+        return (*self.lines, *self.marks)
+
     def __getitem__(self, name: str) -> Line | Marks:
         """The line or the marks called ``name``."""
-        for part in (*self.lines, *self.marks):
+        for part in self.parts():
             if part.name == name:
                 return part
         raise KeyError(f"drawing has no part {name!r} (it has {', '.join(self._names)})")
 
     def extent(self) -> tuple[np.ndarray, np.ndarray]:
         """The lower-left and upper-right corners (2,) of everything drawn."""
-        pts = np.vstack([p.xy for p in (*self.lines, *self.marks)])
+        pts = np.vstack([p.xy for p in self.parts()])
         return pts.min(axis=0), pts.max(axis=0)

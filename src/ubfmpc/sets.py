@@ -1,0 +1,102 @@
+"""Sets of states: what an estimator knows besides its point estimate.
+
+Every set keeps the :class:`ConvexSet` protocol — its ``centre``, its interval ``hull()``, the
+support function ``support(v) = max_{x ∈ S} vᵀx`` and ``contains(x)`` — which is all that the
+archive (the hull's edges), the plots and the controller's constraint tightening need. Two kinds
+so far:
+
+- :class:`Box` — ``{x : lo ≤ x ≤ hi}``, the UBF's and WIN's set; ``h(v) = vᵀc + |v|ᵀd`` with the
+  centre ``c = (lo + hi)/2`` and the radius ``d = (hi − lo)/2``.
+- :class:`Ellipsoid` — ``{x : (x − c)ᵀ P⁻¹ (x − c) ≤ κ²}``, the Kalman filter's κσ region;
+  ``h(v) = vᵀc + κ √(vᵀPv)``; its hull is the band ``c ± κ √diag P``.
+
+A direction ``v`` is one vector (n,) or the columns of a matrix (n, m); ``support`` returns a
+float or an (m,) array.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+
+class ConvexSet(Protocol):
+    """A compact convex set of states (module docstring)."""
+
+    @property
+    def centre(self) -> np.ndarray: ...
+
+    def hull(self) -> Box: ...
+
+    def support(self, v: np.ndarray) -> np.ndarray | float: ...
+
+    def contains(self, x: np.ndarray, tol: float = 0.0) -> bool: ...
+
+
+@dataclass(frozen=True)
+class Box:
+    """The box ``lo ≤ x ≤ hi`` (each (n,)); ``lo ≤ hi`` is the caller's to keep."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+
+    @property
+    def centre(self) -> np.ndarray:
+        """(lo + hi)/2, (n,)."""
+        return 0.5 * (self.lo + self.hi)
+
+    @property
+    def radius(self) -> np.ndarray:
+        """(hi − lo)/2, (n,)."""
+        return 0.5 * (self.hi - self.lo)
+
+    def hull(self) -> Box:
+        """The box itself."""
+        return self
+
+    def support(self, v: np.ndarray) -> np.ndarray | float:
+        """h(v) = vᵀc + |v|ᵀd."""
+        v = np.asarray(v, dtype=float)
+        return v.T @ self.centre + np.abs(v).T @ self.radius
+
+    def contains(self, x: np.ndarray, tol: float = 0.0) -> bool:
+        """lo − tol ≤ x ≤ hi + tol componentwise."""
+        x = np.asarray(x, dtype=float)
+        return bool(np.all(x >= self.lo - tol) and np.all(x <= self.hi + tol))
+
+
+@dataclass(frozen=True)
+class Ellipsoid:
+    """``(x − c)ᵀ P⁻¹ (x − c) ≤ κ²`` with centre c (n,), shape P (n, n) symmetric positive
+    semidefinite, and scale κ (``kappa``, e.g. 3 for a 3σ region of a Gaussian with covariance P).
+    """
+
+    c: np.ndarray
+    P: np.ndarray
+    kappa: float
+
+    @property
+    def centre(self) -> np.ndarray:
+        """c, (n,)."""
+        return self.c
+
+    def hull(self) -> Box:
+        """The band c ± κ √diag P (negative diagonal entries from rounding count as 0)."""
+        band = self.kappa * np.sqrt(np.maximum(np.diag(self.P), 0.0))
+        return Box(self.c - band, self.c + band)
+
+    def support(self, v: np.ndarray) -> np.ndarray | float:
+        """h(v) = vᵀc + κ √(vᵀPv)."""
+        v = np.asarray(v, dtype=float)
+        quad = np.einsum("i...,ij,j...->...", v, self.P, v)
+        return v.T @ self.c + self.kappa * np.sqrt(np.maximum(quad, 0.0))
+
+    def contains(self, x: np.ndarray, tol: float = 0.0) -> bool:
+        """(x − c)ᵀ P⁺ (x − c) ≤ (κ + tol)², P⁺ the pseudo-inverse (a flat ellipsoid contains
+        only points in the range of P)."""
+        e = np.asarray(x, dtype=float) - self.c
+        z, *_ = np.linalg.lstsq(self.P, e, rcond=None)
+        in_range = np.allclose(self.P @ z, e, atol=1e-12 + tol)
+        return bool(in_range and e @ z <= (self.kappa + tol) ** 2)
