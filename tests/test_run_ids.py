@@ -1,0 +1,54 @@
+"""The run ids of every shipped config are pinned: a new feature must not change them.
+
+A run's id hashes its resolved config (docs/archive.md), so a new key with a default would
+change the id of every existing run, and a resumed sweep would recompute what its archive holds.
+The ids below were computed before the features of this round (ubfmpc 0.2.0, commit e8663f9);
+each sweep file is pinned by a digest of its tasks' sorted run ids. User plants (examples/) are
+left out on purpose: their ids hash the plant's code, which is theirs to change.
+"""
+
+import hashlib
+from pathlib import Path
+
+import pytest
+
+from ubfmpc.sweep import build_spec, expand
+
+RUN_IDS = {  # one run of the file as it stands (seed, estimator and cost of the file)
+    "configs/double-integrator.yaml": "423f9ac1c48a563e",
+    "configs/exp1.yaml": "d12265bcad80313d",
+    "configs/exp2.yaml": "8ea9954f73d1e392",
+}
+SWEEPS = {  # file → (number of runs, digest of the sorted run ids of its sweep)
+    "configs/double-integrator.yaml": (20, "642acf1762ffbe96"),
+    "configs/exp1.yaml": (20, "d491bdd011a4af8d"),
+    "configs/exp2.yaml": (20, "215b5017c4220d40"),
+    "configs/paper.yaml": (80, "5b3dc0f41f207294"),
+    "configs/studies/free-choices.yaml": (120, "3aa8f5e494760a38"),
+    "configs/studies/horizon.yaml": (100, "8832b0496a30be89"),
+    "configs/studies/misspecified.yaml": (40, "b428927da6c6bda8"),
+    "configs/studies/noise.yaml": (50, "503aa51cd91adefa"),
+    "configs/studies/window.yaml": (20, "d4b1e7a8eacfaefe"),
+}
+
+
+def test_every_shipped_config_is_pinned():
+    shipped = {
+        str(p) for p in (*Path("configs").glob("*.yaml"), *Path("configs/studies").glob("*.yaml"))
+    }
+    assert shipped == set(SWEEPS), "a new shipped config: pin its ids here"
+
+
+@pytest.mark.parametrize("path", sorted(RUN_IDS))
+def test_the_run_id_of_a_shipped_config_is_unchanged(path):
+    from ubfmpc import Run, config_of
+    from ubfmpc.config import resolved_dict
+
+    assert Run(resolved_dict(config_of(path)), {}).run_id == RUN_IDS[path]
+
+
+@pytest.mark.parametrize("path", sorted(SWEEPS))
+def test_the_run_ids_of_a_shipped_sweep_are_unchanged(path):
+    ids = sorted(t.run_id for t in expand(build_spec([Path(path)])))
+    digest = hashlib.sha256(",".join(ids).encode()).hexdigest()[:16]
+    assert (len(ids), digest) == SWEEPS[path]
