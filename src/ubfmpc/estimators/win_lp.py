@@ -891,8 +891,40 @@ def _carry(codes, sides, counts, centres, At, bt, lp, s, k, theta, n, ny, M):
 
 
 @njit(cache=True)
+def _deviation(s, k, M, n, ny, data, xbar):
+    """The window's data in the deviation δ = ξ − ξ̄ from the vertex ξ̄ = ``xbar`` (ring):
+    → (data with the centres c_j − g_j·ξ̄, the centres ξ̄ − ξ̄ = 0, ξ̄ in local columns).
+
+    Why: a state in ρ̄ units is large (0.1 m / 10⁻⁶ = 10⁵) while a strip of noise-free data is
+    narrow (θ_b ≥ THETA_FLOOR = 10⁻⁶): rounding of order 10⁻¹⁶·|ξ|·cond(B) in the vertex and
+    the residuals then exceeds the strip and the tolerances, and the simplex sees a row violated
+    on both sides (a false proof of infeasibility). In δ the vertex and the residuals are of the
+    size of the step's change, and c_j − g_j·ξ̄ is formed once, to the data's own rounding."""
+    At, bt, yt, Ct, kap, pmid, phw = data
+    R = 3 * n + ny
+    zbar = np.empty(n * (k - s + 1))
+    for tau in range(s, k + 1):
+        for i in range(n):
+            zbar[n * (tau - s) + i] = xbar[tau % (M + 1), i]
+    gz = np.zeros((k - s + 1) * R)  # g_j·ξ̄ − c_j; with_d off: d, gd are not read
+    _residuals(s, k, M, n, ny, At, bt, yt, Ct, pmid, xbar, zbar, gz, zbar, gz, False)
+    bt_d, yt_d, pmid_d = np.zeros_like(bt), np.zeros_like(yt), pmid.copy()
+    for tau in range(s, k + 1):
+        b, lc0 = tau % (M + 1), (tau - s) * R
+        for i in range(n):
+            bt_d[b, i] = -gz[lc0 + i]
+        for m in range(ny):
+            yt_d[b, m] = -gz[lc0 + n + m]
+    if s == 0:
+        for i in range(n):
+            pmid_d[i] = -gz[n + ny + i]
+    return (At, bt_d, yt_d, Ct, kap, pmid_d, phw), np.zeros_like(xbar), zbar
+
+
+@njit(cache=True)
 def _lp(lp, s, k, M, n, ny, data, codes, sides, counts, centres, z, ws, eta, t1, t2, phase_1):
-    """Solve LP ``lp`` of the window s … k into ``z``; its vertex becomes its centre."""
+    """Solve LP ``lp`` of the window s … k into ``z``, in the deviation from its centre (the
+    vertex carried from the previous step, :func:`_deviation`); its vertex becomes its centre."""
     R = 3 * n + ny
     ncol = n * (k - s + 1)
     nspare = ny if lp == 0 else 0
@@ -901,10 +933,12 @@ def _lp(lp, s, k, M, n, ny, data, codes, sides, counts, centres, z, ws, eta, t1,
         spare[a] = k * R + n + a
     obj_col = ncol - n + (lp - 1) // 2
     obj_sign = 1.0 if lp % 2 == 1 else -1.0
+    data_d, xbar_d, zbar = _deviation(s, k, M, n, ny, data, centres[lp])
     status, _ = solve_window_lp(
-        s, k, M, n, ny, data, centres[lp], lp == 0, t1, t2, obj_col, obj_sign, codes[lp],
+        s, k, M, n, ny, data_d, xbar_d, lp == 0, t1, t2, obj_col, obj_sign, codes[lp],
         sides[lp], counts[lp], spare, nspare, z, MAX_ITER_PER_COLUMN * ncol, phase_1, ws, eta,
     )  # fmt: skip
+    z[:ncol] += zbar
     if status == OPTIMAL:
         for tau in range(s, k + 1):
             b = tau % (M + 1)
