@@ -17,6 +17,7 @@ from scipy.optimize import linprog
 from ubfmpc.config import estimator_settings, load_config
 from ubfmpc.estimators import EstimatorSettings
 from ubfmpc.estimators.win import BOX_INFLATION, THETA_FLOOR, WIN
+from ubfmpc.estimators.win_lp import FEAS_TOL
 from ubfmpc.experiment import run_experiment
 
 SHORT = [
@@ -159,3 +160,69 @@ def test_dual_is_exact_at_the_paper_window_while_it_grows_and_slides(replay) -> 
             np.testing.assert_allclose(win.theta, ref_theta, rtol=1e-9, atol=1e-12)
             assert_close_to_box(est.x_lo, lo, lo, hi, s.rho, 1e-7, f"x_lo at k = {k}")
             assert_close_to_box(est.x_hi, hi, lo, hi, s.rho, 1e-7, f"x_hi at k = {k}")
+
+
+# A window of the robot's model on noise-free data (issue 22, item 10): A_k, B_k and u_k as the
+# noise-free Exp. I run had them at k = 300 (to five digits), held fixed, and y = C x exactly, so
+# that every strip of the window LPs is as narrow as θ_b allows (θ* ≈ 0) while the state, in ρ̄
+# units, is ≈ 10⁵. The dual simplex used to lose the vertex to rounding there (a basis row found
+# violated on its other side: a false proof of infeasibility) from k = 2 on.
+ROBOT_A = np.array([
+    [1.0, 0.0, 0.0, 9.9996e-03, -2.1752e-07, -7.1514e-08],
+    [0.0, 1.0, 0.0, 4.5536e-07, 1.0001e-02, 4.2304e-08],
+    [0.0, 0.0, 1.0, 5.2365e-07, -7.8363e-06, 9.9988e-03],
+    [0.0, 0.0, 0.0, 9.9992e-01, -4.3501e-05, -1.4302e-05],
+    [0.0, 0.0, 0.0, 9.1072e-05, 1.0002e00, 8.4605e-06],
+    [0.0, 0.0, 0.0, 1.0470e-04, -1.5672e-03, 9.9976e-01],
+])  # fmt: skip
+ROBOT_B = np.array([
+    [1.3667e-05, 4.9911e-05, 1.3917e-05, -6.2663e-05],
+    [-5.9147e-05, 1.5299e-05, 5.9414e-05, 1.3253e-05],
+    [-9.4951e-04, -6.8943e-04, -4.3392e-04, -5.5383e-04],
+    [2.7338e-03, 9.9824e-03, 2.7835e-03, -1.2532e-02],
+    [-1.1830e-02, 3.0599e-03, 1.1883e-02, 2.6504e-03],
+    [-1.8989e-01, -1.3788e-01, -8.6783e-02, -1.1076e-01],
+])  # fmt: skip
+ROBOT_U = np.array([0.0608, -0.0172, -0.0611, -0.0105])
+ROBOT_X = np.array([0.08, 0.048, 0.094, 0.0, -0.03, -0.1])  # a pose away from the origin, moving
+HIGHS_TOL = 2e-5
+"""HiGHS's distance from the exact box, of the box scale (docs/estimators.md §3.3)."""
+
+
+def narrow_strip_run(noise: float, steps: int = 60):
+    """Settings (M = 20, the prior box centred on ROBOT_X) and the data of the exact model from
+    ROBOT_X, with y = C x + v, |v| ≤ noise (uniform, seeded)."""
+    cfg = load_config("configs/exp1.yaml", ["estimator.kind=win", "estimator.win.window=20"])
+    base = estimator_settings(cfg)
+    half = 0.5 * (base.prior_hi - base.prior_lo)
+    s = dataclasses.replace(base, prior_lo=ROBOT_X - half, prior_hi=ROBOT_X + half)
+    rng = np.random.default_rng(0)
+    x, data = ROBOT_X.copy(), []
+    for k in range(steps):
+        u = ROBOT_U * np.cos(0.05 * k)
+        x = ROBOT_A @ x + ROBOT_B @ u
+        v = rng.uniform(-noise, noise, s.ny)
+        data.append((u, ROBOT_A, ROBOT_B, s.C @ x + v))
+    return s, data
+
+
+@pytest.mark.parametrize("noise", [0.0, 1e-9])
+def test_dual_agrees_with_highs_and_the_exact_box_on_noise_free_data(noise) -> None:
+    s, data = narrow_strip_run(noise)
+    outs = {}
+    for solver in ("highs", "dual"):
+        win = WIN(dataclasses.replace(s, win_solver=solver))
+        win.initial()
+        outs[solver] = [(win.step(*d), win.theta) for d in data]
+    for k, ((a, _), (b, _)) in enumerate(zip(outs["highs"], outs["dual"], strict=True), start=1):
+        assert a.events == 0 and b.events == 0, f"an LP failed at k = {k}"
+        for field in ("x_lo", "x_hi"):
+            got, want = getattr(b, field), getattr(a, field)
+            assert_close_to_box(got, want, a.x_lo, a.x_hi, s.rho, HIGHS_TOL, f"{field}, k = {k}")
+    for k in (2, 10, 20, 21, 40, len(data)):  # growing, full, sliding
+        est, theta = outs["dual"][k - 1]
+        ref_theta, lo, hi = window_lps(s, data, k, s.win_window)
+        # θ* ≈ 0 here: absolutely to the LPs' feasibility tolerance (win_lp.FEAS_TOL)
+        np.testing.assert_allclose(theta, ref_theta, rtol=1e-7, atol=FEAS_TOL)
+        assert_close_to_box(est.x_lo, lo, lo, hi, s.rho, 1e-7, f"x_lo at k = {k}")
+        assert_close_to_box(est.x_hi, hi, lo, hi, s.rho, 1e-7, f"x_hi at k = {k}")
