@@ -50,7 +50,8 @@ with artificial rows pinned at ξ̄. *Phase 1* (primal simplex, the rows violate
 aside) releases each artificial row along its edge to the first blocking row; the min-θ LP
 then also leaves rows of negative μ until μ ≥ 0 (its optimum without the new rows). *Phase 2*
 is the dual simplex above with the new rows, the new θ_b and (box LPs) the new objective, whose
-sides bound flipping sets.
+sides bound flipping sets. Every LP is solved in the deviation δ = ξ − ξ̄ from its carried vertex
+(:func:`_deviation`): ξ is ≈ 10⁵ for the robot while a strip of noise-free data is ≈ 10⁻⁶ wide.
 
 Linear algebra: the rows of B sorted by time form a band matrix (a row touches at most two
 consecutive blocks of n columns; the θ column is a dense border), factorised by Gaussian
