@@ -613,8 +613,26 @@ def parse_override(item: str) -> tuple[list[str], Any]:
     return key.strip().split("."), value
 
 
+def override_item(key: str, value: Any) -> str:
+    """``key=value`` as :func:`apply_overrides` reads it, the (plain) value as one-line YAML
+    that reads back as exactly ``value`` (floats by their repr, NaN and ±inf as ``.nan``,
+    ``.inf``)."""
+    text = yaml.safe_dump(value, default_flow_style=True, width=1 << 30)
+    return f"{key}=" + text.removesuffix("\n").removesuffix("\n...").strip()
+
+
+def merged(old: Any, new: Any) -> Any:
+    """``new`` laid over ``old``: a mapping over a mapping merges key by key (recursively, as
+    Hydra does: ``controller={horizon: 6}`` keeps the section's other keys); anything else —
+    a list, a number, null — replaces ``old`` whole."""
+    if not (isinstance(old, dict) and isinstance(new, dict)):
+        return new
+    return {**old, **{key: merged(old.get(key), value) for key, value in new.items()}}
+
+
 def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
-    """Apply ``--set key.path=value`` items to a (nested) dict; returns a new dict."""
+    """Apply ``--set key.path=value`` items to a (nested) dict; returns a new dict. A mapping
+    value merges into the mapping it sets (:func:`merged`); other values replace."""
     data = copy.deepcopy(data)
     for item in overrides:
         path, value = parse_override(item)
@@ -635,7 +653,7 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str,
             else:
                 raise ConfigError([f"--set {item!r}: {where}: the parent key is a value"])
             if last:
-                node[key] = value
+                node[key] = merged(node.get(key) if isinstance(node, dict) else node[key], value)
             else:
                 node = node[key]
     return data

@@ -17,6 +17,7 @@ from ..config import (
     ConfigError,
     apply_overrides,
     build_plant,
+    parse_override,
     parse_yaml,
     read_yaml,
     resolved_dict,
@@ -206,26 +207,72 @@ def is_sweep_file(path: Path) -> bool:
         return False
 
 
+#: The keys the sweep's own axes set, each with its option.
+OWNED_KEYS = {"estimator.kind": "--estimators", "controller.cost": "--costs", "seed": "--seeds"}
+
+
+def _leaves(key: str, value: Any) -> set[str]:
+    """The dotted keys that ``value`` sets at ``key``: a mapping merges into its section, so it
+    sets its leaves (none when empty); any other value sets ``key`` itself."""
+    if isinstance(value, dict):
+        return {leaf for k, v in value.items() for leaf in _leaves(f"{key}.{k}", v)}
+    return {key}
+
+
+def _overlap(a: set[str], b: set[str]) -> str | None:
+    """A key of ``a`` that is, contains or lies inside a key of ``b`` (None without one)."""
+    for x in sorted(a):
+        for y in sorted(b):
+            if x == y or x.startswith(f"{y}.") or y.startswith(f"{x}."):
+                return max(x, y, key=len)
+    return None
+
+
+def _check_one_source(spec: SweepSpec) -> None:
+    """Refuse a config key that two parts of the spec would set, where one would silently win:
+    an override and an axis (``--grid``, ``--zip`` and the sweep's own estimator, cost and seed
+    axes), or two axes. A key counts with its sections and sub-keys: ``controller={horizon: 5}``
+    sets ``controller.horizon``, ``controller=null`` sets every key of ``controller``."""
+    sets = []
+    for item in spec.overrides:
+        path, value = parse_override(item)
+        sets.append((item, _leaves(".".join(path), value)))
+    axes = [(f"the {option} axis {key}", set().union(*(_leaves(key, v) for v in values)))
+            for option, axis in (("--grid", spec.grid), ("--zip", spec.zip))
+            for key, values in axis.items()]  # fmt: skip
+    for key, option in OWNED_KEYS.items():
+        for _, leaves in [*sets, *axes]:
+            if _overlap({key}, leaves):
+                raise SweepError(
+                    f"{key} is a sweep axis: set it with {option}, not --set/--grid/--zip"
+                )
+    for item, leaves in sets:
+        for axis, swept in axes:
+            key = _overlap(leaves, swept)
+            if key:
+                raise SweepError(
+                    f"{key}: both set by --set {item} and swept by {axis}, which would win; "
+                    "drop one of them"
+                )
+    for i, (axis, swept) in enumerate(axes):
+        for other, also in axes[i + 1 :]:
+            key = _overlap(swept, also)
+            if key:
+                raise SweepError(f"{key}: swept by both {axis} and {other}; keep one")
+
+
 def expand(spec: SweepSpec, budget: Budget | None = None) -> list[Task]:
     """The product of the spec — configs × estimators × costs × grid axes × the zipped points ×
     seeds — validated up front (and each run against ``budget``, when given); duplicates
     collapse by run id. A grid of more than :data:`~ubfmpc.budget.MAX_RUNS` is refused before
     it is expanded.
 
-    Every problem of every grid point is collected into one :class:`ConfigError`. The keys the
-    grid itself sets (estimator, cost, seed) cannot also be set by ``--set``/``--grid``, where
-    they would be silently overridden.
+    Every problem of every grid point is collected into one :class:`ConfigError`. A key may
+    come from one part of the spec only — an override, a ``--grid``/``--zip`` axis or the
+    grid's own estimator, cost and seed — else a :class:`SweepError` names it, where one part
+    would silently override the other.
     """
-    owned = {"estimator.kind": "--estimators", "controller.cost": "--costs", "seed": "--seeds"}
-    keys = [item.partition("=")[0].strip() for item in spec.overrides]
-    for key in [*keys, *spec.grid, *spec.zip]:
-        if key in owned:
-            raise SweepError(
-                f"{key} is a sweep axis: set it with {owned[key]}, not --set/--grid/--zip"
-            )
-    both = sorted(set(spec.grid) & set(spec.zip))
-    if both:
-        raise SweepError(f"{', '.join(both)}: an axis of both --grid and --zip; keep one")
+    _check_one_source(spec)
     zipped = spec.zipped()
     if spec.size() > MAX_RUNS:
         raise SweepError(
