@@ -22,7 +22,15 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .config import Config, apply_overrides, flatten, read_yaml, resolved_dict, validate_config
+from .config import (
+    Config,
+    apply_overrides,
+    flatten,
+    override_item,
+    read_yaml,
+    resolved_dict,
+    validate_config,
+)
 from .loop import RunResult
 from .plants.base import PlantInfo
 
@@ -35,23 +43,68 @@ if TYPE_CHECKING:
 ConfigLike = str | os.PathLike[str] | Mapping[str, Any] | Config
 
 
+def plain(value: Any, where: str) -> Any:
+    """``value`` as plain config data: numpy scalars become Python numbers, booleans and
+    strings, numpy arrays and tuples lists, mappings dicts (keys must be strings). Anything
+    else is a :class:`TypeError` naming ``where`` (the parameter or key)."""
+    if isinstance(value, np.ndarray):
+        return plain(value.tolist(), where)
+    if isinstance(value, np.generic):
+        value = value.item()  # np.float64 is a float, np.str_ a str: convert them all
+    if value is None or isinstance(value, bool | int | float | str):
+        return value
+    if isinstance(value, list | tuple):
+        return [plain(v, f"{where}[{i}]") for i, v in enumerate(value)]
+    if isinstance(value, Mapping):
+        bad = [k for k in value if not isinstance(k, str)]
+        if bad:
+            raise TypeError(f"{where}: expected string keys, got {bad[0]!r:.40}")
+        return {k: plain(v, f"{where}.{k}") for k, v in value.items()}
+    raise TypeError(
+        f"{where}: expected a number, string, boolean, None, list or mapping (numpy scalars "
+        f"and arrays are fine), got {type(value).__name__}"
+    )
+
+
+def _set_of(values: Any) -> dict[str, Any]:
+    """The ``set`` argument checked: a mapping of dotted keys (:class:`TypeError` if not)."""
+    if not isinstance(values, Mapping):
+        raise TypeError(
+            "set: expected a mapping of dotted config keys to values, e.g. "
+            f"{{'controller.horizon': 20}}, got {type(values).__name__} {values!r:.40}"
+        )
+    for key in values:
+        if not isinstance(key, str) or not key.strip() or "=" in key:
+            raise TypeError(
+                f"set: expected dotted config keys such as 'controller.horizon', got {key!r:.40}"
+            )
+    return dict(values)
+
+
 def overrides_of(values: Mapping[str, Any]) -> list[str]:
-    """``{"controller.horizon": 20}`` → ``["controller.horizon=20"]`` (values as JSON, which
-    YAML reads back exactly)."""
-    return [f"{key}={json.dumps(value)}" for key, value in values.items()]
+    """``{"controller.horizon": 20}`` → ``["controller.horizon=20"]``: the values made
+    :func:`plain` and written as YAML that reads back exactly. :class:`TypeError` for
+    ``values`` that is not a mapping of dotted keys, or a value of another type."""
+    return [override_item(k, plain(v, f"set[{k!r}]")) for k, v in _set_of(values).items()]
 
 
 def config_of(config: ConfigLike, set: Mapping[str, Any] | None = None) -> Config:
     """A validated :class:`Config` from a path, a mapping (the YAML's content) or a Config,
-    with the dotted-key overrides ``set`` applied. Raises :class:`~ubfmpc.config.ConfigError`."""
-    overrides = overrides_of(set or {})
+    with the dotted-key overrides ``set`` applied. Raises :class:`~ubfmpc.config.ConfigError`,
+    or :class:`TypeError` for an argument of the wrong type."""
+    overrides = overrides_of({} if set is None else set)
     where: tuple[Path, ...] = ()
     if isinstance(config, Config):
         if not overrides:
             return config
         data, source = resolved_dict(config), "<config>"
     elif isinstance(config, Mapping):
-        data, source = dict(config), "<dict>"
+        data, source = plain(config, "config"), "<dict>"
+    elif not isinstance(config, str | os.PathLike):
+        raise TypeError(
+            "config: expected the path of a YAML config, a mapping of config keys or a Config, "
+            f"got {type(config).__name__}"
+        )
     else:
         path = Path(config)
         data, source, where = read_yaml(path), str(path), (path.parent,)
@@ -256,9 +309,15 @@ def run(
     from .health import with_warnings
     from .metrics import compute_metrics
 
-    values = dict(set or {})
+    values = _set_of({} if set is None else set)
     if seed is not None:
+        if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
+            raise TypeError(f"seed: expected an integer 0 … 2⁶³−1, got {type(seed).__name__}")
         values["seed"] = seed
+    if progress is not None and not callable(progress):
+        raise TypeError(
+            f"progress: expected a function of the step index k, got {type(progress).__name__}"
+        )
     cfg = config_of(config, values)
     config = resolved_dict(cfg)
     result = with_warnings(run_experiment(cfg, progress), config)
