@@ -244,6 +244,7 @@ def simulate(
     status, error, k = "complete", "", 0
     clock = time.perf_counter
     stage = "the estimator"  # which part of the loop a fault comes from (its message)
+    caller_error: BaseException | None = None  # raised by ``progress``
     try:
         for k in range(T):
             x_hat[k], x_lo[k], x_hi[k] = est.x_hat, est.x_lo, est.x_hi
@@ -298,7 +299,11 @@ def simulate(
             x_k = x_next
             events[k + 1] = est.events
             if progress is not None:
-                progress(k)
+                try:
+                    progress(k)
+                except BaseException as exc:  # the caller's, not the run's: re-raised below
+                    caller_error = exc
+                    break
     except SystemError as exc:  # a signal handler raised inside a numba kernel: an interrupt
         interrupt = exc.__cause__ or exc.__context__
         if isinstance(interrupt, KeyboardInterrupt):  # Ctrl-C, or the CLI's SIGTERM subclass
@@ -307,6 +312,8 @@ def simulate(
     except _RUN_FAULTS as exc:
         status = "failed"
         error = f"step {k}: {stage}: {type(exc).__name__}: {exc}"
+    if caller_error is not None:
+        raise caller_error
     steps = k + 1  # samples 0 … k hold x_k, y_k and x̂_k (all T for a complete run)
     finished = datetime.now(UTC)
     extras = {"rho_hat": rho_hat, "r_hat": r_hat} if has_bounds else {}
