@@ -597,8 +597,8 @@ def report(
     Never re-simulates: everything comes from the archived runs. Writes `report.md` (it opens
     with what was swept), `study.{csv,md}`, `study-<key>.png`, `table1.{md,csv,tex}`, the
     paper's figures as PNG and PDF, and `/tables/study`, `/tables/table1` into the archive.
-    The study's axes are the config keys whose values differ between the runs (seed and name
-    aside); runs are grouped by all of them, seeds are replicates (mean ± std, ci95). Table I
+    The study's axes are the config keys whose values differ between the runs (seed aside, name
+    where it tells runs apart); runs are grouped by all of them, seeds are replicates. Table I
     and the claims use only the runs whose resolved config equals configs/exp1.yaml or
     configs/exp2.yaml (or the --paper-config files) apart from seed, name, estimator and cost.
     """

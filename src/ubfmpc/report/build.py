@@ -43,6 +43,7 @@ import numpy as np
 from .. import __version__
 from ..archive import Archive, ArchiveError, StoredRun
 from ..config import flatten
+from ..paper import PAPER_PLANT, is_paper_plant
 from .claims import Claim, check_claims, claim_unknown_bounds
 from .figures import _make_figures, _save_figure
 from .groups import (
@@ -183,13 +184,22 @@ def make_report(
     Raises
     ------
     ArchiveError : the archive is missing, not a ubfmpc archive or damaged (from :mod:`archive`).
-    ReportError : no complete run; ``out_dir`` or the archive not writable; unknown format.
-        Raised before anything is written.
+    ReportError : no complete run; ``out_dir`` or the archive not writable; unknown format;
+        a paper config of another plant than the paper's robot. Raised before anything is
+        written.
     """
     archive_path, out = Path(archive), Path(out_dir)
     unknown = [f for f in formats if f not in FORMATS]
     if unknown:
         raise ReportError(f"formats: unknown {unknown}; expected some of {list(FORMATS)}")
+    for cfg in paper_configs or ():
+        plant = cfg.get("plant", {}).get("model", PAPER_PLANT)  # the schema's default
+        if not is_paper_plant(plant):
+            raise ReportError(
+                f"paper config {cfg.get('name')!r} is of plant {plant!r}: the paper's settings "
+                f"(Table I, its claims and Figs. 2–4) are of its robot, {PAPER_PLANT}; pass a "
+                "config of the robot, or leave --paper-config out for the study alone"
+            )
     with Archive(archive_path, "r") as arc:
         entries, excluded = _load_all(arc)
         if not entries:

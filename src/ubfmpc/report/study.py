@@ -2,8 +2,12 @@
 of merit per group.
 
 The axes are the config keys whose values differ between the complete runs, other than ``seed``
-and ``name`` (the estimator and the cost among them when they vary). Runs are grouped by the
-values of all axes at once — nothing is pooled — and seeds are replicates. Statistics per group:
+(the estimator and the cost among them when they vary). Runs are grouped by the values of all
+axes at once — nothing is pooled — and only runs that differ in nothing but their seed are
+replicates. ``name`` is an axis when it tells runs apart that the other axes do not (two
+configs alike but for their names are two groups); a name that only labels the other axes'
+values (``exp1``, ``exp2`` beside their ``reference.stop_at``) is left out of the table, where
+it would repeat them. Statistics per group:
 mean, sample std (ddof 1) and the half-width of the 95 % confidence interval of the mean,
 ``ci95 = t_{0.975, n−1} · std / √n`` (Student's t over the seeds; NaN for one seed).
 """
@@ -22,8 +26,11 @@ from ..archive import StoredRun
 from ..config import flatten, schema_order, varying_keys
 from ..metrics import component_names
 
-#: Keys that never make an axis: replicates and labels.
-NOT_AXES = ("seed", "name")
+#: The key of the replicates, never an axis.
+NOT_AXES = ("seed",)
+
+#: An axis only when it separates runs that the other axes do not (module docstring).
+LABEL_AXES = ("name",)
 
 
 def ci95(values: Sequence[float]) -> float:
@@ -66,6 +73,9 @@ def _sorted(values: list[Any]) -> list[Any]:
 def find_study(runs: Sequence[StoredRun]) -> Study:
     """The axes of ``runs`` and the runs grouped by all of them (sorted by seed)."""
     axes = varying_keys([r.config for r in runs], ignore=NOT_AXES)
+    for label in LABEL_AXES:
+        if label in axes and not _separates(runs, label, [a for a in axes if a != label]):
+            del axes[label]
     order = schema_order()
     axes = {
         k: _sorted(v)
@@ -73,12 +83,26 @@ def find_study(runs: Sequence[StoredRun]) -> Study:
     }
     groups: dict[tuple[str, ...], list[StoredRun]] = {}
     for r in runs:
-        flat = flatten(r.config)
-        key = tuple(json.dumps(flat.get(a), sort_keys=True) for a in axes)
-        groups.setdefault(key, []).append(r)
+        groups.setdefault(_point(r.config, list(axes)), []).append(r)
     rank = {a: [json.dumps(v, sort_keys=True) for v in vals] for a, vals in axes.items()}
     ordered = sorted(groups, key=lambda k: [rank[a].index(v) for a, v in zip(axes, k, strict=True)])
     return Study(axes, {k: sorted(groups[k], key=lambda r: r.seed) for k in ordered})
+
+
+def _separates(runs: Sequence[StoredRun], key: str, others: Sequence[str]) -> bool:
+    """Whether runs alike in every key of ``others`` differ in ``key``."""
+    seen: dict[tuple[str, ...], tuple[str, ...]] = {}
+    for r in runs:
+        value = _point(r.config, [key])
+        if seen.setdefault(_point(r.config, others), value) != value:
+            return True
+    return False
+
+
+def _point(config: Mapping[str, Any], keys: Sequence[str]) -> tuple[str, ...]:
+    """The values of the dotted ``keys`` in ``config``, as JSON text (a group's key)."""
+    flat = flatten(config)
+    return tuple(json.dumps(flat.get(k), sort_keys=True) for k in keys)
 
 
 def study_rows(study: Study) -> list[dict[str, Any]]:

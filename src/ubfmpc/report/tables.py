@@ -15,7 +15,7 @@ import numpy as np
 from ..paper import TABLE1, TABLE1_ORDER, combo_label
 from .claims import _OUTPUT_UNITS
 from .groups import GroupedMetrics, GroupKey, _sort_key
-from .stats import Stat, _metric
+from .stats import Stat, _metric, _per_seed
 
 FORMATS = ("md", "csv", "tex")
 
@@ -26,8 +26,10 @@ def table1_rows(groups: GroupedMetrics) -> list[dict[str, Any]]:
     The paper's four combinations come first in :data:`~ubfmpc.paper.TABLE1_ORDER` (a row with
     ``n = 0`` and NaN statistics when the archive lacks one), then every other variant present.
     Each row: ``estimator``, ``cost``, ``label``, ``output`` (1-based), ``mean``, ``std``
-    (sample, ddof = 1), ``n`` (runs) and ``paper`` (NaN where the paper gives none), in SI
-    units (m, rad) — the columns of :data:`~ubfmpc.archive.TABLE1_DTYPE` plus ``label``.
+    (sample, ddof = 1), ``n`` (seeds: runs of one seed that differ only in the keys the paper
+    leaves free, such as ``name``, are averaged into one replicate) and ``paper`` (NaN where the
+    paper gives none), in SI units (m, rad) — the columns of
+    :data:`~ubfmpc.archive.TABLE1_DTYPE` plus ``label``.
     """
     present = {(k.estimator, k.cost) for k in groups if k.experiment == "I"}
     extra = sorted(present - set(TABLE1_ORDER), key=_sort_key)
@@ -36,7 +38,7 @@ def table1_rows(groups: GroupedMetrics) -> list[dict[str, Any]]:
         runs = groups.get(GroupKey("I", est, cost), ())
         paper = TABLE1.get((est, cost))
         for i in range(3):
-            st = Stat.of([_metric(m, "rmse_y", i) for _, m in runs])
+            st = Stat.of(list(_per_seed(runs, lambda m, i=i: _metric(m, "rmse_y", i)).values()))
             rows.append(
                 {
                     "estimator": est,
