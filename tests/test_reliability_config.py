@@ -104,9 +104,11 @@ def test_a_mapping_override_merges_into_the_files_section() -> None:
     assert ubfmpc.config_of(DI, set={"controller": {"horizon": 6}}).controller.q_u == 1e-3
 
 
-def test_a_list_override_replaces_the_list_whole() -> None:
+def test_a_list_override_replaces_the_list_whole_and_null_clears_a_section() -> None:
     cfg = load_config(DI, ["reference.points=[[0], [0.2]]"])
     assert cfg.reference.points == [[0.0], [0.2]]
+    cleared = load_config(DI, ["controller=null", "controller={horizon: 6}"])
+    assert cleared.controller.horizon == 6 and cleared.controller.q_u == 1e-2  # the default
 
 
 def test_a_grid_of_a_section_merges_each_value(tmp_path: Path) -> None:
@@ -167,8 +169,10 @@ def test_a_study_files_axes_and_the_command_lines_set_are_one_source(
 
 
 def test_a_section_override_beside_an_axis_of_another_key_is_fine() -> None:
-    spec = build_spec([DI], estimators=["ubf"], costs=["incf"], seeds="0",
-                      overrides=["controller={q_dy: 2.0}"], grid=["controller.horizon=7,8"])  # fmt: skip
+    spec = build_spec(
+        [DI], estimators=["ubf"], costs=["incf"], seeds="0",
+        overrides=["controller={q_dy: 2.0}"], grid=["controller.horizon=7,8"],
+    )  # fmt: skip
     tasks = expand(spec)
     assert sorted(t.config["controller"]["horizon"] for t in tasks) == [7, 8]
     assert all(t.config["controller"]["q_dy"] == 2.0 for t in tasks)

@@ -5,6 +5,7 @@ paper's value beside) and the per-group table of other plants, as Markdown, CSV 
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import math
 from collections.abc import Mapping, Sequence
@@ -38,7 +39,8 @@ def table1_rows(groups: GroupedMetrics) -> list[dict[str, Any]]:
         runs = groups.get(GroupKey("I", est, cost), ())
         paper = TABLE1.get((est, cost))
         for i in range(3):
-            st = Stat.of(list(_per_seed(runs, lambda m, i=i: _metric(m, "rmse_y", i)).values()))
+            per_seed = _per_seed(runs, functools.partial(_metric, name="rmse_y", index=i))
+            st = Stat.of(list(per_seed.values()))
             rows.append(
                 {
                     "estimator": est,
@@ -77,7 +79,7 @@ def _cell(row: Mapping[str, Any], paper: bool = True) -> str:
 def table1_grid(rows: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[list[str]]]:
     """Table I laid out as the paper's: header ``["i", "UBF & InCF", …]`` and one row per output
     (``"1.012 ± 0.013 (1.01)"``: ours × 10⁻³, mean ± std over seeds, the paper's in brackets),
-    then a row ``n`` of the number of runs per column. Ready for rich or Markdown."""
+    then a row ``n`` of the number of seeds per column. Ready for rich or Markdown."""
     cols = _columns(rows)
     by = {(r["estimator"], r["cost"], r["output"]): r for r in rows}
     header = ["i", *(combo_label(e, c) for e, c in cols)]
@@ -98,7 +100,7 @@ def _table1_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
 
 TABLE1_CAPTION = (
     "Experiment (I): RMSE_i (eq. 31) × 10⁻³ per output i (1: x_TCP [m], 2: y_TCP [m], 3: ψ [rad]), "
-    "mean ± sample std over the seeds (n runs), the paper's Table I value in brackets."
+    "mean ± sample std over the n seeds, the paper's Table I value in brackets."
 )
 
 
@@ -142,7 +144,7 @@ def _table1_tex(rows: Sequence[Mapping[str, Any]]) -> str:
         r"\begin{table}[t]",
         r"\centering",
         r"\caption{Experiment (I): $\mathrm{RMSE}_i$ (31) $\times 10^{-3}$, mean $\pm$ std over "
-        r"seeds ($n$ runs); the paper's values in brackets.}",
+        r"$n$ seeds; the paper's values in brackets.}",
         r"\label{tab:table1}",
         r"\begin{tabular}{l" + "r" * len(cols) + "}",
         r"\toprule",

@@ -248,17 +248,17 @@ def _check_one_source(spec: SweepSpec) -> None:
                 )
     for item, leaves in sets:
         for axis, swept in axes:
-            key = _overlap(leaves, swept)
-            if key:
+            clash = _overlap(leaves, swept)
+            if clash:
                 raise SweepError(
-                    f"{key}: both set by --set {item} and swept by {axis}, which would win; "
+                    f"{clash}: both set by --set {item} and swept by {axis}, which would win; "
                     "drop one of them"
                 )
     for i, (axis, swept) in enumerate(axes):
         for other, also in axes[i + 1 :]:
-            key = _overlap(swept, also)
-            if key:
-                raise SweepError(f"{key}: swept by both {axis} and {other}; keep one")
+            clash = _overlap(swept, also)
+            if clash:
+                raise SweepError(f"{clash}: swept by both {axis} and {other}; keep one")
 
 
 def expand(spec: SweepSpec, budget: Budget | None = None) -> list[Task]:
