@@ -5,6 +5,7 @@ paper's value beside) and the per-group table of other plants, as Markdown, CSV 
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import math
 from collections.abc import Mapping, Sequence
@@ -15,7 +16,7 @@ import numpy as np
 from ..paper import TABLE1, TABLE1_ORDER, combo_label
 from .claims import _OUTPUT_UNITS
 from .groups import GroupedMetrics, GroupKey, _sort_key
-from .stats import Stat, _metric
+from .stats import Stat, _metric, _per_seed
 
 FORMATS = ("md", "csv", "tex")
 
@@ -26,8 +27,10 @@ def table1_rows(groups: GroupedMetrics) -> list[dict[str, Any]]:
     The paper's four combinations come first in :data:`~ubfmpc.paper.TABLE1_ORDER` (a row with
     ``n = 0`` and NaN statistics when the archive lacks one), then every other variant present.
     Each row: ``estimator``, ``cost``, ``label``, ``output`` (1-based), ``mean``, ``std``
-    (sample, ddof = 1), ``n`` (runs) and ``paper`` (NaN where the paper gives none), in SI
-    units (m, rad) — the columns of :data:`~ubfmpc.archive.TABLE1_DTYPE` plus ``label``.
+    (sample, ddof = 1), ``n`` (seeds: runs of one seed that differ only in the keys the paper
+    leaves free, such as ``name``, are averaged into one replicate) and ``paper`` (NaN where the
+    paper gives none), in SI units (m, rad) — the columns of
+    :data:`~ubfmpc.archive.TABLE1_DTYPE` plus ``label``.
     """
     present = {(k.estimator, k.cost) for k in groups if k.experiment == "I"}
     extra = sorted(present - set(TABLE1_ORDER), key=_sort_key)
@@ -36,7 +39,8 @@ def table1_rows(groups: GroupedMetrics) -> list[dict[str, Any]]:
         runs = groups.get(GroupKey("I", est, cost), ())
         paper = TABLE1.get((est, cost))
         for i in range(3):
-            st = Stat.of([_metric(m, "rmse_y", i) for _, m in runs])
+            per_seed = _per_seed(runs, functools.partial(_metric, name="rmse_y", index=i))
+            st = Stat.of(list(per_seed.values()))
             rows.append(
                 {
                     "estimator": est,
@@ -75,7 +79,7 @@ def _cell(row: Mapping[str, Any], paper: bool = True) -> str:
 def table1_grid(rows: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[list[str]]]:
     """Table I laid out as the paper's: header ``["i", "UBF & InCF", …]`` and one row per output
     (``"1.012 ± 0.013 (1.01)"``: ours × 10⁻³, mean ± std over seeds, the paper's in brackets),
-    then a row ``n`` of the number of runs per column. Ready for rich or Markdown."""
+    then a row ``n`` of the number of seeds per column. Ready for rich or Markdown."""
     cols = _columns(rows)
     by = {(r["estimator"], r["cost"], r["output"]): r for r in rows}
     header = ["i", *(combo_label(e, c) for e, c in cols)]
@@ -96,7 +100,7 @@ def _table1_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
 
 TABLE1_CAPTION = (
     "Experiment (I): RMSE_i (eq. 31) × 10⁻³ per output i (1: x_TCP [m], 2: y_TCP [m], 3: ψ [rad]), "
-    "mean ± sample std over the seeds (n runs), the paper's Table I value in brackets."
+    "mean ± sample std over the n seeds, the paper's Table I value in brackets."
 )
 
 
@@ -140,7 +144,7 @@ def _table1_tex(rows: Sequence[Mapping[str, Any]]) -> str:
         r"\begin{table}[t]",
         r"\centering",
         r"\caption{Experiment (I): $\mathrm{RMSE}_i$ (31) $\times 10^{-3}$, mean $\pm$ std over "
-        r"seeds ($n$ runs); the paper's values in brackets.}",
+        r"$n$ seeds; the paper's values in brackets.}",
         r"\label{tab:table1}",
         r"\begin{tabular}{l" + "r" * len(cols) + "}",
         r"\toprule",
