@@ -12,7 +12,7 @@ import os
 import signal
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, NoReturn
+from typing import TYPE_CHECKING, Annotated, Any, NoReturn
 
 import typer
 from rich.console import Console
@@ -241,6 +241,24 @@ def _summary_table(cfg: Config, result: RunResult, metrics: dict) -> None:
     )
 
 
+def _run_figures(result: RunResult, plant: Any, out_dir: Path, stem: str) -> list[Path]:
+    """The one-run figures; a plant's ``draw`` that fails is a warning (the rest is written)."""
+    import warnings
+
+    from .plots import save_run_figures
+    from .plots.files import PlantDrawWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", PlantDrawWarning)
+        figures = save_run_figures(result, plant, out_dir, stem)
+    for w in caught:
+        if issubclass(w.category, PlantDrawWarning):
+            _warn([str(w.message)])
+        else:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    return figures
+
+
 @app.command()
 def run(
     config: ConfigArg,
@@ -299,10 +317,8 @@ def run(
         _fail([f"could not write {path}: {exc}; nothing was written"])
     err.print(f"[green]archive:[/] {path}")
     if plot:
-        from .plots import save_run_figures
-
         try:  # each figure is written to a temporary file renamed into place
-            figures = save_run_figures(result, build_plant(cfg)[0], out_dir, path.stem)
+            figures = _run_figures(result, build_plant(cfg)[0], out_dir, path.stem)
         except KeyboardInterrupt as exc:
             _interrupted(exc, f" while writing the figures; the archive {path} is complete")
         except OSError as exc:

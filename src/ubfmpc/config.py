@@ -43,7 +43,16 @@ from .estimators import make_estimator
 from .estimators.base import EstimatorSettings
 from .loop import LoopSetup
 from .mpc import MPCSettings, make_mpc
-from .plants import PlantInfo, add_search_path, fingerprint, make_plant, shape_problems
+from .plants import (
+    LTI,
+    PLANT_ERRORS,
+    PlantInfo,
+    add_search_path,
+    describe,
+    fingerprint,
+    make_plant,
+    shape_problems,
+)
 from .reference import Reference, build_reference
 
 
@@ -143,6 +152,20 @@ class LTIParams(_Model):
     state_units: list[str] | None = Field(None, description="n state units (default none)")
     input_units: list[str] | None = Field(None, description="nu input units (default none)")
     output_units: list[str] | None = Field(None, description="ny output units (default none)")
+    # null is left out of the resolved config: the run ids of configs without it stay as they were
+    state_bound: PosWeight | None = Field(
+        None,
+        exclude_if=lambda v: v is None,
+        description="|x_i| beyond which the run stops as diverged, one number or n (default: "
+        "10^6 × the largest |value| of the reference and x0, at least 1)",
+    )
+
+    @model_validator(mode="after")
+    def _builds(self) -> LTIParams:
+        """The sizes agree (B has n rows, C n columns, n/nu/ny names and units): the plant's own
+        checks, each reported at its key (``B: expected 2 rows …``)."""
+        LTI(**self.model_dump())
+        return self
 
 
 #: The schema of ``plant.params`` for each built-in plant; a user plant's params go to its
@@ -425,50 +448,60 @@ class Config(_Model):
 def _domain_problems(plant: Any, cfg: Config) -> list[str]:
     """Turning points, the straight segments between them (19 inner points each) and x0
     checked by the plant's ``check_output`` and ``check`` hooks (the robot's workspace), and
-    the shapes ``linear_like`` and ``derivative`` return at x0."""
+    the shapes ``linear_like`` and ``derivative`` return at x0.
+
+    A hook that raises ``ValueError`` refuses the point; anything else it raises (or a
+    ``sys.exit`` in it) is the plant's own failure, reported once at ``plant.model``."""
     problems: list[str] = []
     check_output = getattr(plant, "check_output", None)
     pts = np.asarray(cfg.reference.points, dtype=float)
-    if check_output is not None:
-        for i, point in enumerate(pts):
+    x0 = np.asarray(cfg.plant.x0, dtype=float)
+    hook = "check_output on reference.points"
+    try:
+        if check_output is not None:
+            for i, point in enumerate(pts):
+                try:
+                    check_output(point)
+                except ValueError as exc:
+                    problems.append(f"reference.points[{i}]: expected a reachable point, {exc}")
+            if not problems:
+                problems += _segment_problems(check_output, pts)
+        check = getattr(plant, "check", None)
+        hook = "check at plant.x0"
+        if check is not None:
             try:
-                check_output(point)
+                check(x0)
             except ValueError as exc:
-                problems.append(f"reference.points[{i}]: expected a reachable point, {exc}")
-        if not problems:
-            for i in range(len(pts) - 1):
-                for s in np.linspace(0.0, 1.0, 21)[1:-1]:
-                    try:
-                        check_output(pts[i] + s * (pts[i + 1] - pts[i]))
-                    except ValueError as exc:
-                        problems.append(
-                            f"reference.points: the segment from point {i} to {i + 1} "
-                            f"leaves the plant's domain: {exc}"
-                        )
-                        break
-    check = getattr(plant, "check", None)
-    if check is not None:
-        try:
-            check(np.asarray(cfg.plant.x0, dtype=float))
-        except ValueError as exc:
-            problems.append(f"plant.x0: expected a state in the plant's domain, {exc}")
-    if not problems:  # the dynamics at x0 return what the contract says
-        try:
-            problems += [
-                f"plant.model: {p}"
-                for p in shape_problems(plant, np.asarray(cfg.plant.x0, dtype=float))
-            ]
-        except Exception as exc:  # the user's dynamics failed at x0
-            problems.append(
-                f"plant.model: its dynamics fail at plant.x0: {type(exc).__name__}: {exc}"
-            )
+                problems.append(f"plant.x0: expected a state in the plant's domain, {exc}")
+        hook = "its dynamics at plant.x0"
+        if not problems:  # the dynamics at x0 return what the contract says
+            problems += [f"plant.model: {p}" for p in shape_problems(plant, x0)]
+    except PLANT_ERRORS as exc:  # the user's hooks or dynamics failed
+        problems.append(f"plant.model: the plant's {hook} failed: {describe(exc)}")
+    return problems
+
+
+def _segment_problems(check_output: Callable[[np.ndarray], Any], pts: np.ndarray) -> list[str]:
+    """The first point of each segment between turning points that ``check_output`` refuses."""
+    problems = []
+    for i in range(len(pts) - 1):
+        for s in np.linspace(0.0, 1.0, 21)[1:-1]:
+            try:
+                check_output(pts[i] + s * (pts[i + 1] - pts[i]))
+            except ValueError as exc:
+                problems.append(
+                    f"reference.points: the segment from point {i} to {i + 1} "
+                    f"leaves the plant's domain: {exc}"
+                )
+                break
     return problems
 
 
 # --------------------------------------------------------------------------- YAML
 #: Largest config or sweep file read [bytes]; larger is refused before parsing.
 MAX_FILE_BYTES = 1 << 20
-#: Largest number of nodes a YAML document may expand to (aliases counted as often as used).
+#: Largest number of values YAML aliases may add to a document by expanding (the values written
+#: out are bounded by :data:`MAX_FILE_BYTES`).
 MAX_NODES = 100_000
 #: Deepest nesting of a YAML document.
 MAX_DEPTH = 64
@@ -504,7 +537,9 @@ _Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_12, list("-+0123
 
 
 def _expanded(node: yaml.Node) -> tuple[int, int]:
-    """(nodes, depth) of ``node`` with every alias expanded, without expanding it."""
+    """(nodes, depth) of ``node`` with every alias expanded, without expanding it; a
+    :class:`ConfigError` when the aliases add more than :data:`MAX_NODES` nodes to those
+    written out (an alias bomb), or it is nested deeper than :data:`MAX_DEPTH`."""
     memo: dict[int, tuple[int, int]] = {}
 
     def walk(n: yaml.Node, depth: int) -> tuple[int, int]:
@@ -522,8 +557,11 @@ def _expanded(node: yaml.Node) -> tuple[int, int]:
         for c in children:
             cs, cd = walk(c, depth + 1)
             size, deepest = size + cs, max(deepest, cd + 1)
-            if size > MAX_NODES:
-                raise ConfigError([f"expands to more than {MAX_NODES} values (YAML aliases?)"])
+            if size > MAX_NODES + len(memo) + 1:  # beyond the nodes written out so far
+                raise ConfigError(
+                    [f"expands to more than {MAX_NODES} values beyond those written out "
+                     "(YAML aliases: an alias bomb?); write the values out"]
+                )  # fmt: skip
         memo[id(n)] = (size, deepest)
         return memo[id(n)]
 

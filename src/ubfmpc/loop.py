@@ -19,7 +19,7 @@ import numpy as np
 
 from .estimators import EmptyIntersectionError, Estimator
 from .mpc import MPCSolver
-from .plants import PlantInfo, state_bound, stepper
+from .plants import PLANT_ERRORS, PlantInfo, default_state_bound, describe, state_bound, stepper
 from .reference import Reference
 
 TIMING_PARTS = ("model", "controller", "plant", "estimator")
@@ -104,18 +104,53 @@ def _finite(name: str, value: np.ndarray | float, k: int) -> None:
         raise NumericalFaultError(f"{name} became non-finite at step {k}")
 
 
-def _bounded(name: str, x: np.ndarray, k: int, bound: np.ndarray | None, info: PlantInfo) -> None:
-    """``x`` (n,) finite and within the plant's divergence bound ``|x_i| ≤ bound_i``."""
+def _bounded(name: str, x: np.ndarray, k: int, bound: np.ndarray, info: PlantInfo, of: str) -> None:
+    """``x`` (n,) finite and within the divergence bound ``|x_i| ≤ bound_i`` (``of``: whose)."""
     _finite(name, x, k)
-    if bound is None:
-        return
     beyond = np.abs(x) > bound
     if np.any(beyond):
         i = int(np.flatnonzero(beyond)[0])
         raise NumericalFaultError(
             f"{name} diverged at step {k}: |{info.state_names[i]}| = {abs(x[i]):.3g} "
-            f"> {bound[i]:g} (the plant's divergence bound, state_bound of {info.name})"
+            f"> {bound[i]:g} ({of})"
         )
+
+
+def _divergence_bound(setup: LoopSetup) -> tuple[np.ndarray, str]:
+    """The run's divergence bound (n,) and what it is: the plant's ``state_bound``, else the
+    default (:func:`~ubfmpc.plants.base.default_state_bound`)."""
+    own = state_bound(setup.plant)
+    if own is not None:
+        return own, f"the plant's divergence bound, state_bound of {setup.info.name}"
+    bound = default_state_bound(setup.reference.w, np.asarray(setup.x0, dtype=float))
+    return bound, (
+        f"the default divergence bound of a plant without state_bound: {bound[0]:g}, "
+        "10^6 × the largest |value| of the reference and x0"
+    )
+
+
+def _model_form(plant: Any, x: np.ndarray, n: int, nu: int) -> tuple[np.ndarray, np.ndarray]:
+    """``plant.linear_like(x)`` checked: real arrays of shapes (n, n) and (n, nu)."""
+    form = plant.linear_like(x)
+    if not isinstance(form, tuple | list) or len(form) != 2:
+        raise TypeError(f"linear_like(x) must return (A_c, B_c), got {form!r:.60}")
+    A_c, B_c = (np.asarray(m) for m in form)
+    for name, M, shape in (("A_c", A_c, (n, n)), ("B_c", B_c, (n, nu))):
+        if M.shape != shape or M.dtype.kind not in "biuf":
+            raise TypeError(
+                f"linear_like(x) must return a real {shape} {name}, got {M.dtype} {M.shape}"
+            )
+    return A_c, B_c
+
+
+def _next_state(value: Any, n: int) -> np.ndarray:
+    """The plant's next state checked: a real array of shape (n,), as floats."""
+    x = np.asarray(value)
+    if x.shape != (n,) or x.dtype.kind not in "biuf":
+        raise TypeError(
+            f"the plant's next state must be a real ({n},) array, got {x.dtype} {x.shape}"
+        )
+    return x.astype(float, copy=False)
 
 
 #: Faults that end a run as "failed" (the loop's numerics, never a bug of the caller's input):
@@ -195,10 +230,12 @@ def simulate(
 
     ``rng`` is the only source of randomness: it draws the noise of ``y_0``, then per step the
     process noise (if any) and the measurement noise. A numerical fault (the estimate or the
-    plant leaving the plant's domain, non-finite numbers, a state beyond the plant's
-    ``state_bound``, a solver failure, an empty intersection under ``on_empty: raise``) ends the
-    run with ``status = "failed"`` and ``error = "step k: <part of the loop>: <exception>:
-    <reason>"``; the arrays keep what was computed (NaN after).
+    plant leaving the plant's domain, non-finite numbers, a state beyond the divergence bound —
+    the plant's ``state_bound``, else :func:`~ubfmpc.plants.base.default_state_bound` — a
+    solver failure, an empty intersection under ``on_empty: raise``) and any error of the
+    plant's own code (or a ``sys.exit`` in it; never Ctrl-C) end the run with ``status =
+    "failed"`` and ``error = "step k: <part of the loop>: <exception>: <reason>"``; the arrays
+    keep what was computed (NaN after).
 
     ``progress(k)`` is called after each completed step. ``state_feedback=True`` hands the
     controller and the model update the true state instead of the estimate (exact state
@@ -217,7 +254,6 @@ def simulate(
     linear_plant = setup.integrator == "discrete"
     integrate = stepper(plant)
     check = getattr(plant, "check", None)
-    bound = state_bound(plant)
     N = mpc.N
 
     T = ref.t.shape[0]
@@ -243,26 +279,30 @@ def simulate(
     est = estimator.initial()
     status, error, k = "complete", "", 0
     clock = time.perf_counter
-    stage = "the estimator"  # which part of the loop a fault comes from (its message)
+    # which part of the loop a fault comes from (its message), and whether that part runs the
+    # plant's code, where any error or sys.exit of the plant's ends the run as failed
+    stage, plant_code = "the plant's state_bound", True
     try:
+        bound, bound_of = _divergence_bound(setup)
         for k in range(T):
+            stage, plant_code = "the estimator", False
             x_hat[k], x_lo[k], x_hi[k] = est.x_hat, est.x_lo, est.x_hi
             if est.rho_hat is not None and est.r_hat is not None:
                 rho_hat[k], r_hat[k] = est.rho_hat, est.r_hat
                 has_bounds = True
-            _bounded("the state estimate", est.x_hat, k, bound, info)
+            _bounded("the state estimate", est.x_hat, k, bound, info, bound_of)
             _finite("the estimate's box x_lo", est.x_lo, k)
             _finite("the estimate's box x_hi", est.x_hi, k)
 
             x_ctrl = x_k if state_feedback else est.x_hat
             what = "true state" if state_feedback else "estimate"
-            stage = f"the model update at the {what}"
+            stage, plant_code = f"the model update at the {what}", True
             t0 = clock()
-            A_c, B_c = plant.linear_like(x_ctrl)
+            A_c, B_c = _model_form(plant, x_ctrl, n, nu)
             A_k, B_k = disc(A_c, B_c, Ts)  # step 2, eq. 30
             _finite("the discrete model A_k", A_k, k)
             _finite("the discrete model B_k", B_k, k)
-            stage = "the MPC"
+            stage, plant_code = "the MPC", False
             t1 = clock()
             sol = mpc.solve(A_k, B_k, x_ctrl, ref.preview(k, N))  # step 3, eq. 24–28
             t2 = clock()
@@ -273,24 +313,24 @@ def simulate(
             if k == T - 1:
                 break
 
-            stage = "the plant"
+            stage, plant_code = "the plant", True
             if linear_plant:  # step 4: the model itself at the true state (no mismatch)
                 # under state feedback step 2 already evaluated the model at x_k
                 A_true, B_true = (A_k, B_k)
                 if not state_feedback:
-                    A_c, B_c = plant.linear_like(x_k)
+                    A_c, B_c = _model_form(plant, x_k, n, nu)
                     A_true, B_true = disc(A_c, B_c, Ts)
                 x_next = A_true @ x_k + B_true @ sol.u
             else:
-                x_next = np.asarray(integrate(x_k, sol.u, Ts, substeps), dtype=float)
+                x_next = _next_state(integrate(x_k, sol.u, Ts, substeps), n)
             if w_bound is not None:
                 x_next = x_next + rng.uniform(-w_bound, w_bound)
-            _bounded("the plant state", x_next, k + 1, bound, info)
+            _bounded("the plant state", x_next, k + 1, bound, info, bound_of)
             if check is not None:
                 check(x_next)
             y_next = C @ x_next + rng.uniform(-r_true, r_true)  # step 5
             x[k + 1], y[k + 1] = x_next, y_next  # recorded before the estimator may fail
-            stage = "the estimator"
+            stage, plant_code = "the estimator", False
             t3 = clock()
             est = estimator.step(sol.u, A_k, B_k, y_next)  # step 6
             t4 = clock()
@@ -307,6 +347,11 @@ def simulate(
     except _RUN_FAULTS as exc:
         status = "failed"
         error = f"step {k}: {stage}: {type(exc).__name__}: {exc}"
+    except PLANT_ERRORS as exc:  # anything else the plant's code raised, or its sys.exit
+        if not plant_code:
+            raise
+        status = "failed"
+        error = f"step {k}: {stage}: {describe(exc)}"
     steps = k + 1  # samples 0 … k hold x_k, y_k and x̂_k (all T for a complete run)
     finished = datetime.now(UTC)
     extras = {"rho_hat": rho_hat, "r_hat": r_hat} if has_bounds else {}

@@ -1,7 +1,8 @@
 """Turning-point reference trajectories (docs/robot.md §9, docs/configuration.md).
 
 The path starts at rest at turning point 0 and, after ``lead_in`` seconds, moves along straight
-segments in (x, y, ψ) to each following turning point with the rest-to-rest quintic time law
+segments in the output space (the robot's: x, y, ψ) to each following turning point with the
+rest-to-rest quintic time law
 
     s(τ) = 10τ³ − 15τ⁴ + 6τ⁵,   τ = t_loc / T_seg ∈ [0, 1],
 
@@ -22,7 +23,8 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Reference:
-    """A sampled reference: t (T,) [s]; w, w_dot, w_ddot (T, 3) pose [m, m, rad] and derivatives;
+    """A sampled reference: t (T,) [s]; w, w_dot, w_ddot (T, ny) the outputs (the robot: its pose
+    [m, m, rad]) and their derivatives;
     arrivals (P−1,) the times each moving segment reaches its turning point; hold_start the time
     the held point is reached (Experiment II) or ``None``."""
 
@@ -60,7 +62,8 @@ def build_reference(
 ) -> Reference:
     """Sample the turning-point trajectory at t_k = k·Ts.
 
-    points : (P, 3) turning points; Ts, segment_time, dwell, lead_in, tail, hold in seconds;
+    points : (P, ny) turning points in the plant's output space; Ts, segment_time, dwell,
+    lead_in, tail, hold in seconds;
     stop_at : index of the turning point to stop and hold at (Experiment II), or ``None``.
     """
     points = np.asarray(points, dtype=float)
@@ -76,8 +79,8 @@ def build_reference(
     T = round(duration / Ts) + 1
     t = np.arange(T) * Ts
     w = np.repeat(points[:1], T, axis=0)
-    w_dot = np.zeros((T, 3))
-    w_ddot = np.zeros((T, 3))
+    w_dot = np.zeros_like(w)
+    w_ddot = np.zeros_like(w)
     for j in range(last):
         delta = points[j + 1] - points[j]
         s, ds, dds = quintic((t - starts[j]) / segment_time)

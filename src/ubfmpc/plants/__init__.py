@@ -1,26 +1,32 @@
 """Plants: the contract (:mod:`.base`), the paper's robot (:mod:`.pkm4rrr`), linear systems
-(:mod:`.lti`) and a user's own plant loaded by ``module:attr``.
+(:mod:`.lti`) and a user's own plant loaded by ``module:attr`` (:mod:`.user`).
 
 ``plant.model`` in a config names a built-in (:data:`BUILTIN`) or a ``module:attr`` — a class or
-factory called with ``plant.params`` as keywords. The module is imported with the config file's
-directory and the working directory on ``sys.path`` (in every sweep worker too; a Dask worker on
-another machine needs the module installed or on its path).
+factory of the user's own module, called with ``plant.params`` as keywords. The module is
+imported with the config file's directory and the working directory on ``sys.path`` (in every
+sweep worker too; a Dask worker on another machine needs the module installed or on its path);
+naming it runs its code, as running a script would.
 """
 
 from __future__ import annotations
 
-import hashlib
-import importlib
-import importlib.metadata
-import os
-import sys
-from collections.abc import Callable, Mapping, Sequence
-from pathlib import Path
+from collections.abc import Callable, Mapping
 from typing import Any
 
-from .base import Plant, PlantInfo, contract_problems, shape_problems, state_bound, stepper
+from .base import (
+    PLANT_ERRORS,
+    Plant,
+    PlantInfo,
+    contract_problems,
+    default_state_bound,
+    describe,
+    shape_problems,
+    state_bound,
+    stepper,
+)
 from .lti import LTI
 from .pkm4rrr import PKM, PKMParams
+from .user import add_search_path, fingerprint_user, resolve_user
 
 
 def _pkm(**params: float) -> PKM:
@@ -34,9 +40,13 @@ __all__ = [
     "BUILTIN",
     "LTI",
     "PKM",
+    "PLANT_ERRORS",
     "Plant",
     "PlantInfo",
+    "add_search_path",
     "contract_problems",
+    "default_state_bound",
+    "describe",
     "fingerprint",
     "make_plant",
     "shape_problems",
@@ -48,14 +58,6 @@ __all__ = [
 def is_user_plant(model: str) -> bool:
     """True for ``module:attr`` (a user's plant), False for a built-in name."""
     return ":" in model
-
-
-def add_search_path(paths: Sequence[str | os.PathLike[str]]) -> None:
-    """Put ``paths`` (and the working directory) on ``sys.path`` for ``module:attr`` plants."""
-    for p in [*paths, os.getcwd()]:
-        entry = str(Path(p).resolve())
-        if entry not in sys.path:
-            sys.path.append(entry)
 
 
 def resolve(model: str) -> Callable[..., Any]:
@@ -70,26 +72,7 @@ def resolve(model: str) -> Callable[..., Any]:
                 "`module:attr` (a class or factory of your own)"
             )
         return BUILTIN[model]
-    module_name, _, attr = model.partition(":")
-    if not module_name or not attr:
-        raise ValueError(f"{model!r}: expected `module:attr`, e.g. `mypackage.plants:Pendulum`")
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise ValueError(
-            f"cannot import module {module_name!r} ({exc}); put it beside the config file, in "
-            "the working directory or install it"
-        ) from None
-    except Exception as exc:  # the user's module failed while importing
-        raise ValueError(f"importing {module_name!r} failed: {type(exc).__name__}: {exc}") from None
-    target: Any = module
-    for part in attr.split("."):
-        target = getattr(target, part, None)
-        if target is None:
-            raise ValueError(f"module {module_name!r} has no attribute {attr!r}")
-    if not callable(target):
-        raise ValueError(f"{model!r} is not a class or factory (not callable)")
-    return target
+    return resolve_user(model)
 
 
 def make_plant(model: str, params: Mapping[str, Any]) -> tuple[Any, PlantInfo]:
@@ -103,26 +86,22 @@ def make_plant(model: str, params: Mapping[str, Any]) -> tuple[Any, PlantInfo]:
         plant = factory(**dict(params))
     except (TypeError, ValueError) as exc:
         raise ValueError(f"plant {model!r} rejected its params: {exc}") from None
-    problems = contract_problems(plant)
-    if problems:
+    except PLANT_ERRORS as exc:
+        raise ValueError(f"{model!r} failed to build: {describe(exc)}") from None
+    try:
+        problems = contract_problems(plant)
+        info = PlantInfo.of(plant, model) if not problems else None
+    except PLANT_ERRORS as exc:  # a property of the plant raised
+        raise ValueError(
+            f"plant {model!r} failed while its members were read: {describe(exc)}"
+        ) from None
+    if info is None:
         raise ValueError(f"plant {model!r} " + "; ".join(problems))
-    return plant, PlantInfo.of(plant, model)
+    return plant, info
 
 
 def fingerprint(model: str) -> str | None:
-    """What identifies a user plant's code, for the run identity: ``module@sha256[:16]`` of its
-    source file (or ``module==version`` of an installed distribution without a file);
-    ``None`` for built-ins (their code is the package's own, versioned with it)."""
-    if not is_user_plant(model):
-        return None
-    module_name = model.partition(":")[0]
-    module = sys.modules.get(module_name) or importlib.import_module(module_name)
-    source = getattr(module, "__file__", None)
-    if source and Path(source).is_file():
-        digest = hashlib.sha256(Path(source).read_bytes()).hexdigest()[:16]
-        return f"{module_name}@{digest}"
-    top = module_name.split(".")[0]
-    try:
-        return f"{module_name}=={importlib.metadata.version(top)}"
-    except importlib.metadata.PackageNotFoundError:
-        return f"{module_name}@unknown"
+    """What identifies a user plant's code, for the run identity (:func:`.user.fingerprint_user`:
+    a hash of its module and the modules of the user's it imports, or an installed plant's
+    version); ``None`` for built-ins (their code is the package's own, versioned with it)."""
+    return fingerprint_user(model) if is_user_plant(model) else None

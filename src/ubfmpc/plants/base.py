@@ -73,13 +73,35 @@ def _names(plant: Any, attr: str, problems: list[str]) -> tuple[str, ...]:
     if value is None:
         problems.append(f"lacks `{attr}` (a sequence of str)")
         return ()
-    if isinstance(value, str) or not all(isinstance(v, str) for v in value):
+    if isinstance(value, str) or not hasattr(value, "__iter__"):
         problems.append(f"`{attr}` must be a sequence of str, got {value!r:.80}")
         return ()
     names = tuple(value)
+    if not all(isinstance(v, str) for v in names):
+        problems.append(f"`{attr}` must be a sequence of str, got {value!r:.80}")
+        return ()
     if not names:
         problems.append(f"`{attr}` is empty")
+    problem = name_problem(names)
+    if problem:
+        problems.append(f"`{attr}`: {problem}")
     return names
+
+
+def name_problem(names: Sequence[str]) -> str | None:
+    """What is wrong with signal names (each an identifier — letters, digits and ``_``, not
+    starting with a digit — and unique, as the columns and labels named after them need), or
+    ``None``."""
+    for name in names:
+        if not name.isidentifier():
+            return (
+                f"{name!r} is not a name (letters, digits and _, not starting with a digit); "
+                "rename it"
+            )
+    repeated = [name for i, name in enumerate(names) if name in names[:i]]
+    if repeated:
+        return f"{repeated[0]!r} repeats; each name must be unique"
+    return None
 
 
 def _units(plant: Any, attr: str, size: int, problems: list[str]) -> tuple[str, ...]:
@@ -187,11 +209,14 @@ def contract_problems(plant: Any) -> list[str]:
         except (TypeError, ValueError):
             problems.append("`C` is not a numeric matrix")
         else:
-            if Cm.shape != (len(outputs), len(states)) or not np.all(np.isfinite(Cm)):
+            if Cm.shape != (len(outputs), len(states)):
                 problems.append(
-                    f"`C` must be a finite ({len(outputs)}, {len(states)}) matrix (outputs × "
-                    f"states), got shape {Cm.shape}"
+                    f"`C` must be a ({len(outputs)}, {len(states)}) matrix (outputs × states), "
+                    f"got shape {Cm.shape}"
                 )
+            elif not np.all(np.isfinite(Cm)):
+                where = tuple(int(i) for i in np.argwhere(~np.isfinite(Cm))[0])
+                problems.append(f"`C` must be finite, got {Cm[where]} at {list(where)}")
     for method in ("linear_like", "derivative"):
         if not callable(getattr(plant, method, None)):
             problems.append(f"lacks the method `{method}`")
@@ -234,6 +259,38 @@ def stepper(plant: Any) -> Stepper:
 
 
 def state_bound(plant: Any) -> np.ndarray | None:
-    """The plant's divergence bound ``|x_i|`` (n,), or ``None`` when it states none."""
+    """The plant's divergence bound ``|x_i|`` (n,), or ``None`` when it states none.
+
+    ``ValueError`` unless it is n numbers > 0 (``inf``: no bound for that state)."""
     bound = getattr(plant, "state_bound", None)
-    return None if bound is None else np.asarray(bound, dtype=float)
+    if bound is None:
+        return None
+    raw = np.asarray(bound)
+    n = len(plant.state_names)
+    if raw.shape != (n,) or raw.dtype.kind not in "biuf" or not np.all(raw > 0):
+        raise ValueError(f"the plant's state_bound must be {n} numbers > 0, got {bound!r:.80}")
+    return raw.astype(float)
+
+
+#: The default divergence bound of a plant without ``state_bound``, as a multiple of the run's
+#: scale (the largest ``|value|`` of the reference and of x0, at least 1).
+DEFAULT_BOUND_FACTOR = 1e6
+
+
+def default_state_bound(w: np.ndarray, x0: np.ndarray) -> np.ndarray:
+    """The divergence bound (n,) of a plant that states none: :data:`DEFAULT_BOUND_FACTOR` ×
+    the largest ``|value|`` of the reference ``w`` (T, ny) and of ``x0`` (n,), at least 1."""
+    scale = max(1.0, float(np.max(np.abs(w), initial=0.0)), float(np.max(np.abs(x0), initial=0.0)))
+    return np.full(np.shape(x0), DEFAULT_BOUND_FACTOR * scale)
+
+
+#: What the plant's own code may raise that is the plant's failure (an error, or a
+#: ``sys.exit`` inside it): never Ctrl-C (KeyboardInterrupt) or a generator's close.
+PLANT_ERRORS = (Exception, SystemExit)
+
+
+def describe(exc: BaseException) -> str:
+    """``Type: message`` of an exception from plant code, saying so for a ``sys.exit``."""
+    if isinstance(exc, SystemExit):
+        return f"SystemExit({exc.code!r}): the plant's code called sys.exit"
+    return f"{type(exc).__name__}: {exc}"

@@ -8,6 +8,7 @@ import gc
 import io
 import os
 import uuid
+import warnings
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -17,10 +18,15 @@ from matplotlib import image as mimage
 from matplotlib.figure import Figure
 
 from ..loop import RunResult
+from ..plants.base import PLANT_ERRORS, describe
 from ..plants.pkm4rrr import PKM
 from .layout import DPI
 from .robot import plot_path, plot_plant
 from .run import plot_estimate, plot_inputs, plot_outputs, plot_tracking_error
+
+
+class PlantDrawWarning(UserWarning):
+    """The plant's own ``draw`` failed: its figure is skipped, the others are written."""
 
 
 # --------------------------------------------------------------------------- files
@@ -55,7 +61,8 @@ def save_run_figures(result: RunResult, plant: Any, out_dir: str | Path, stem: s
     """Write the one-run figures as ``<stem>-outputs.png``, ``-error``, ``-inputs``,
     ``-estimate`` and, for a plant that draws itself, ``-path`` (the robot: workspace and path,
     paper Fig. 2) or ``-plant`` (its ``draw`` at the start and the end) into ``out_dir``
-    (created if missing); returns their paths.
+    (created if missing); returns their paths. A user plant's ``draw`` that fails skips its
+    figure with a :class:`PlantDrawWarning`.
 
     ``plant`` is the run's plant object (``None``: no drawing).
     """
@@ -71,13 +78,26 @@ def save_run_figures(result: RunResult, plant: Any, out_dir: str | Path, stem: s
         makers["path"] = lambda: plot_path(result, plant)
     elif callable(getattr(plant, "draw", None)):
         makers["plant"] = lambda: plot_plant(result, plant)
-    paths = [out / f"{stem}-{kind}.png" for kind in makers]
+    paths = []
     # Drawing stays in this thread (matplotlib is not thread-safe); only the PNG encoding,
     # pure Pillow/zlib that releases the GIL, runs in a worker, overlapping the next figure.
     with ThreadPoolExecutor(max_workers=1) as encoder:
         pending = []
-        for make, path in zip(makers.values(), paths, strict=True):
-            pending.append(encoder.submit(_write_png, _render(make()), path))
+        for kind, make in makers.items():
+            path = out / f"{stem}-{kind}.png"
+            try:
+                pixels = _render(make())
+            except PLANT_ERRORS as exc:
+                if kind != "plant":
+                    raise
+                warnings.warn(
+                    f"{path.name} not written: the plant's draw failed: {describe(exc)}",
+                    PlantDrawWarning,
+                    stacklevel=2,
+                )
+                continue
+            pending.append(encoder.submit(_write_png, pixels, path))
+            paths.append(path)
             gc.collect()  # a Figure is a web of cycles: free each before drawing the next
         for done in pending:
             done.result()  # re-raises an encoding or file error here

@@ -66,7 +66,8 @@ def run_task(task: Task) -> RunOutcome:
 
     try:
         done = run(validate_config(task.config, task.label, task.search_path))
-    except Exception as exc:  # a bug or a resource problem: archive it as a failed run
+    except (Exception, SystemExit) as exc:  # a bug, a resource problem, a plant's sys.exit:
+        # archive it as a failed run (Ctrl-C is the driver's, never a run's failure)
         detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
         return RunOutcome(task, failed_result(task, f"worker error: {detail}"), {})
     return RunOutcome(task, done.result, done.metrics)
@@ -154,7 +155,7 @@ def _processes(tasks: Sequence[Task], jobs: int) -> Iterator[RunOutcome]:
                 task = pending.pop(fut)
                 try:
                     outcome = fut.result()
-                except Exception as exc:  # the worker process died
+                except (Exception, SystemExit) as exc:  # the worker process died
                     outcome = RunOutcome(task, failed_result(task, f"worker died: {exc}"), {})
                 yield outcome
     finally:
@@ -213,7 +214,7 @@ def _dask(tasks: Sequence[Task], address: str, jobs: int) -> Iterator[RunOutcome
                 task = futures[fut]
                 try:
                     yield fut.result()
-                except Exception as exc:
+                except (Exception, SystemExit) as exc:
                     yield RunOutcome(task, failed_result(task, f"dask worker failed: {exc}"), {})
         finally:
             for fut in futures:
