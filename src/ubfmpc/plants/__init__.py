@@ -4,8 +4,8 @@
 ``plant.model`` in a config names a built-in (:data:`BUILTIN`) or a ``module:attr`` — a class or
 factory of the user's own module, called with ``plant.params`` as keywords. The module is
 imported with the config file's directory and the working directory on ``sys.path`` (in every
-sweep worker too; a Dask worker on another machine needs the module installed or on its path);
-naming it runs its code, as running a script would.
+sweep worker too; a Dask worker on another machine needs the module at the same path, or
+installed as a declared plant); naming it runs its code, as running a script would.
 """
 
 from __future__ import annotations

@@ -59,10 +59,9 @@ def _roots() -> list[Path]:
 
 @functools.cache
 def _installed_dirs() -> tuple[Path, ...]:
-    """Where the interpreter's own and installed code lives (never a user's module, even under
-    a user root, as a ``.venv`` inside a project is), and ubfmpc's own package."""
-    dirs = {sys.prefix, sys.base_prefix, sys.exec_prefix, sys.base_exec_prefix}
-    dirs |= {p for key, p in sysconfig.get_paths().items() if key.endswith(("lib", "stdlib"))}
+    """Where the standard library and installed packages live (never a user's module, even
+    under a user root, as a ``.venv`` inside a project is), and ubfmpc's own package."""
+    dirs = {p for key, p in sysconfig.get_paths().items() if key.endswith(("lib", "stdlib"))}
     dirs |= {*site.getsitepackages(), site.getusersitepackages()}
     dirs.add(str(Path(__file__).resolve().parents[1]))
     return tuple(Path(d).resolve() for d in dirs if d and Path(d).resolve() != Path("/"))
