@@ -214,7 +214,8 @@ class Plant(_Model):
     fingerprint: str | None = Field(
         None,
         description="set by ubfmpc, not by you: what identifies a module:attr plant's code "
-        "(module and a hash of its source file), so the run identity changes with the code",
+        "(module and a hash of its source and of the modules of yours it imports), so the run "
+        "identity changes with the code",
     )
 
 

@@ -20,6 +20,7 @@ import numpy as np
 from .estimators import EmptyIntersectionError, Estimator
 from .mpc import MPCSolver
 from .plants import PLANT_ERRORS, PlantInfo, default_state_bound, describe, state_bound, stepper
+from .plants.base import DEFAULT_BOUND_FACTOR
 from .reference import Reference
 
 TIMING_PARTS = ("model", "controller", "plant", "estimator")
@@ -124,8 +125,8 @@ def _divergence_bound(setup: LoopSetup) -> tuple[np.ndarray, str]:
         return own, f"the plant's divergence bound, state_bound of {setup.info.name}"
     bound = default_state_bound(setup.reference.w, np.asarray(setup.x0, dtype=float))
     return bound, (
-        f"the default divergence bound of a plant without state_bound: {bound[0]:g}, "
-        "10^6 × the largest |value| of the reference and x0"
+        f"the default divergence bound of a plant without state_bound: {DEFAULT_BOUND_FACTOR:g} "
+        "× the largest |value| of the reference and x0, at least 1"
     )
 
 
