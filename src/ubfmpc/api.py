@@ -177,12 +177,14 @@ class Run:
     x_lo = property(lambda self: self.result.x_lo, doc="(T, n) lower edge of the estimate's box")
     x_hi = property(lambda self: self.result.x_hi, doc="(T, n) upper edge of the estimate's box")
 
-    def save(self, path: str | os.PathLike[str], *, force: bool = True) -> Path:
+    def save(self, path: str | os.PathLike[str], *, force: bool = False) -> Path:
         """Write the run as a single-run archive (the file `ubfmpc run` writes), atomically.
 
-        Checks the disk has room first (:class:`OSError` if not). ``force=False`` refuses
-        (:class:`~ubfmpc.archive.ArchiveError`) to replace a file holding another run, even one
-        that another writer published while this run was computed.
+        Checks the disk has room first (:class:`OSError` if not). A file already at ``path`` is
+        replaced only if it is a single-run archive of this same run (recomputed); anything
+        else — another run, a sweep's archive of many runs, a file that is no archive — is
+        refused with :class:`~ubfmpc.archive.ArchiveExistsError` (also when another writer
+        published it while this run was computed), unless ``force=True``.
         """
         from .archive import write_single_run
         from .sweep import require_free_space

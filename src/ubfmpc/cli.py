@@ -322,17 +322,29 @@ def run(
 @app.command()
 def show(
     archive: Annotated[Path, typer.Argument(help="An HDF5 archive written by ubfmpc.")],
+    verify: Annotated[
+        bool,
+        typer.Option(
+            help="Read every run's data, so that a damaged run (a missing dataset, a chunk "
+            "whose checksum fails) is listed as damaged; off: attributes and metrics only, "
+            "faster on large archives."
+        ),
+    ] = True,
 ) -> None:
-    """Print what an archive holds: its runs, their status, config summary and metrics."""
+    """Print what an archive holds: its runs, their status, config summary and metrics.
+
+    Damaged runs are listed as such (a resumed `ubfmpc sweep` recomputes them).
+    """
     import numpy as np
     from rich import box
     from rich.table import Table
 
     from .archive import ArchiveError, list_runs
+    from .archive.store import REDO_DAMAGED
     from .config import varying_keys
 
     try:
-        runs = list_runs(archive)
+        runs = list_runs(archive, verify=verify)
     except ArchiveError as exc:
         _fail([str(exc)])
     t = Table(title=f"{archive}: {len(runs)} run(s)", box=box.SIMPLE_HEAD)
@@ -363,6 +375,10 @@ def show(
         out.print(d)
     for r in runs:
         _warn(r.warnings, f"{r.run_id}: ")
+    damaged = [r.run_id for r in runs if r.status == "damaged"]
+    if damaged:
+        _warn([f"{len(damaged)} damaged run(s) ({', '.join(damaged[:5])}"
+               f"{', …' if len(damaged) > 5 else ''}): {REDO_DAMAGED}"])  # fmt: skip
 
 
 def _csv(text: str | None) -> list[str] | None:
@@ -498,6 +514,10 @@ def sweep(
     )
     for task, error in summary.failed:
         err.print(f"[red]failed:[/] {task.run_id} {task.label}: {error}", highlight=False)
+    redone = {*summary.completed, *(task.run_id for task, _ in summary.failed)}
+    _warn([f"{rid}: damaged in the archive ({why}), so it was computed again"
+           if rid in redone else f"{rid}: damaged in the archive ({why}); not computed again "
+           "yet — rerun the same command" for rid, why in summary.damaged.items()])  # fmt: skip
     if summary.warned:
         err.print(f"[yellow]{len(summary.warned)} run(s) with warnings[/] (`ubfmpc show` lists "
                   "them all):", highlight=False)  # fmt: skip
@@ -606,6 +626,7 @@ def report(
     from rich.table import Table
 
     from .archive import ArchiveError
+    from .archive.store import REDO_DAMAGED
     from .config import resolved_dict
     from .report import FORMATS, ReportError, make_report
 
@@ -651,6 +672,10 @@ def report(
         out.print(f"({claim.key}) {claim.statement}: [{c}]{claim.verdict}[/]", highlight=False)
     for note in rep.notes:
         err.print(f"[yellow]note:[/] {note}", highlight=False)
+    damaged = [e for e in rep.failed if e.status == "damaged"]
+    _warn([f"{e.run_id} is damaged ({e.error}): left out of the report" for e in damaged])
+    if damaged:
+        _warn([REDO_DAMAGED[0].upper() + REDO_DAMAGED[1:]])
     if rep.failed:
         err.print(f"[red]{len(rep.failed)} run(s) failed or unreadable — listed in report.md[/]")
     err.print(f"[green]report:[/] {target / 'report.md'} ({len(rep.files)} files)")
@@ -669,7 +694,9 @@ def compare(
     plot: Annotated[
         Path | None,
         typer.Option(
-            help="Write a PNG overlaying the runs' outputs, errors and inputs.", show_default=False
+            help="Write a figure overlaying the runs' outputs, errors and inputs, in the format "
+            "of its extension (.png, .pdf, .svg, …).",
+            show_default=False,
         ),
     ] = None,
 ) -> None:
@@ -677,19 +704,35 @@ def compare(
     each side with its difference to the first; where the sides share seeds, the paired mean
     difference (other − first) and its 95 % confidence interval.
 
-    Exits 2 if an archive or a run id cannot be read.
+    Exits 2 if an archive or a run id cannot be read, if the runs are of different plants, or
+    if `--plot` names no image file (checked first); 130 on Ctrl-C, which never leaves a
+    partial figure (it is written to a temporary file renamed into place).
     """
+    try:
+        _compare(runs, plot)
+    except KeyboardInterrupt as exc:
+        _interrupted(exc, f"; {'no figure was written' if plot is not None else 'nothing written'}")
+
+
+def _compare(runs: list[str], plot: Path | None) -> None:
     from rich import box
     from rich.table import Table
 
     from .archive import ArchiveError
-    from .compare import config_differences, metric_rows, resolve
+    from .compare import CompareError, config_differences, metric_rows, resolve, same_plant
 
     if len(runs) < 2:
         _fail(["compare needs at least two archives or runs, e.g. `ubfmpc compare a.h5 b.h5`"])
+    if plot is not None:
+        from .plots.files import figure_path_problem
+
+        problem = figure_path_problem(plot)
+        if problem is not None:
+            _fail([f"--plot {problem}"])
     try:
         sides = [resolve(arg) for arg in runs]
-    except ArchiveError as exc:
+        same_plant(sides)
+    except (ArchiveError, CompareError) as exc:
         _fail([str(exc)])
     heads = [f"{chr(65 + i)}: {s.label} ({len(s.runs)} run{'s' if len(s.runs) > 1 else ''})"
              for i, s in enumerate(sides)]  # fmt: skip
@@ -719,13 +762,16 @@ def compare(
     out.print(m)
     if plot is not None:
         from .plots import plot_overlay
+        from .plots.files import save_figure
 
         labelled = {f"{chr(65 + i)} seed {r.seed}": r.result for i, s in enumerate(sides)
                     for r in s.runs[:3]}  # fmt: skip
         try:
-            plot_overlay(labelled).savefig(plot, dpi=120)
-        except OSError as exc:
-            _fail([f"could not write {plot}: {exc}"])
+            save_figure(plot_overlay(labelled), plot)
+        except ArchiveError as exc:  # a run's trajectories are read for the figure only
+            _fail([f"{exc}; no figure was written"])
+        except (OSError, RuntimeError) as exc:  # RuntimeError: e.g. .pgf without LaTeX
+            _fail([f"could not write {plot}: {exc}; nothing was written"])
         err.print(f"[green]figure:[/] {plot}")
 
 

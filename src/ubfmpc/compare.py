@@ -22,7 +22,12 @@ from .api import Run, load
 from .archive import ArchiveError
 from .config import flatten, varying_keys
 from .metrics import component_names
+from .plants.base import PlantInfo
 from .report.study import ci95
+
+
+class CompareError(ValueError):
+    """The runs cannot be compared: they are of different plants."""
 
 
 @dataclass(frozen=True)
@@ -47,6 +52,39 @@ def resolve(arg: str) -> Side:
     elif not runs:
         raise ArchiveError(f"{path}: no complete run to compare")
     return Side(arg, runs)
+
+
+#: What makes two runs' signals the same signals: the plant's name, and the names and units of
+#: its states, inputs and outputs (PlantInfo attributes).
+SIGNALS = ("name", "output_names", "output_units", "state_names", "state_units", "input_names",
+           "input_units")  # fmt: skip
+
+
+def _plant_difference(a: PlantInfo, b: PlantInfo) -> str | None:
+    """How plant record ``b`` differs from ``a`` (:data:`SIGNALS`), or ``None``."""
+    for attr in SIGNALS:
+        va, vb = getattr(a, attr), getattr(b, attr)
+        if va != vb:
+            return "" if attr == "name" else f", whose {attr.replace('_', ' ')} differ: {va}, {vb}"
+    return None
+
+
+def same_plant(sides: Sequence[Side]) -> None:
+    """Raise :class:`CompareError`, naming both plants, unless every run of every side is of
+    the plant of side A's first run — the same plant name and the same names and units of its
+    states, inputs and outputs: a difference of metrics is meaningless otherwise (an angle in
+    rad minus a position in m)."""
+    first = sides[0].runs[0].plant
+    for i, side in enumerate(sides):
+        for run in side.runs:
+            detail = _plant_difference(first, run.plant)
+            if detail is not None:
+                raise CompareError(
+                    f"compare: A ({sides[0].label}) is of plant {first.name!r} and "
+                    f"{chr(65 + i)} ({side.label}, run {run.run_id}) of plant "
+                    f"{run.plant.name!r}{detail}; runs of different plants cannot be compared "
+                    "signal by signal — compare runs of one plant"
+                )
 
 
 def config_differences(sides: Sequence[Side]) -> dict[str, list[str]]:
@@ -80,7 +118,8 @@ def metric_rows(sides: Sequence[Side]) -> list[dict[str, Any]]:
     """One row per figure of merit × component shared by every side: ``metric``,
     ``component``, ``means`` (one per side), ``diffs`` (each side − the first) and ``paired``
     (per other side: (mean of the per-seed differences, ci95, pairs) or None without shared
-    seeds)."""
+    seeds). :class:`CompareError` if the runs are of different plants (:func:`same_plant`)."""
+    same_plant(sides)
     metrics = [
         m for m in sides[0].runs[0].metrics if all(m in r.metrics for s in sides for r in s.runs)
     ]
@@ -89,8 +128,6 @@ def metric_rows(sides: Sequence[Side]) -> list[dict[str, Any]]:
     for metric in metrics:
         arrays = [[_values(r, metric)[0] for r in s.runs] for s in sides]
         names = _values(sides[0].runs[0], metric)[1]
-        if any(a.shape != arrays[0][0].shape for side in arrays for a in side):
-            continue  # different plants: nothing to compare component by component
         for i, component in enumerate(names):
             means = [_mean([a[i] for a in side]) for side in arrays]
             paired: list[tuple[float, float, int] | None] = []

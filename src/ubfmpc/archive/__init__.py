@@ -81,6 +81,7 @@ from .layout import (
     TABLE1_DTYPE,
     TRAJECTORIES,
     ArchiveError,
+    ArchiveExistsError,
     StoredRun,
     Table,
 )
@@ -105,6 +106,7 @@ __all__ = [
     "TRAJECTORIES",
     "Archive",
     "ArchiveError",
+    "ArchiveExistsError",
     "Provenance",
     "StoredRun",
     "Table",

@@ -125,6 +125,11 @@ class ArchiveError(Exception):
     and the way out."""
 
 
+class ArchiveExistsError(ArchiveError):
+    """Writing a run's archive would replace a file that holds something else — another run,
+    a sweep's archive, a file that is no archive — and replacing was not asked for."""
+
+
 @dataclass(frozen=True)
 class StoredRun:
     """A finished run of an archive — the one record of a stored run.

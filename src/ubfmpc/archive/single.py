@@ -12,7 +12,7 @@ from typing import Any
 
 from ubfmpc.loop import RunResult
 
-from .layout import PathLike
+from .layout import ArchiveExistsError, PathLike
 from .store import Archive
 
 
@@ -49,35 +49,42 @@ def remove_stale_temporaries(path: Path) -> list[Path]:
     return removed
 
 
-def held_run_ids(path: PathLike) -> set[str] | None:
-    """The run ids a file at ``path`` holds; ``None`` when it is not a readable archive."""
+def occupant(path: PathLike, run_id: str) -> str | None:
+    """What the file at ``path`` holds that an archive of run ``run_id`` must not silently
+    replace, as the end of a sentence that starts with the path; ``None`` when there is no file
+    or it is a single-run archive of that very run (recomputing the same run replaces it)."""
     from .layout import ArchiveError
-    from .store import list_runs
+    from .store import _has_hdf5_signature, list_runs
 
-    try:
-        return {r.run_id for r in list_runs(path)}
-    except ArchiveError:
+    path = Path(path)
+    if not path.exists():
         return None
-
-
-def another_run_message(path: Path) -> str:
-    """Why ``path`` may not be replaced, and what to do instead."""
-    return (
-        f"{path} already holds another run (a different config); pass --force to replace it, "
-        "or --out DIR / another `name` to keep both"
-    )
+    if path.is_dir():
+        return "is a directory, not an archive"
+    if not _has_hdf5_signature(path):
+        return "is not an HDF5 file, so not a ubfmpc archive (a text or other file)"
+    try:
+        ids = {r.run_id for r in list_runs(path)}
+    except ArchiveError as exc:  # its message starts with the path and ends with a way out
+        return "is not this run's archive: " + str(exc).removeprefix(f"{path}: ").split(";")[0]
+    if ids == {run_id}:
+        return None
+    if len(ids) > 1:
+        return f"is a ubfmpc archive of {len(ids)} runs (a sweep's?), not this run's"
+    if not ids:
+        return "is a ubfmpc archive that holds no finished run"
+    return "already holds another run (a different config)"
 
 
 def check_replace(path: PathLike, run_id: str) -> None:
-    """Refuse (ArchiveError) to replace ``path`` unless it is missing or holds exactly the run
-    ``run_id`` (recomputing the same run replaces it)."""
-    from .layout import ArchiveError
-
-    path = Path(path)
-    if path.is_dir():
-        raise ArchiveError(f"{path} is a directory, not an archive; pass another --out or name")
-    if path.exists() and held_run_ids(path) != {run_id}:
-        raise ArchiveError(another_run_message(path))
+    """Refuse (:class:`ArchiveExistsError`) to replace ``path`` unless it is missing or holds
+    exactly the run ``run_id`` (recomputing the same run replaces it)."""
+    what = occupant(path, run_id)
+    if what is not None:
+        raise ArchiveExistsError(
+            f"{path} {what}; pass --force (from Python: force=True) to replace it, or --out DIR "
+            "/ another `name` (another path) to keep both"
+        )
 
 
 def write_single_run(
@@ -94,12 +101,11 @@ def write_single_run(
     with ``force``, renamed over ``path`` (``os.replace``); without, linked to ``path``
     exclusively (``os.link`` fails if the name exists), and only if ``path`` then holds the same
     run is it replaced — so two writers that both passed an earlier check cannot silently replace
-    each other's different runs: the second gets :class:`ArchiveError`. Readers see the old file
-    or the whole new one, never half. On any error the temporary file is removed and ``path`` is
-    left untouched.
+    each other's different runs: the second gets :class:`ArchiveExistsError`, as does a file at
+    ``path`` that is no archive of this run (a sweep's archive, a text file). Readers see the old
+    file or the whole new one, never half. On any error the temporary file is removed and
+    ``path`` is left untouched.
     """
-    from .layout import ArchiveError
-
     path = Path(path)
     remove_stale_temporaries(path)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
@@ -115,8 +121,7 @@ def write_single_run(
                 os.link(tmp, path)  # exclusive: fails if another writer published first
                 tmp.unlink()
             except FileExistsError:
-                if held_run_ids(path) != {rid}:
-                    raise ArchiveError(another_run_message(path)) from None
+                check_replace(path, rid)
                 os.replace(tmp, path)  # the same run, recomputed
             except OSError:  # a file system without hard links: check, then rename
                 check_replace(path, rid)

@@ -5,12 +5,14 @@ module-level readers.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import errno
 import json
 import math
 import os
 import re
-from collections.abc import Iterator, Mapping, Sequence
+import warnings
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal
 
@@ -18,7 +20,7 @@ import h5py
 import numpy as np
 
 from ubfmpc import __version__
-from ubfmpc.loop import RunResult
+from ubfmpc.loop import TIMING_PARTS, RunResult
 from ubfmpc.metrics import COMPONENTS, is_scalar
 
 from .identity import Provenance, utc_now
@@ -226,6 +228,28 @@ def _check_shapes(shapes: Mapping[str, tuple[int, ...]], plant: Any) -> None:
             raise ValueError(f"{name} has shape {tuple(shapes[name])}, not {want}")
 
 
+def _check_per_step(arrays: Mapping[str, np.ndarray], T: int) -> None:
+    """Every per-step series (the timing parts, the events) of shape (T,); ValueError otherwise."""
+    for name, arr in arrays.items():
+        if arr.shape != (T,):
+            raise ValueError(f"{name} has shape {arr.shape}, not ({T},)")
+
+
+#: The way out of a damaged run, in every message that reports one.
+REDO_DAMAGED = (
+    "a resumed `ubfmpc sweep` recomputes damaged runs (a single run: rerun `ubfmpc run`), and "
+    "`ubfmpc.archive.compact` copies the others into a clean file"
+)
+
+
+def _reason(exc: BaseException) -> str:
+    """Why reading a run failed, in one line."""
+    if isinstance(exc, KeyError) and exc.args:
+        return str(exc.args[0])
+    text = str(exc) if isinstance(exc, OSError | ValueError) else f"{type(exc).__name__}: {exc}"
+    return text.replace("\n", " ")
+
+
 def _damaged(rid: str, reason: str) -> StoredRun:
     """The listing of a run that cannot be read: status ``"damaged"``, the reason as error."""
     from ubfmpc.plants.base import PlantInfo
@@ -238,10 +262,69 @@ def _damaged(rid: str, reason: str) -> StoredRun:
                      provenance=prov)  # fmt: skip
 
 
+class _UnreadableError(OSError):
+    """A dataset whose bytes libhdf5 cannot read back; the message names it."""
+
+
+def _read(dset: Any) -> np.ndarray:
+    """A dataset in full; a read that fails (a chunk whose Fletcher-32 checksum fails, or that
+    no longer decompresses: libhdf5's "filter returned failure") is :class:`_UnreadableError`."""
+    try:
+        return np.asarray(dset[()])
+    except OSError as exc:
+        name = str(dset.name)  # /runs/<run_id>/timing/model → timing/model
+        member = name.split("/", 3)[-1] if name.startswith("/runs/") else name
+        raise _UnreadableError(
+            f"dataset {member} cannot be read, a chunk of it is corrupt ({exc})"
+        ) from None
+
+
 def _read_group_arrays(group: Any, sub: str) -> dict[str, np.ndarray]:
     if sub not in group:
         return {}
-    return {name: np.asarray(dset[()]) for name, dset in group[sub].items()}
+    return {name: _read(dset) for name, dset in group[sub].items()}
+
+
+#: Every dataset a finished run holds (beside its metrics and extras).
+RUN_DATASETS = (*TRAJECTORIES, *(f"timing/{part}" for part in TIMING_PARTS), "events/empty")
+
+
+def _read_result(g: Any) -> RunResult:
+    """Every dataset of run group ``g`` as a :class:`RunResult`, read in full — so libhdf5 checks
+    each chunk's Fletcher-32 checksum — with each shape checked against the run's plant; a
+    missing dataset is a KeyError naming it."""
+    missing = [name for name in RUN_DATASETS if name not in g]
+    if missing:
+        raise KeyError(f"missing dataset(s) {', '.join(missing)}")
+    a = g.attrs
+    arrays = {name: _read(g[name]) for name in TRAJECTORIES}
+    plant = _read_plant(a)
+    _check_shapes({name: arr.shape for name, arr in arrays.items()}, plant)
+    timing = _read_group_arrays(g, "timing")
+    events = _read(g["events/empty"])
+    _check_per_step({**{f"timing/{p}": timing[p] for p in TIMING_PARTS},
+                     "events/empty": events}, arrays["t"].shape[0])  # fmt: skip
+    result = RunResult(
+        name=_str(a["name"]),
+        estimator=_str(a["estimator"]),
+        cost=_str(a["cost"]),
+        seed=int(a["seed"]),
+        config_yaml=_str(a["config_yaml"]),
+        plant=plant,
+        **{attr: arrays[dset] for dset, (attr, _) in TRAJECTORIES.items()},
+        timing=timing,
+        events_empty=events,
+        extras=_read_group_arrays(g, "extras"),
+        status=_str(a["status"]),
+        error=_str(a["error"]),
+        steps=int(a.get("steps", 0)),
+        mpc_solver=_str(a.get("mpc_solver", "")),
+        warnings=tuple(json.loads(_str(a["warnings"]))) if "warnings" in a else (),
+        started_utc=_str(a["started_utc"]),
+        finished_utc=_str(a["finished_utc"]),
+        wall_s=float(a["wall_s"]),
+    )
+    return result
 
 
 class Archive:
@@ -312,17 +395,25 @@ class Archive:
         """Ids a resumed sweep skips: runs with status complete (and failed, by default)."""
         return set(self.run_ids(include_failed=include_failed))
 
-    def list_runs(self) -> list[StoredRun]:
+    def list_runs(self, *, verify: bool = False) -> list[StoredRun]:
         """Every finished run (complete or failed) without its trajectories, by run_id; a run
         whose attributes or metrics are damaged is listed with status ``"damaged"`` and the
-        reason as its error (never dropped silently)."""
+        reason as its error (never dropped silently). With ``verify``, so is a run whose data
+        are damaged (every dataset read: :meth:`check_run` with ``data=True``)."""
         infos = []
         runs = self._runs()
         for rid in self.run_ids():
             try:
-                infos.append(self._record(rid, runs[rid]))
+                info = self._record(rid, runs[rid])
             except Exception as exc:  # a damaged group that still carries a status
-                infos.append(_damaged(rid, f"{type(exc).__name__}: {exc}"))
+                infos.append(_damaged(rid, _reason(exc)))
+                continue
+            if verify:
+                try:
+                    _read_result(runs[rid])
+                except Exception as exc:
+                    info = dataclasses.replace(info, status="damaged", error=_reason(exc))
+            infos.append(info)
         return infos
 
     def _record(self, rid: str, g: Any, result: RunResult | None = None) -> StoredRun:
@@ -384,49 +475,39 @@ class Archive:
         try:
             return self._load(rid, g)
         except (KeyError, OSError, ValueError) as exc:
-            raise ArchiveError(
-                f"{self.path}: run {rid!r} is damaged ({exc}); redo the run"
-            ) from None
+            raise ArchiveError(f"{self.path}: run {rid!r} is damaged ({_reason(exc)}); "
+                               f"{REDO_DAMAGED}") from None  # fmt: skip
 
-    def check_run(self, rid: str) -> None:
+    def check_run(self, rid: str, *, data: bool = False) -> None:
         """Raise :class:`ArchiveError` if run ``rid`` is damaged — its attributes, metrics or the
-        shapes of its trajectories against its own plant's sizes — without reading the
-        trajectories themselves (only their shapes: cheap for any archive size)."""
+        shapes of its trajectories against its own plant's sizes. Without ``data`` the
+        trajectories themselves are not read (only their shapes: cheap for any archive size);
+        with ``data`` every dataset of the run is read, so a missing dataset or a chunk whose
+        Fletcher-32 checksum fails is found too (the cost of loading the run)."""
         g = self._group(rid)
         try:
-            self._record(rid, g)
-            _check_shapes({name: g[name].shape for name in TRAJECTORIES}, _read_plant(g.attrs))
+            if data:
+                self._load(rid, g)
+            else:
+                self._record(rid, g)
+                _check_shapes({name: g[name].shape for name in TRAJECTORIES}, _read_plant(g.attrs))
         except (KeyError, OSError, ValueError) as exc:
-            raise ArchiveError(
-                f"{self.path}: run {rid!r} is damaged ({exc}); redo the run"
-            ) from None
+            raise ArchiveError(f"{self.path}: run {rid!r} is damaged ({_reason(exc)}); "
+                               f"{REDO_DAMAGED}") from None  # fmt: skip
+
+    def damaged(self, ids: Iterable[str]) -> dict[str, str]:
+        """Of the finished runs ``ids``, those that are damaged — every dataset read, as by
+        :meth:`check_run` with ``data=True`` — as run id → the reason."""
+        out = {}
+        for rid in ids:
+            try:
+                self._load(rid, self._group(rid))
+            except Exception as exc:  # damage shows as any error of h5py or of the checks
+                out[rid] = _reason(exc)
+        return out
 
     def _load(self, rid: str, g: Any) -> StoredRun:
-        a = g.attrs
-        arrays = {name: np.asarray(g[name][()]) for name in TRAJECTORIES}
-        plant = _read_plant(a)
-        _check_shapes({name: arr.shape for name, arr in arrays.items()}, plant)
-        result = RunResult(
-            name=_str(a["name"]),
-            estimator=_str(a["estimator"]),
-            cost=_str(a["cost"]),
-            seed=int(a["seed"]),
-            config_yaml=_str(a["config_yaml"]),
-            plant=plant,
-            **{attr: arrays[dset] for dset, (attr, _) in TRAJECTORIES.items()},
-            timing=_read_group_arrays(g, "timing"),
-            events_empty=np.asarray(g["events/empty"][()]),
-            extras=_read_group_arrays(g, "extras"),
-            status=_str(a["status"]),
-            error=_str(a["error"]),
-            steps=int(a.get("steps", 0)),
-            mpc_solver=_str(a.get("mpc_solver", "")),
-            warnings=tuple(json.loads(_str(a["warnings"]))) if "warnings" in a else (),
-            started_utc=_str(a["started_utc"]),
-            finished_utc=_str(a["finished_utc"]),
-            wall_s=float(a["wall_s"]),
-        )
-        return self._record(rid, g, result)
+        return self._record(rid, g, _read_result(g))
 
     # writing
     def _writable(self) -> Any:
@@ -604,9 +685,11 @@ def _column_dtype(table: str, col: str, values: list[Any]) -> np.dtype:
 def compact(source: PathLike, dest: PathLike) -> list[str]:
     """Copy the finished runs and the tables of ``source`` into a new archive ``dest``.
 
-    The way out of a damaged or bloated archive: half-written and torn run groups are left
-    behind, the space of deleted runs is reclaimed. ``dest`` is written atomically (temporary
-    file, then rename) and may not be ``source``. Returns the copied run ids.
+    The way out of a damaged or bloated archive: half-written and torn run groups, and runs
+    whose data are damaged (every dataset is read: a missing dataset, a chunk whose Fletcher-32
+    checksum fails), are left behind — the damaged ones named in a :class:`UserWarning` — and
+    the space of deleted runs is reclaimed. ``dest`` is written atomically (temporary file,
+    then rename) and may not be ``source``. Returns the copied run ids.
     """
     source, dest = Path(source), Path(dest)
     if dest.resolve() == source.resolve():
@@ -617,7 +700,8 @@ def compact(source: PathLike, dest: PathLike) -> list[str]:
             for key in ("ubfmpc_version", "created_utc"):
                 if key in src._file.attrs:
                     out._file.attrs[key] = src._file.attrs[key]
-            ids = src.run_ids()
+            damaged = src.damaged(src.run_ids())
+            ids = [rid for rid in src.run_ids() if rid not in damaged]
             for rid in ids:
                 src._file.copy(src._file["runs"][rid], out._file["runs"], name=rid)
             if "tables" in src._file:
@@ -628,6 +712,14 @@ def compact(source: PathLike, dest: PathLike) -> list[str]:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
         raise
+    if damaged:
+        listed = "; ".join(f"{rid} ({why})" for rid, why in damaged.items())
+        warnings.warn(
+            f"compact: {len(damaged)} damaged run(s) of {source} not copied to {dest}: {listed}; "
+            "a resumed `ubfmpc sweep` into the new file recomputes them",
+            UserWarning,
+            stacklevel=2,
+        )
     return ids
 
 
@@ -645,11 +737,12 @@ def _reading(source: PathLike | Archive) -> Iterator[Archive]:
             yield archive
 
 
-def list_runs(source: PathLike | Archive) -> list[StoredRun]:
+def list_runs(source: PathLike | Archive, *, verify: bool = False) -> list[StoredRun]:
     """The finished runs (complete or failed; see ``StoredRun.failed``) of an archive, without
-    their trajectories (``result = None``)."""
+    their trajectories (``result = None``); damaged runs with status ``"damaged"`` — with
+    ``verify``, also those whose data are damaged (:meth:`Archive.list_runs`)."""
     with _reading(source) as archive:
-        return archive.list_runs()
+        return archive.list_runs(verify=verify)
 
 
 def completed_ids(source: PathLike | Archive, *, include_failed: bool = True) -> set[str]:

@@ -1,17 +1,19 @@
-"""PNG files of the one-run figures, each written atomically, the encoding overlapped with drawing
-the next figure.
+"""Figure files, each written atomically (:func:`atomic_file`): the one-run PNGs, the encoding
+overlapped with drawing the next figure, and any figure in the format of its extension
+(:func:`save_figure`, checked first with :func:`figure_path_problem`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import io
 import os
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 from matplotlib import image as mimage
 from matplotlib.figure import Figure
@@ -36,19 +38,63 @@ def _render(fig: Figure) -> memoryview:
     return buf.getbuffer().cast("B", (height, width, 4))
 
 
-def _write_png(rgba: memoryview, path: Path) -> None:
-    """Encode ``rgba`` (H, W, 4) as PNG to ``path`` via a temporary file and ``os.replace``.
-
-    zlib level 3 instead of Pillow's 6: half the encoding time for ≈5 % larger files.
-    """
+@contextlib.contextmanager
+def atomic_file(path: Path) -> Iterator[BinaryIO]:
+    """A new binary file for ``path``: written as a temporary file beside it and renamed over
+    ``path`` (``os.replace``) only when the block ends; on any error, Ctrl-C included, the
+    temporary is removed and ``path`` is left as it was — never a truncated file."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
     try:
         with open(tmp, "xb") as fh:  # the umask's file mode, unlike mkstemp's 0600
-            mimage.imsave(fh, rgba, format="png", dpi=DPI, pil_kwargs={"compress_level": 3})
+            yield fh
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def figure_formats() -> dict[str, str]:
+    """The file formats ``Figure.savefig`` writes: extension (no dot) → description."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return FigureCanvasBase.get_supported_filetypes()
+
+
+def figure_path_problem(path: Path) -> str | None:
+    """Why a figure cannot be written to ``path`` — a directory, a missing directory, no or an
+    unknown extension (the format is the extension's) — or ``None``; checked before drawing."""
+    formats = figure_formats()
+    examples = f"e.g. {path.with_suffix('.png').name} or {path.with_suffix('.pdf').name}"
+    if path.is_dir():
+        return f"{path} is a directory; give the figure's file name, e.g. {path / 'compare.png'}"
+    if not path.parent.is_dir():
+        return f"{path}: directory {path.parent} does not exist; create it or give another path"
+    ext = path.suffix.lower().removeprefix(".")
+    if ext in formats:
+        return None
+    known = ", ".join(f".{e}" for e in sorted(formats))
+    if not ext:
+        return f"{path}: no file extension, so no image format; give one ({examples})"
+    if ext in ("h5", "hdf5"):
+        return f"{path}: .{ext} is an archive, not an image format; give an image path ({examples})"
+    return f"{path}: .{ext} is not an image format matplotlib writes ({known})"
+
+
+def save_figure(fig: Figure, path: Path, dpi: int = DPI) -> Path:
+    """Write ``fig`` to ``path`` atomically (:func:`atomic_file`), in the format of its
+    extension; returns ``path``."""
+    with atomic_file(path) as fh:
+        fig.savefig(fh, format=path.suffix.lower().removeprefix("."), dpi=dpi)
+    return path
+
+
+def _write_png(rgba: memoryview, path: Path) -> None:
+    """Encode ``rgba`` (H, W, 4) as PNG to ``path`` atomically (:func:`atomic_file`).
+
+    zlib level 3 instead of Pillow's 6: half the encoding time for ≈5 % larger files.
+    """
+    with atomic_file(path) as fh:
+        mimage.imsave(fh, rgba, format="png", dpi=DPI, pil_kwargs={"compress_level": 3})
 
 
 def save_run_figures(result: RunResult, plant: Any, out_dir: str | Path, stem: str) -> list[Path]:

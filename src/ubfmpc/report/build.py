@@ -33,7 +33,7 @@ import dataclasses
 import json
 import os
 import uuid
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
-from ..archive import Archive, ArchiveError, StoredRun
+from ..archive import Archive, StoredRun
 from ..config import flatten
 from .claims import Claim, check_claims, claim_unknown_bounds
 from .figures import _make_figures, _save_figure
@@ -76,7 +76,8 @@ class Report:
     archive, out_dir : the paths read and written.
     runs : the complete runs used (each a :class:`~ubfmpc.archive.StoredRun` without its
         trajectories), by group then seed.
-    failed : runs excluded — failed, unreadable, or without a classifiable config.
+    failed : runs excluded — failed, damaged (status ``"damaged"``), or without a
+        classifiable config.
     table1_rows : Table I in long form (:func:`table1_rows`; SI units, ``label`` to display),
         from the runs of the paper's robot only.
     study : the study's axes and groups (:class:`~ubfmpc.report.study.Study`);
@@ -124,16 +125,11 @@ def _check_out_dir(out_dir: Path) -> None:
 
 
 def _load_all(archive: Archive) -> tuple[list[StoredRun], list[StoredRun]]:
-    """The complete runs to report (checked without reading their trajectories: only the
-    figures read those, of a few runs) and the runs excluded: failed, damaged, unreadable, or
-    stored without a config."""
+    """The complete runs to report (every dataset of each read once, so that a damaged run —
+    a missing dataset, a chunk whose checksum fails — is found before any figure needs it) and
+    the runs excluded: failed, damaged (status ``"damaged"``), or stored without a config."""
     used, excluded = [], []
-    for info in archive.list_runs():
-        try:
-            archive.check_run(info.run_id)
-        except ArchiveError as exc:
-            excluded.append(dataclasses.replace(info, status="unreadable", error=str(exc)))
-            continue
+    for info in archive.list_runs(verify=True):
         if info.status != "complete":
             excluded.append(info)
         elif _exp(info) == "?":
@@ -183,13 +179,54 @@ def make_report(
     Raises
     ------
     ArchiveError : the archive is missing, not a ubfmpc archive or damaged (from :mod:`archive`).
-    ReportError : no complete run; ``out_dir`` or the archive not writable; unknown format.
-        Raised before anything is written.
+    ReportError : no complete run; ``out_dir`` or the archive not writable; unknown format;
+        a sweep (or another report) is writing the archive. Raised before anything is written.
+
+    The report takes the archive's lock (:func:`ubfmpc.sweep.archive_lock`, the sidecar file a
+    sweep holds, which works where libhdf5's own file locking is off) while it writes the
+    archive's tables, and refuses at once — never waits — an archive whose lock another process
+    holds; with ``table_in_archive=False`` it only checks the lock.
     """
     archive_path, out = Path(archive), Path(out_dir)
     unknown = [f for f in formats if f not in FORMATS]
     if unknown:
         raise ReportError(f"formats: unknown {unknown}; expected some of {list(FORMATS)}")
+    with _archive_guard(archive_path, writes=table_in_archive):
+        return _report(archive_path, out, formats, table_in_archive, paper_configs)
+
+
+@contextlib.contextmanager
+def _archive_guard(path: Path, *, writes: bool) -> Iterator[None]:
+    """Hold the archive's lock while the report runs (``writes``), or check that nobody holds
+    it; :class:`ReportError` naming the holder if another process does."""
+    from ..sweep.driver import ArchiveLockedError, archive_lock, lock_holder
+    from ..sweep.spec import SweepError
+
+    with contextlib.ExitStack() as stack:
+        try:
+            if writes and path.is_file():
+                way_out = "report without writing into it (`ubfmpc report --no-archive-tables`)"
+                stack.enter_context(archive_lock(path, "report", way_out))
+            elif (held := lock_holder(path)) is not None:
+                raise held
+        except ArchiveLockedError as exc:
+            raise ReportError(
+                f"{path} is being written by a {exc.holder} (pid {exc.pid}); wait for it to "
+                "finish, then report it (a report neither reads nor writes an archive that "
+                "another ubfmpc process is writing)"
+            ) from None
+        except SweepError as exc:  # the lock file cannot be created beside the archive
+            raise ReportError(str(exc)) from None
+        yield
+
+
+def _report(
+    archive_path: Path,
+    out: Path,
+    formats: Sequence[str],
+    table_in_archive: bool,
+    paper_configs: Sequence[Mapping[str, Any]] | None,
+) -> Report:
     with Archive(archive_path, "r") as arc:
         entries, excluded = _load_all(arc)
         if not entries:

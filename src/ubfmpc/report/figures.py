@@ -4,8 +4,6 @@ Fig. 4 (outputs over the hold, Exp. II) and the estimation bands; each as PNG an
 
 from __future__ import annotations
 
-import os
-import uuid
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -17,6 +15,7 @@ from matplotlib.figure import Figure
 from ..archive import Archive, StoredRun, load_result
 from ..loop import RunResult
 from ..paper import COST_NAMES, combo_label
+from ..plots.files import save_figure
 from .groups import _combo, _exp, _sort_key
 
 #: Width of the zoom window of Fig. 3 [s].
@@ -45,20 +44,8 @@ class _MissingRunsError(Exception):
 
 
 def _save_figure(fig: Figure, out_dir: Path, stem: str) -> list[Path]:
-    """``<stem>.png`` and ``<stem>.pdf`` in ``out_dir``, each via a temporary file + rename."""
-    paths = []
-    for ext in ("png", "pdf"):
-        path = out_dir / f"{stem}.{ext}"
-        tmp = out_dir / f".{stem}.{ext}.{uuid.uuid4().hex[:8]}.tmp"
-        try:
-            with open(tmp, "xb") as fh:
-                fig.savefig(fh, format=ext, dpi=_DPI)
-            os.replace(tmp, path)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
-        paths.append(path)
-    return paths
+    """``<stem>.png`` and ``<stem>.pdf`` in ``out_dir``, each written atomically."""
+    return [save_figure(fig, out_dir / f"{stem}.{ext}", dpi=_DPI) for ext in ("png", "pdf")]
 
 
 def fig3_window(

@@ -41,9 +41,57 @@ class SweepInterrupted(KeyboardInterrupt):
 
 
 # ----------------------------------------------------------------------------- the driver
+class ArchiveLockedError(SweepError):
+    """The archive's lock is held by another process: ``pid`` and ``holder`` (``"sweep"`` or
+    ``"report"``) say whose, as its lock file records them."""
+
+    def __init__(self, message: str, pid: str, holder: str) -> None:
+        super().__init__(message)
+        self.pid, self.holder = pid, holder
+
+
+def _lock_file(path: Path) -> Path:
+    real = Path(os.path.realpath(path))
+    return real.with_name(real.name + ".lock")
+
+
+def _locked(path: Path, fd: int, holder: str, way_out: str) -> ArchiveLockedError:
+    """The refusal, from the pid and holder written in the lock file open as ``fd``."""
+    pid, _, owner = os.read(fd, 64).decode(errors="replace").strip().partition(" ")
+    pid, owner = pid or "?", owner or "sweep"  # a lock file of ubfmpc ≤ 0.2 holds the pid alone
+    by = f"another ubfmpc {owner}" if owner == holder else f"a running `ubfmpc {owner}`"
+    return ArchiveLockedError(
+        f"{path} is being written by {by} (pid {pid}); wait for it to finish, or {way_out}",
+        pid,
+        owner,
+    )
+
+
+def lock_holder(path: Path) -> ArchiveLockedError | None:
+    """Whether a process holds the lock of the archive at ``path`` (:func:`archive_lock`),
+    without taking it: the refusal to raise, naming that process, or ``None``."""
+    import fcntl
+
+    try:
+        fd = os.open(_lock_file(path), os.O_RDONLY)
+    except OSError:  # no lock file (or none readable): nobody holds it
+        return None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except OSError:
+        return _locked(path, fd, "", "read a copy of it")
+    finally:
+        os.close(fd)  # closing drops the shared lock at once
+    return None
+
+
 @contextmanager
-def archive_lock(path: Path) -> Iterator[None]:
-    """An exclusive lock file ``<archive>.lock`` so two sweeps never write one archive.
+def archive_lock(
+    path: Path, holder: str = "sweep", way_out: str = "pass another --out"
+) -> Iterator[None]:
+    """An exclusive lock file ``<archive>.lock`` so two sweeps never write one archive (nor a
+    sweep and ``ubfmpc report``, which holds it while it writes the archive's tables:
+    ``holder="report"``).
 
     The lock file is named from the archive's *resolved* path (symlinks followed, in the file
     name and its directories), so two sweeps that reach one archive by different names — a
@@ -53,31 +101,28 @@ def archive_lock(path: Path) -> Iterator[None]:
     sweep runs; the kernel drops it when
     its process ends, however it ends, so a lock file left by a killed sweep is stale and
     taken over (no guessing from pid numbers, which the system reuses). The file holds the
-    owner's pid, for the message. It is removed when the sweep ends.
+    owner's pid and ``holder``, for the message (:class:`ArchiveLockedError`; ``way_out`` ends it,
+    and the message of a lock file that cannot be created). It is removed when the sweep ends.
     """
     import fcntl
 
-    real = Path(os.path.realpath(path))
-    lock = real.with_name(real.name + ".lock")
+    lock = _lock_file(path)
     while True:
         try:
             fd = os.open(lock, os.O_CREAT | os.O_RDWR, 0o644)
         except OSError as exc:
             raise SweepError(
                 f"cannot create the lock file {lock} ({exc.strerror}); is {lock.parent} "
-                "writable? pass another --out"
+                f"writable? {way_out}"
             ) from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
             try:
-                pid = os.read(fd, 32).decode(errors="replace").strip() or "?"
+                refusal = _locked(path, fd, holder, way_out)
             finally:
                 os.close(fd)
-            raise SweepError(
-                f"{path} is being written by another ubfmpc sweep (pid {pid}); wait for it to "
-                "finish, or use another --out"
-            ) from None
+            raise refusal from None
         try:  # the file we locked may have been removed by its last owner meanwhile
             same = os.fstat(fd).st_ino == os.stat(lock).st_ino
         except FileNotFoundError:
@@ -87,7 +132,7 @@ def archive_lock(path: Path) -> Iterator[None]:
         os.close(fd)
     try:
         os.ftruncate(fd, 0)
-        os.write(fd, str(os.getpid()).encode())
+        os.write(fd, f"{os.getpid()} {holder}".encode())
         yield
     finally:
         lock.unlink(missing_ok=True)
@@ -138,11 +183,13 @@ def require_free_space(directory: Path, result: RunResult) -> None:
 
 @dataclass
 class SweepSummary:
-    """What a sweep did: totals, the skipped (already finished), the failed runs and the runs
-    computed with warnings (:mod:`ubfmpc.health`)."""
+    """What a sweep did: totals, the skipped (already finished), the failed runs, the runs
+    computed with warnings (:mod:`ubfmpc.health`) and the runs found damaged in the archive
+    (run id → the reason; recomputed, not skipped)."""
 
     total: int
     skipped: int
+    damaged: dict[str, str] = field(default_factory=dict)
     completed: list[str] = field(default_factory=list)
     failed: list[tuple[Task, str]] = field(default_factory=list)
     warned: list[tuple[Task, tuple[str, ...]]] = field(default_factory=list)
@@ -172,7 +219,9 @@ def run_sweep(
 
     ``on_start(total, to_run)`` is called once before computing, ``on_done(outcome)`` after each
     run is archived. Failed runs are archived with status "failed" and their error; the sweep
-    goes on unless ``fail_fast``. ``retry_failed`` recomputes runs archived as failed.
+    goes on unless ``fail_fast``. ``retry_failed`` recomputes runs archived as failed. A run of
+    ``tasks`` that the archive holds with damaged data (a missing dataset, a chunk whose checksum
+    fails: :meth:`~ubfmpc.archive.Archive.damaged`) is recomputed and replaces the damaged group.
 
     Nothing stops it without leaving the archive closed, readable, holding every run finished
     before, and the lock released: a run is written with SIGINT and SIGTERM held; an interrupt
@@ -197,8 +246,11 @@ def run_sweep(
         try:
             with archive:
                 finished = archive.completed_ids(include_failed=not retry_failed)
-                todo = [t for t in tasks if t.run_id not in finished]
-                summary = SweepSummary(total=len(tasks), skipped=len(tasks) - len(todo))
+                # a run whose data are damaged is not done: it is recomputed and replaced
+                damaged = archive.damaged(sorted(finished & {t.run_id for t in tasks}))
+                todo = [t for t in tasks if t.run_id not in finished.difference(damaged)]
+                summary = SweepSummary(total=len(tasks), skipped=len(tasks) - len(todo),
+                                       damaged=damaged)  # fmt: skip
                 if on_start is not None:
                     on_start(len(tasks), len(todo))
                 outcomes = execute(todo, jobs=jobs, dask=dask)
