@@ -621,6 +621,10 @@ def report(
     aside); runs are grouped by all of them, seeds are replicates (mean ± std, ci95). Table I
     and the claims use only the runs whose resolved config equals configs/exp1.yaml or
     configs/exp2.yaml (or the --paper-config files) apart from seed, name, estimator and cost.
+
+    Damaged runs are left out with a warning. An archive a sweep is writing is refused at
+    once (exit 2), before anything is read or written; while the report writes the archive's
+    tables it holds the sweep's lock, so no sweep starts meanwhile.
     """
     from rich import box
     from rich.table import Table

@@ -82,8 +82,8 @@ def check_replace(path: PathLike, run_id: str) -> None:
     what = occupant(path, run_id)
     if what is not None:
         raise ArchiveExistsError(
-            f"{path} {what}; pass --force (from Python: force=True) to replace it, or --out DIR "
-            "/ another `name` (another path) to keep both"
+            f"{path} {what}; pass --force (in Python: force=True) to replace it, or keep both: "
+            "--out DIR or another `name` (in Python: another path)"
         )
 
 

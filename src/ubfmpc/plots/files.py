@@ -61,14 +61,17 @@ def figure_formats() -> dict[str, str]:
 
 
 def figure_path_problem(path: Path) -> str | None:
-    """Why a figure cannot be written to ``path`` — a directory, a missing directory, no or an
-    unknown extension (the format is the extension's) — or ``None``; checked before drawing."""
+    """Why a figure cannot be written to ``path`` — a directory, a missing or unwritable
+    directory, no or an unknown extension (the format is the extension's) — or ``None``;
+    checked before drawing."""
     formats = figure_formats()
     examples = f"e.g. {path.with_suffix('.png').name} or {path.with_suffix('.pdf').name}"
     if path.is_dir():
         return f"{path} is a directory; give the figure's file name, e.g. {path / 'compare.png'}"
     if not path.parent.is_dir():
         return f"{path}: directory {path.parent} does not exist; create it or give another path"
+    if not os.access(path.parent, os.W_OK | os.X_OK):
+        return f"{path}: directory {path.parent} is not writable; give another path"
     ext = path.suffix.lower().removeprefix(".")
     if ext in formats:
         return None

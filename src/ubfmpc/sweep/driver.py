@@ -69,7 +69,10 @@ def _locked(path: Path, fd: int, holder: str, way_out: str) -> ArchiveLockedErro
 
 def lock_holder(path: Path) -> ArchiveLockedError | None:
     """Whether a process holds the lock of the archive at ``path`` (:func:`archive_lock`),
-    without taking it: the refusal to raise, naming that process, or ``None``."""
+    without taking it: the refusal to raise, naming that process, or ``None``.
+
+    It tries a shared ``flock`` for an instant; a sweep that starts in that very instant is
+    refused as if the lock were held (rerunning it works), never let in beside a writer."""
     import fcntl
 
     try:
@@ -189,11 +192,11 @@ class SweepSummary:
 
     total: int
     skipped: int
-    damaged: dict[str, str] = field(default_factory=dict)
     completed: list[str] = field(default_factory=list)
     failed: list[tuple[Task, str]] = field(default_factory=list)
     warned: list[tuple[Task, tuple[str, ...]]] = field(default_factory=list)
     stopped_early: bool = False
+    damaged: dict[str, str] = field(default_factory=dict)
 
 
 def archive_runs(path: Path) -> int:
