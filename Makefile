@@ -24,8 +24,9 @@ run: $(STAMP)  ## Experiment I with the defaults: archive + figures under result
 test: $(STAMP)  ## the whole test suite
 	$(PY) -m pytest -q -n $(JOBS)
 
-lint: $(STAMP)
+lint: $(STAMP)  ## ruff, and the architecture's import contracts (pyproject's [tool.importlinter])
 	$(PY) -m ruff check src tests benchmarks examples
+	$(VENV)/bin/lint-imports --no-cache
 	$(PY) -m ruff format --check src tests benchmarks examples
 
 type: $(STAMP)

@@ -239,8 +239,7 @@ class Run:
         refused with :class:`~ubfmpc.archive.ArchiveExistsError` (also when another writer
         published it while this run was computed), unless ``force=True``.
         """
-        from .archive import write_single_run
-        from .sweep import require_free_space
+        from .archive import require_free_space, write_single_run
 
         target = Path(path)
         require_free_space(target.parent, self.result)
@@ -306,10 +305,7 @@ def run(
     overrides by the dotted keys of ``--set`` with Python values; ``seed`` overrides the
     config's. ``progress(k)`` is called after each step. `ubfmpc run` calls this.
     """
-    from .config import reference_of
-    from .experiment import run_experiment
-    from .health import with_warnings
-    from .metrics import compute_metrics
+    from .experiment import measured_run
 
     values = _set_of({} if set is None else set)
     if seed is not None:
@@ -321,10 +317,8 @@ def run(
             f"progress: expected a function of the step index k, got {type(progress).__name__}"
         )
     cfg = config_of(config, values)
-    config = resolved_dict(cfg)
-    result = with_warnings(run_experiment(cfg, progress), config)
-    metrics = compute_metrics(result, cfg.sampling_period, reference_of(cfg).hold_start)
-    return Run(config, metrics, result=result)
+    result, metrics = measured_run(cfg, progress)
+    return Run(resolved_dict(cfg), metrics, result=result)
 
 
 def load(path: str | os.PathLike[str]) -> list[Run]:

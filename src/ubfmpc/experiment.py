@@ -14,11 +14,14 @@ from __future__ import annotations
 import contextlib
 import os
 from collections.abc import Callable, Iterator
+from typing import Any
 
 import numpy as np
 
-from .config import Config, loop_setup
-from .loop import RunResult, simulate
+from .config import Config, loop_setup, resolved_dict
+from .health import with_warnings
+from .loop import LoopSetup, RunResult, simulate
+from .metrics import compute_metrics
 
 #: Environment variables by which a user sets the BLAS threads themselves.
 THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS")
@@ -48,7 +51,25 @@ def run_experiment(
     ``progress(k)`` is called after each step; ``state_feedback`` hands the controller the
     true state (see :func:`ubfmpc.loop.simulate`).
     """
-    rng = np.random.default_rng(cfg.seed)
+    return _simulated(cfg, loop_setup(cfg), progress, state_feedback)
+
+
+def measured_run(
+    cfg: Config, progress: Callable[[int], None] | None = None
+) -> tuple[RunResult, dict[str, Any]]:
+    """What ``ubfmpc run`` and every sweep worker compute of a config: the run of
+    :func:`run_experiment` with the warnings its data give (:func:`ubfmpc.health.with_warnings`)
+    and its figures of merit (:func:`ubfmpc.metrics.compute_metrics`). The plant and the
+    reference are built once."""
     setup = loop_setup(cfg)
+    result = with_warnings(_simulated(cfg, setup, progress, False), resolved_dict(cfg))
+    metrics = compute_metrics(result, cfg.sampling_period, setup.reference.hold_start)
+    return result, metrics
+
+
+def _simulated(
+    cfg: Config, setup: LoopSetup, progress: Callable[[int], None] | None, state_feedback: bool
+) -> RunResult:
+    rng = np.random.default_rng(cfg.seed)
     with single_threaded_blas():
         return simulate(setup, rng, progress, state_feedback=state_feedback)

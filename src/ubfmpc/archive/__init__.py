@@ -95,6 +95,7 @@ from .store import (
     load_run,
     open_archive,
     read_table,
+    require_free_space,
 )
 
 __all__ = [
@@ -120,6 +121,7 @@ __all__ = [
     "open_archive",
     "provenance",
     "read_table",
+    "require_free_space",
     "run_id",
     "save_run",
     "utc_now",

@@ -791,3 +791,18 @@ def require_space(directory: Path, nbytes: int, what: str) -> None:
             f"No space left on device: {free / 1024:.0f} KiB free in {directory}, {what} "
             f"needs {needed / 1024:.0f} KiB",
         )
+
+
+def _raw_bytes(result: RunResult) -> int:
+    arrays = [result.t, result.w, result.x, result.y, result.x_hat, result.x_lo, result.x_hi,
+              result.u, result.A, result.B, result.cost_J, result.events_empty,
+              *result.timing.values(), *result.extras.values()]  # fmt: skip
+    return sum(np.asarray(a).nbytes for a in arrays) + len(result.config_yaml.encode())
+
+
+def require_free_space(directory: Path, result: RunResult) -> None:
+    """Raise ``OSError(ENOSPC)`` unless ``directory`` has room to archive ``result``: twice its
+    raw bytes (HDF5's chunk indices and attributes add ≈ 15 % to short runs; compression saves
+    more on long ones) and :data:`FREE_SPACE_MARGIN`
+    (:func:`require_space`)."""
+    require_space(directory, 2 * _raw_bytes(result), "writing a run")

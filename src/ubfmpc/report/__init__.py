@@ -7,7 +7,7 @@ the group tables in md/csv/tex), ``figures`` (Figs. 2–4 and the estimation ban
 (``report.md``) and ``build`` (:func:`make_report`: read, decide, write).
 """
 
-from .build import Report, make_report
+from .build import make_report
 from .claims import (
     CLAIMS,
     Claim,
@@ -29,6 +29,7 @@ from .groups import (
     is_paper_setting,
     run_label,
 )
+from .record import Report
 from .stats import TOLERANCE, Comparison, Stat, compare
 from .study import Study, ci95, find_study, study_rows
 from .tables import FORMATS, table1_grid, table1_rows

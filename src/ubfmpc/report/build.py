@@ -34,7 +34,6 @@ import json
 import os
 import uuid
 from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -44,7 +43,7 @@ from ..archive import Archive, StoredRun
 from ..config import flatten
 from ..paper import PAPER_PLANT, is_paper_plant
 from ..version import __version__
-from .claims import Claim, check_claims, claim_unknown_bounds
+from .claims import check_claims, claim_unknown_bounds
 from .figures import _make_figures, _save_figure
 from .groups import (
     ReportError,
@@ -56,6 +55,7 @@ from .groups import (
     misspecified_runs,
 )
 from .markdown import render_markdown
+from .record import Report
 from .study import Study, archive_rows, find_study, study_csv, study_markdown, study_rows
 from .tables import (
     FORMATS,
@@ -63,50 +63,9 @@ from .tables import (
     _table1_csv,
     _table1_markdown,
     _table1_tex,
-    table1_grid,
     table1_rows,
 )
 from .trends import heatmap_figure, numeric_axes, trend_figure
-
-
-# --------------------------------------------------------------------------- the report
-@dataclass(frozen=True)
-class Report:
-    """What :func:`make_report` made.
-
-    archive, out_dir : the paths read and written.
-    runs : the complete runs used (each a :class:`~ubfmpc.archive.StoredRun` without its
-        trajectories), by group then seed.
-    failed : runs excluded — failed, damaged (status ``"damaged"``), or without a
-        classifiable config.
-    table1_rows : Table I in long form (:func:`table1_rows`; SI units, ``label`` to display),
-        from the runs of the paper's robot only.
-    study : the study's axes and groups (:class:`~ubfmpc.report.study.Study`);
-    study_rows : its tidy table (:func:`~ubfmpc.report.study.study_rows`).
-    claims : the :class:`Claim` (a)–(f) with verdicts and numbers.
-    figures : figure name → written paths (PNG, PDF); skipped figures are absent.
-    notes : figures skipped and why, warnings about the groups.
-    files : every file written into ``out_dir``.
-    provenance : archive path, ubfmpc version of the report and of the runs, git commits.
-    """
-
-    archive: Path
-    out_dir: Path
-    runs: list[StoredRun]
-    failed: list[StoredRun]
-    table1_rows: list[dict[str, Any]]
-    claims: list[Claim]
-    figures: dict[str, list[Path]]
-    notes: list[str]
-    files: list[Path]
-    provenance: dict[str, Any] = field(default_factory=dict)
-    study: Study | None = None
-    study_rows: list[dict[str, Any]] = field(default_factory=list)
-
-    def table1_grid(self) -> tuple[list[str], list[list[str]]]:
-        """Header and rows of Table I as strings, laid out as the paper's (see
-        :func:`table1_grid`)."""
-        return table1_grid(self.table1_rows)
 
 
 def _check_out_dir(out_dir: Path) -> None:

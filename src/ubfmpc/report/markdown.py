@@ -2,15 +2,11 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 from .groups import _exp, run_label
+from .record import Report
 from .stats import TOLERANCE, Comparison, Stat
 from .study import axis_text
 from .tables import TABLE1_CAPTION, _table1_markdown
-
-if TYPE_CHECKING:
-    from .build import Report
 
 
 # --------------------------------------------------------------------------- report.md

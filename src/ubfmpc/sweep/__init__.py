@@ -21,7 +21,6 @@ from .driver import (
     SweepInterrupted,
     SweepSummary,
     archive_lock,
-    require_free_space,
     run_sweep,
 )
 from .executors import RunOutcome, execute, failed_result, run_task
@@ -60,7 +59,6 @@ __all__ = [
     "load_sweep_file",
     "parse_grid",
     "parse_seeds",
-    "require_free_space",
     "run_sweep",
     "run_task",
 ]

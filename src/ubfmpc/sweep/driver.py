@@ -13,11 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from ..archive import Archive, ArchiveError, completed_ids
-from ..archive.store import require_space
-from ..loop import RunResult
+from ..archive import Archive, ArchiveError, completed_ids, require_free_space
 from .executors import RunOutcome, execute
 from .spec import SweepError, Task
 
@@ -167,21 +163,6 @@ def _signals_held(deliver: bool = True) -> Iterator[None]:
         if deliver:
             for signum in dict.fromkeys(caught):
                 signal.raise_signal(signum)
-
-
-def _raw_bytes(result: RunResult) -> int:
-    arrays = [result.t, result.w, result.x, result.y, result.x_hat, result.x_lo, result.x_hi,
-              result.u, result.A, result.B, result.cost_J, result.events_empty,
-              *result.timing.values(), *result.extras.values()]  # fmt: skip
-    return sum(np.asarray(a).nbytes for a in arrays) + len(result.config_yaml.encode())
-
-
-def require_free_space(directory: Path, result: RunResult) -> None:
-    """Raise ``OSError(ENOSPC)`` unless ``directory`` has room to archive ``result``: twice its
-    raw bytes (HDF5's chunk indices and attributes add ≈ 15 % to short runs; compression saves
-    more on long ones) and :data:`~ubfmpc.archive.store.FREE_SPACE_MARGIN`
-    (:func:`ubfmpc.archive.store.require_space`)."""
-    require_space(directory, 2 * _raw_bytes(result), "writing a run")
 
 
 @dataclass

@@ -62,15 +62,15 @@ def failed_result(task: Task, error: str) -> RunResult:
 
 def run_task(task: Task) -> RunOutcome:
     """Simulate one task (in any process): never raises; a crash becomes a failed outcome."""
-    from ..api import run
+    from ..experiment import measured_run
 
     try:
-        done = run(validate_config(task.config, task.label, task.search_path))
+        result, metrics = measured_run(validate_config(task.config, task.label, task.search_path))
     except (Exception, SystemExit) as exc:  # a bug, a resource problem, a plant's sys.exit:
         # archive it as a failed run (Ctrl-C is the driver's, never a run's failure)
         detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
         return RunOutcome(task, failed_result(task, f"worker error: {detail}"), {})
-    return RunOutcome(task, done.result, done.metrics)
+    return RunOutcome(task, result, metrics)
 
 
 def _serial(tasks: Sequence[Task]) -> Iterator[RunOutcome]:
