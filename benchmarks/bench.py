@@ -26,8 +26,8 @@ import bench_closed_loop
 import bench_estimators
 import bench_model
 import bench_mpc
+from bench_estimators import WIN_SOLVERS
 from bench_harness import ROOT, load_average, machine_info, record_closed_loop
-from ubfmpc.estimators.base import WIN_SOLVERS
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,7 @@ MPC used and ``y_{k+1}``, exactly what ``run_experiment`` hands its estimator, w
 one sample in K (K ≈ 1200) includes a reset and the WIN samples include its short growing-window
 phase; the median is insensitive to both.
 
-WIN scaling (:func:`run_win_scaling`): the WIN step for each LP solver (``win_solver``) at the
+WIN scaling (:func:`run_win_scaling`): the WIN step for each LP solver (``solver``) at the
 window lengths ``WIN_WINDOWS``, on the same replay; per solver the growth factor
 median(M = 80) / median(M = 5) (target ≤ 16 = 80/5: no worse than linear) and per M the ratio
 dual / HiGHS measured in the same run. Target: the dual solver ≤ 1 ms per step at M = 20.
@@ -17,17 +17,20 @@ Run: ``.venv/bin/python benchmarks/bench_estimators.py``; :func:`run` returns th
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from bench_harness import Recording, Timing, median_time, record_closed_loop
 from ubfmpc.config import estimator_settings
-from ubfmpc.estimators import make_estimator
-from ubfmpc.estimators.base import WIN_SOLVERS
+from ubfmpc.estimators import ESTIMATORS, WINOptions, make_estimator
+from ubfmpc.options import choices
 
-CASES: dict[str, tuple[str, dict[str, object]]] = {
-    "ubf_paper": ("ubf", {"ubf_update": "paper"}),
-    "ubf_joint": ("ubf", {"ubf_update": "joint"}),
-    "win_m20": ("win", {"win_window": 20}),
+#: The LP solvers of WIN.
+WIN_SOLVERS = choices(WINOptions, "solver")
+
+CASES: dict[str, tuple[str, dict[str, object]]] = {  # kind, its options
+    "ubf_paper": ("ubf", {"update": "paper"}),
+    "ubf_joint": ("ubf", {"update": "joint"}),
+    "win_m20": ("win", {"window": 20}),
     "kf": ("kf", {}),
 }
 
@@ -48,11 +51,11 @@ class EstimatorBench:
 
 
 def time_case(
-    rec: Recording, kind: str, overrides: dict[str, object], reps: int, warmup: int
+    rec: Recording, kind: str, options: dict[str, object], reps: int, warmup: int
 ) -> EstimatorBench:
-    """Median step time of one estimator on the replayed recording, and its event count."""
-    settings = replace(estimator_settings(rec.cfg), **overrides)  # type: ignore[arg-type]
-    est = make_estimator(kind, settings)
+    """Median step time of one estimator (its ``options``) on the replayed recording, and its
+    event count."""
+    est = make_estimator(kind, estimator_settings(rec.cfg), ESTIMATORS[kind].Options(**options))
     K = rec.steps
     u, A, B, y = rec.u, rec.A, rec.B, rec.y_next
     events = [0]
@@ -118,7 +121,7 @@ def run_win_scaling(
     for solver in WIN_SOLVERS:
         med[solver], events[solver] = {}, {}
         for M in windows:
-            b = time_case(rec, "win", {"win_window": M, "win_solver": solver}, reps, warmup)
+            b = time_case(rec, "win", {"window": M, "solver": solver}, reps, warmup)
             med[solver][M] = b.timing.median_s
             events[solver][M] = b.events
     return WinScaling(med, events)

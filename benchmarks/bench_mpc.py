@@ -184,7 +184,7 @@ def daqp_on(s: MPCSettings, C: np.ndarray, problems: Sequence[Problem]) -> Calla
 
     def solve(i: int) -> tuple:
         H, f = HF[i % len(HF)]
-        return daqp.solve(H, f, Estimate.point(no_rows), no_bounds, no_bounds, sense)
+        return daqp.solve(H, f, no_rows, no_bounds, no_bounds, sense)
 
     return solve
 

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linprog
 
-from ubfmpc.estimators import UBF, EmptyIntersectionError, EstimatorSettings
+from ubfmpc.estimators import UBF, EmptyIntersectionError, EstimatorSettings, UBFOptions
 from ubfmpc.estimators.ubf import (
     clip_unit_rows,
     min_inflation,
@@ -173,9 +173,10 @@ def test_joint_update_equals_linprog_and_lies_in_paper_box(seed: int) -> None:
 def test_joint_update_does_not_depend_on_warm_start() -> None:
     rng = np.random.default_rng(7)
     A = double_integrators(2, 0.1) + 0.01 * rng.normal(size=(4, 4))
-    s = robot_like_settings(2, ubf_update="joint", rho=1e-3, r=1e-2, halfwidth=(0.5, 1.0))
+    s = robot_like_settings(2, rho=1e-3, r=1e-2, halfwidth=(0.5, 1.0))
     _, ys, us = simulate(A, s, rng, steps=40)
-    warm, cold = UBF(s, warm_start=True), UBF(s, warm_start=False)
+    joint = UBFOptions(update="joint")
+    warm, cold = UBF(s, joint, warm_start=True), UBF(s, joint, warm_start=False)
     for u, y in zip(us, ys, strict=True):
         a, b = warm.step(u, A, np.eye(4, 2), y), cold.step(u, A, np.eye(4, 2), y)
         np.testing.assert_allclose(a.x_lo, b.x_lo, rtol=0, atol=1e-12)
@@ -218,9 +219,9 @@ def simulate(A, s: EstimatorSettings, rng, steps, nu=None):
 def test_true_state_stays_in_box_with_exact_model(update: str) -> None:
     rng = np.random.default_rng(3)
     A = double_integrators(3, 0.01)
-    s = robot_like_settings(3, ubf_update=update, rho=1e-4, r=1e-3, halfwidth=(1e-2, 1e-1))
+    s = robot_like_settings(3, rho=1e-4, r=1e-3, halfwidth=(1e-2, 1e-1))
     xs, ys, us = simulate(A, s, rng, steps=300)
-    ubf = UBF(s)
+    ubf = UBF(s, UBFOptions(update=update))
     for x, y, u in zip(xs, ys, us, strict=True):
         est = ubf.step(u, A, np.eye(6, 3), y)
         assert est.events == 0
@@ -246,9 +247,9 @@ def test_joint_box_inside_paper_box_and_velocities_shrink() -> None:
     rng = np.random.default_rng(5)
     A = double_integrators(2, 0.1)
     paper_s = robot_like_settings(2, rho=1e-3, r=1e-2, halfwidth=(0.5, 1.0))
-    joint_s = robot_like_settings(2, ubf_update="joint", rho=1e-3, r=1e-2, halfwidth=(0.5, 1.0))
+    joint_s = robot_like_settings(2, rho=1e-3, r=1e-2, halfwidth=(0.5, 1.0))
     _, ys, us = simulate(A, paper_s, rng, steps=60)
-    joint = UBF(joint_s)
+    joint = UBF(joint_s, UBFOptions(update="joint"))
     for y, u in zip(ys, us, strict=True):
         prev_lo, prev_hi = joint._lo.copy(), joint._hi.copy()
         paper_box = ubf_data_update(
@@ -272,16 +273,15 @@ def test_min_inflation_toy_case() -> None:
     assert lam == pytest.approx(5.0, rel=1e-9)
 
 
-def toy_settings(on_empty: str, update: str = "paper") -> EstimatorSettings:
-    return EstimatorSettings(
+def toy_ubf(on_empty: str, update: str = "paper") -> UBF:
+    s = EstimatorSettings(
         rho=np.full(2, 1e-12),
         r=np.array([0.1]),
         prior_lo=np.zeros(2),
         prior_hi=np.ones(2),
         C=np.ones((1, 2)),
-        ubf_update=update,
-        on_empty=on_empty,
     )
+    return UBF(s, UBFOptions(update=update, on_empty=on_empty))  # type: ignore[arg-type]
 
 
 TOY_STEP = (np.zeros(1), np.eye(2), np.zeros((2, 1)), np.array([2.5]))
@@ -289,7 +289,7 @@ TOY_STEP = (np.zeros(1), np.eye(2), np.zeros((2, 1)), np.array([2.5]))
 
 @pytest.mark.parametrize("update", ["paper", "joint"])
 def test_inflate_r_policy_on_toy_case(update: str) -> None:
-    ubf = UBF(toy_settings("inflate_r", update))
+    ubf = toy_ubf("inflate_r", update)
     est = ubf.step(*TOY_STEP)
     assert est.events == 1 and ubf.n_events == 1
     assert ubf.last_inflation == pytest.approx(5.0, rel=1e-6)
@@ -298,7 +298,7 @@ def test_inflate_r_policy_on_toy_case(update: str) -> None:
 
 
 def test_skip_policy_keeps_the_predicted_box() -> None:
-    ubf = UBF(toy_settings("skip"))
+    ubf = toy_ubf("skip")
     est = ubf.step(*TOY_STEP)
     assert est.events == 1
     np.testing.assert_allclose(est.x_lo, [-1e-12, -1e-12], atol=1e-15)
@@ -307,6 +307,6 @@ def test_skip_policy_keeps_the_predicted_box() -> None:
 
 @pytest.mark.parametrize("update", ["paper", "joint"])
 def test_raise_policy_names_step_and_output(update: str) -> None:
-    ubf = UBF(toy_settings("raise", update))
+    ubf = toy_ubf("raise", update)
     with pytest.raises(EmptyIntersectionError, match=r"k=1.*output\(s\) \[0\]"):
         ubf.step(*TOY_STEP)

@@ -1,6 +1,6 @@
 """WIN tests (docs/estimators.md §3.3 b): exact recovery from noise-free data, bound
 estimates at or below the true scale with bounded noise, and independence of solver warm starts,
-each for both LP solvers (``win_solver``: HiGHS and the dual simplex of ``win_lp``)."""
+each for both LP solvers (``WINOptions.solver``: HiGHS and the dual simplex of ``win_lp``)."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from ubfmpc.estimators import EstimatorSettings
-from ubfmpc.estimators.base import WIN_SOLVERS
-from ubfmpc.estimators.win import WIN
+from ubfmpc.estimators.win import WIN, WINOptions
+from ubfmpc.options import choices
 
 
 def double_integrators(n_pos: int, Ts: float) -> np.ndarray:
@@ -21,10 +21,11 @@ def double_integrators(n_pos: int, Ts: float) -> np.ndarray:
     return np.block([[eye, Ts * eye], [0 * eye, eye]])
 
 
-SOLVERS = pytest.mark.parametrize("solver", WIN_SOLVERS)
+SOLVERS = pytest.mark.parametrize("solver", choices(WINOptions, "solver"))
 
 
 def win_settings(n_pos, rho, r, M, halfwidth=(0.05, 0.5), centre=0.0, solver="highs"):
+    """The common settings of a WIN on n_pos double integrators, and its options."""
     n = 2 * n_pos
     hw = np.repeat(halfwidth, n_pos)
     return EstimatorSettings(
@@ -33,9 +34,7 @@ def win_settings(n_pos, rho, r, M, halfwidth=(0.05, 0.5), centre=0.0, solver="hi
         prior_lo=centre - hw,
         prior_hi=centre + hw,
         C=np.eye(n_pos, n),
-        win_window=M,
-        win_solver=solver,
-    )
+    ), WINOptions(window=M, solver=solver)
 
 
 def simulate(s, rng, steps, Ts=0.05, noise=True, vary=True):
@@ -56,9 +55,9 @@ def simulate(s, rng, steps, Ts=0.05, noise=True, vary=True):
 @SOLVERS
 def test_noise_free_data_give_the_true_state(solver: str) -> None:
     rng = np.random.default_rng(0)
-    s = win_settings(2, rho=1e-6, r=1e-6, M=6, solver=solver)
+    s, o = win_settings(2, rho=1e-6, r=1e-6, M=6, solver=solver)
     xs, data = simulate(s, rng, 30, noise=False)
-    win = WIN(s)
+    win = WIN(s, o)
     for k, (x, d) in enumerate(zip(xs, data, strict=True), start=1):
         est = win.step(*d)
         assert est.events == 0
@@ -71,9 +70,9 @@ def test_noise_free_data_give_the_true_state(solver: str) -> None:
 @pytest.mark.parametrize("seed", range(3))
 def test_bounded_noise_theta_below_true_scale_error_of_noise_order(seed: int, solver: str) -> None:
     rng = np.random.default_rng(seed)
-    s = win_settings(2, rho=1e-3, r=1e-2, M=15, solver=solver)
+    s, o = win_settings(2, rho=1e-3, r=1e-2, M=15, solver=solver)
     xs, data = simulate(s, rng, 60)
-    win = WIN(s)
+    win = WIN(s, o)
     for k, (x, d) in enumerate(zip(xs, data, strict=True), start=1):
         est = win.step(*d)
         assert est.events == 0
@@ -91,12 +90,12 @@ def test_bounded_noise_theta_below_true_scale_error_of_noise_order(seed: int, so
 def test_result_does_not_depend_on_warm_start_or_history(solver: str) -> None:
     rng = np.random.default_rng(11)
     M, k0 = 8, 20
-    s = win_settings(2, rho=1e-3, r=1e-2, M=M, solver=solver)
+    s, o = win_settings(2, rho=1e-3, r=1e-2, M=M, solver=solver)
     _, data = simulate(s, rng, 50)
-    warm, cold = WIN(s), WIN(s, warm_start=False)
+    warm, cold = WIN(s, o), WIN(s, o, warm_start=False)
     # a fresh estimator started at k0: once its window slid past its own x_0 (step M+1), it
     # holds exactly the long-running window; its prior box is wide so as not to matter before
-    fresh = WIN(win_settings(2, rho=1e-3, r=1e-2, M=M, halfwidth=(10.0, 10.0), solver=solver))
+    fresh = WIN(*win_settings(2, rho=1e-3, r=1e-2, M=M, halfwidth=(10.0, 10.0), solver=solver))
     for k, d in enumerate(data, start=1):
         a, b = warm.step(*d), cold.step(*d)
         if k > M:
@@ -115,9 +114,9 @@ def test_box_is_window_end_bbox_and_encloses_truth_when_inflated_past_true_bound
 ) -> None:
     rng = np.random.default_rng(2)
     M = 6
-    s = win_settings(2, rho=1e-3, r=1e-2, M=M, solver=solver)
+    s, o = win_settings(2, rho=1e-3, r=1e-2, M=M, solver=solver)
     xs, data = simulate(s, rng, 25)
-    narrow, wide = WIN(s), WIN(s, box_inflation=10.0)
+    narrow, wide = WIN(s, o), WIN(s, o, box_inflation=10.0)
     for k, (x, d) in enumerate(zip(xs, data, strict=True), start=1):
         a, b = narrow.step(*d), wide.step(*d)
         assert np.all(a.x_lo <= a.x_hat) and np.all(a.x_hat <= a.x_hi)
@@ -130,9 +129,9 @@ def test_box_is_window_end_bbox_and_encloses_truth_when_inflated_past_true_bound
 
 def test_failed_lp_falls_back_to_prediction(monkeypatch: pytest.MonkeyPatch) -> None:
     rng = np.random.default_rng(3)
-    s = win_settings(2, rho=1e-3, r=1e-2, M=5)
+    s, o = win_settings(2, rho=1e-3, r=1e-2, M=5)
     _, data = simulate(s, rng, 8)
-    win = WIN(s)
+    win = WIN(s, o)
     for d in data[:-1]:
         last = win.step(*d)
     monkeypatch.setattr(win._h, "getModelStatus", lambda: "failed")
@@ -147,9 +146,9 @@ def test_a_differently_sized_highs_scheduler_is_accepted() -> None:
     # HiGHS keeps one thread scheduler per process; a model asking for another thread count is
     # refused (run() → kError). WIN then retries with the default and gives the same estimates.
     rng = np.random.default_rng(5)
-    s = win_settings(2, rho=1e-3, r=1e-2, M=5)
+    s, o = win_settings(2, rho=1e-3, r=1e-2, M=5)
     _, data = simulate(s, rng, 12)
-    ref, odd = WIN(s), WIN(s)
+    ref, odd = WIN(s, o), WIN(s, o)
     for ring in (odd._theta_lp, odd._box_lp):
         ring.h.setOptionValue("threads", 1000)
     for d in data:
@@ -171,8 +170,8 @@ assert h.getModelStatus() == highspy.HighsModelStatus.kOptimal
 from ubfmpc.estimators import EstimatorSettings
 from ubfmpc.estimators.win import WIN
 s = EstimatorSettings(rho=np.full(2, 1e-3), r=np.full(1, 1e-2), prior_lo=-np.ones(2),
-                      prior_hi=np.ones(2), C=np.eye(1, 2), win_window=3, win_solver="highs")
-win = WIN(s)
+                      prior_hi=np.ones(2), C=np.eye(1, 2))
+win = WIN(s, WINOptions(window=3, solver="highs"))
 x = np.zeros(2)
 for k in range(8):
     x = np.array([[1, 0.1], [0, 1]]) @ x + np.array([0.0, 0.01])
@@ -190,5 +189,5 @@ print("ok")
 
 
 def test_unknown_solver_is_refused() -> None:
-    with pytest.raises(ValueError, match=r"win_solver: expected one of \('highs', 'dual'\)"):
+    with pytest.raises(ValueError, match=r"solver: expected one of 'dual', 'highs', got 'simplex'"):
         win_settings(2, rho=1e-3, r=1e-2, M=5, solver="simplex")

@@ -1,4 +1,4 @@
-"""The dual-simplex WIN (``win_solver="dual"``, ``estimators.win_lp``) against references.
+"""The dual-simplex WIN (``WINOptions.solver = "dual"``, ``estimators.win_lp``) against references.
 
 * Whole-run replay: a closed-loop WIN run of Experiment I (shortened), its recorded u_k, A_k,
   B_k, y_{k+1} fed to a fresh estimator of each solver; θ*, the box and x̂ compared step by step.
@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-from ubfmpc.config import estimator_settings, load_config
+from ubfmpc.config import estimator_options, estimator_settings, load_config
 from ubfmpc.estimators import EstimatorSettings
-from ubfmpc.estimators.win import BOX_INFLATION, THETA_FLOOR, WIN
+from ubfmpc.estimators.win import BOX_INFLATION, THETA_FLOOR, WIN, WINOptions
 from ubfmpc.estimators.win_lp import FEAS_TOL
 from ubfmpc.experiment import run_experiment
 
@@ -45,21 +45,21 @@ def replay():
     cfg = load_config("configs/exp1.yaml", SHORT)
     res = run_experiment(cfg)
     assert res.status == "complete"
-    base = estimator_settings(cfg)
+    base, options = estimator_settings(cfg), estimator_options(cfg)
     outs = {}
     for solver in ("highs", "dual"):
-        win = WIN(dataclasses.replace(base, win_solver=solver))
+        win = WIN(base, dataclasses.replace(options, solver=solver))
         win.initial()
         outs[solver] = [
             (win.step(res.u[k], res.A[k], res.B[k], res.y[k + 1]), win.theta)
             for k in range(res.n_steps - 1)
         ]
-    return res, base, outs
+    return res, base, options.window, outs
 
 
 def test_replay_dual_agrees_with_highs(replay) -> None:
-    _, base, outs = replay
-    assert len(outs["dual"]) > 3 * (base.win_window + 1)  # the run slides its window
+    _, base, M, outs = replay
+    assert len(outs["dual"]) > 3 * (M + 1)  # the run slides its window
     for (a, ta), (b, tb) in zip(outs["highs"], outs["dual"], strict=True):
         assert a.events == 0 and b.events == 0
         # θ* to 1e-7 relative; the box to 1e-6 of its scale: on this run the HiGHS models stop
@@ -129,8 +129,7 @@ def window_lps(s: EstimatorSettings, data, k: int, M: int):
 
 
 def test_replay_dual_is_exact(replay) -> None:
-    res, base, outs = replay
-    M = base.win_window
+    res, base, M, outs = replay
     data = [(res.u[k], res.A[k], res.B[k], res.y[k + 1]) for k in range(res.n_steps - 1)]
     for k in (1, 3, M, M + 1, M + 2, 2 * M + 5, len(data)):  # growing, sliding, the last
         est, theta = outs["dual"][k - 1]
@@ -144,12 +143,12 @@ def test_dual_is_exact_at_the_paper_window_while_it_grows_and_slides(replay) -> 
     # The paper's M = 20 on the same recorded run (its window fills at k = 20 and slides past
     # it): the dual (the default solver) against the dense LPs at the steps where HiGHS's
     # warm-started models stop furthest from them (≈ 2e-5 of the box scale, k = 12 … 20).
-    res, base, _ = replay
+    res, base, _, _ = replay
     M = 20
-    s = dataclasses.replace(base, win_window=M, win_solver="dual")
+    s = base
     data = [(res.u[k], res.A[k], res.B[k], res.y[k + 1]) for k in range(res.n_steps - 1)]
     assert len(data) > M + 10
-    win = WIN(s)
+    win = WIN(s, WINOptions(window=M, solver="dual"))
     win.initial()
     checked = (1, 12, 19, M, M + 1, M + 5, len(data))
     for k, (u, A, B, y) in enumerate(data, start=1):
@@ -211,7 +210,7 @@ def test_dual_agrees_with_highs_and_the_exact_box_on_noise_free_data(noise) -> N
     s, data = narrow_strip_run(noise)
     outs = {}
     for solver in ("highs", "dual"):
-        win = WIN(dataclasses.replace(s, win_solver=solver))
+        win = WIN(s, WINOptions(window=20, solver=solver))
         win.initial()
         outs[solver] = [(win.step(*d), win.theta) for d in data]
     for k, ((a, _), (b, _)) in enumerate(zip(outs["highs"], outs["dual"], strict=True), start=1):
@@ -221,7 +220,7 @@ def test_dual_agrees_with_highs_and_the_exact_box_on_noise_free_data(noise) -> N
             assert_close_to_box(got, want, a.x_lo, a.x_hi, s.rho, HIGHS_TOL, f"{field}, k = {k}")
     for k in (2, 10, 20, 21, 40, len(data)):  # growing, full, sliding
         est, theta = outs["dual"][k - 1]
-        ref_theta, lo, hi = window_lps(s, data, k, s.win_window)
+        ref_theta, lo, hi = window_lps(s, data, k, 20)
         # θ* ≈ 0 here: absolutely to the LPs' feasibility tolerance (win_lp.FEAS_TOL)
         np.testing.assert_allclose(theta, ref_theta, rtol=1e-7, atol=FEAS_TOL)
         assert_close_to_box(est.x_lo, lo, lo, hi, s.rho, 1e-7, f"x_lo at k = {k}")

@@ -16,13 +16,14 @@ was found, collected in a :class:`ConfigError`.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import difflib
 import functools
 import math
 import re
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import numpy as np
 import yaml
@@ -32,17 +33,20 @@ from pydantic import (
     BeforeValidator,
     ConfigDict,
     Field,
+    StrictBool,
     StrictInt,
     StrictStr,
     ValidationError,
+    create_model,
     model_validator,
 )
 
 from .discretize import discretizer
-from .estimators import make_estimator
+from .estimators import ESTIMATORS, make_estimator
 from .estimators.base import EstimatorSettings
 from .loop import LoopSetup
 from .mpc import Constraint, InputBox, MPCSettings, make_mpc, support_problem
+from .options import option_types
 from .plants import (
     LTI,
     PLANT_ERRORS,
@@ -255,26 +259,32 @@ class Model(_Model):
     )
 
 
-class UBFSpec(_Model):
-    update: Literal["paper", "joint"] = Field(
-        "paper", description="paper: two-stage time + data update; joint: one-step posterior box"
+def options_section(cls: type) -> type[BaseModel]:
+    """The config section of an options class (:mod:`ubfmpc.options`): each field with its
+    type, default, description (``doc``) and bound (``ge``); integers and booleans strict."""
+    strict: dict[Any, Any] = {int: StrictInt, bool: StrictBool}
+    fields: dict[str, Any] = {
+        name: (
+            strict.get(kind, kind),
+            Field(f.default, description=f.metadata.get("doc"), ge=f.metadata.get("ge")),
+        )
+        for f, (name, kind) in zip(dataclasses.fields(cls), option_types(cls).items(), strict=True)
+    }
+    return create_model(f"{cls.__name__}Section", __base__=_Model, **fields)
+
+
+#: ``estimator.<kind>``: the section of each registered estimator that has options of its own.
+ESTIMATOR_SECTIONS = {
+    kind: options_section(cls.Options)
+    for kind, cls in ESTIMATORS.items()
+    if dataclasses.fields(cls.Options)
+}
+
+
+class _EstimatorCommon(_Model):
+    kind: Literal[tuple(ESTIMATORS)] = Field(  # type: ignore[valid-type]
+        "ubf", description=f"state estimator: {', '.join(ESTIMATORS)}"
     )
-    on_empty: Literal["inflate_r", "skip", "raise"] = Field(
-        "inflate_r", description="policy when the data contradict the box"
-    )
-
-
-class WINSpec(_Model):
-    window: StrictInt = Field(20, ge=1, description="M: the window holds M+1 samples [-]")
-    solver: Literal["dual", "highs"] = Field(
-        "dual",
-        description="LP solver of the window: dual (our dual simplex on the window's banded "
-        "basis: exact to ≈1e-7 of the box, 3–5× faster) or highs (HiGHS, the reference)",
-    )
-
-
-class Estimator(_Model):
-    kind: Literal["ubf", "win", "kf"] = Field("ubf", description="state estimator")
     rho: PosVec | None = Field(None, description="state disturbance bound rho (eq. 1), n values")
     r: PosVec | None = Field(None, description="measurement noise bound r (eq. 1), ny values")
     prior_halfwidth: PosVec | None = Field(
@@ -283,8 +293,16 @@ class Estimator(_Model):
     prior_center: Vec | None = Field(
         None, description="centre of the prior box (n values); null: the true x0, plant.x0"
     )
-    ubf: UBFSpec = Field(default_factory=UBFSpec)
-    win: WINSpec = Field(default_factory=WINSpec)
+
+
+if TYPE_CHECKING:
+    Estimator = _EstimatorCommon
+else:  # the common keys and one section per estimator with options, from the registry
+    Estimator = create_model(
+        "Estimator",
+        __base__=_EstimatorCommon,
+        **{k: (m, Field(default_factory=m)) for k, m in ESTIMATOR_SECTIONS.items()},
+    )
 
 
 class Controller(_Model):
@@ -830,11 +848,14 @@ def estimator_settings(cfg: Config, C: np.ndarray | None = None) -> EstimatorSet
         prior_lo=centre - half,
         prior_hi=centre + half,
         C=np.array(C, dtype=float),
-        ubf_update=est.ubf.update,
-        on_empty=est.ubf.on_empty,
-        win_window=est.win.window,
-        win_solver=est.win.solver,
     )
+
+
+def estimator_options(cfg: Config) -> Any:
+    """The chosen estimator's own options (its ``Options``) from ``estimator.<kind>``."""
+    cls = ESTIMATORS[cfg.estimator.kind].Options
+    section = getattr(cfg.estimator, cfg.estimator.kind, None)
+    return cls() if section is None else cls(**section.model_dump())
 
 
 def mpc_settings(cfg: Config, ny: int | None = None, nu: int | None = None) -> MPCSettings:
@@ -881,7 +902,9 @@ def loop_setup(cfg: Config) -> LoopSetup:
         reference=reference_of(cfg),
         discretize=discretizer(cfg.model.discretization),
         mpc=make_mpc(mpc_settings(cfg, info.ny, info.nu), info.C, info.nu),
-        estimator=make_estimator(cfg.estimator.kind, estimator_settings(cfg, info.C)),
+        estimator=make_estimator(
+            cfg.estimator.kind, estimator_settings(cfg, info.C), estimator_options(cfg)
+        ),
         Ts=cfg.sampling_period,
         x0=np.asarray(p.x0, dtype=float),
         noise_bound=np.asarray(cfg.sensor.noise_bound, dtype=float),

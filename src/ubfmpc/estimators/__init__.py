@@ -1,13 +1,16 @@
 """State estimators by name: ``ubf`` (uniform Bayesian filter), ``win`` (moving window), ``kf``.
 
-``make_estimator(kind, settings)`` builds one; every estimator keeps the ``Estimator`` protocol of
-``estimators.base`` (timing convention: ``initial()`` is the prior at k = 0, ``y_0`` is not
-assimilated).
+``make_estimator(kind, settings, options)`` builds one; every estimator keeps the ``Estimator``
+protocol of ``estimators.base`` (timing convention: ``initial()`` is the prior at k = 0, ``y_0``
+is not assimilated) and declares its own options as its ``Options`` class.
+
+Adding an estimator: its module (the class, its ``Options``) and one line in
+:data:`ESTIMATORS`; the config's ``estimator.kind`` and ``estimator.<kind>`` follow from here.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from typing import Any
 
 from ubfmpc.estimators.base import (
     EmptyIntersectionError,
@@ -15,26 +18,31 @@ from ubfmpc.estimators.base import (
     Estimator,
     EstimatorSettings,
 )
-from ubfmpc.estimators.kf import KF
-from ubfmpc.estimators.ubf import UBF
-from ubfmpc.estimators.win import WIN
+from ubfmpc.estimators.kf import KF, KFOptions
+from ubfmpc.estimators.ubf import UBF, UBFOptions
+from ubfmpc.estimators.win import WIN, WINOptions
 
-ESTIMATORS: dict[str, Callable[[EstimatorSettings], Estimator]] = {
+#: Estimator classes by name; each has an ``Options`` class (its own options).
+ESTIMATORS: dict[str, Any] = {
     "ubf": UBF,
     "win": WIN,
     "kf": KF,
 }
 
 
-def make_estimator(kind: str, settings: EstimatorSettings) -> Estimator:
-    """The estimator registered as ``kind`` (a key of ``ESTIMATORS``), built from ``settings``."""
+def make_estimator(kind: str, settings: EstimatorSettings, options: Any = None) -> Estimator:
+    """The estimator registered as ``kind`` (a key of ``ESTIMATORS``), built from the common
+    ``settings`` and its own ``options`` (an instance of its ``Options``; None: the defaults)."""
     try:
-        factory = ESTIMATORS[kind]
+        cls = ESTIMATORS[kind]
     except KeyError:
         raise ValueError(
             f"unknown estimator {kind!r}; known kinds: {', '.join(sorted(ESTIMATORS))}"
         ) from None
-    return factory(settings)
+    if options is not None and not isinstance(options, cls.Options):
+        raise TypeError(f"{kind}: options must be {cls.Options.__name__}, got {options!r}")
+    estimator: Estimator = cls(settings, options)
+    return estimator
 
 
 __all__ = [
@@ -46,5 +54,8 @@ __all__ = [
     "Estimate",
     "Estimator",
     "EstimatorSettings",
+    "KFOptions",
+    "UBFOptions",
+    "WINOptions",
     "make_estimator",
 ]

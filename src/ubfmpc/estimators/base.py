@@ -21,10 +21,6 @@ import numpy as np
 
 from ubfmpc.sets import Box, ConvexSet
 
-UBF_UPDATES = ("paper", "joint")
-ON_EMPTY_POLICIES = ("inflate_r", "skip", "raise")
-WIN_SOLVERS = ("highs", "dual")
-
 
 def _vector(name: str, value: np.ndarray, size: int | None = None) -> np.ndarray:
     """``value`` as a finite 1-D float array (of length ``size`` when given)."""
@@ -38,7 +34,8 @@ def _vector(name: str, value: np.ndarray, size: int | None = None) -> np.ndarray
 
 @dataclass(frozen=True)
 class EstimatorSettings:
-    """Everything an estimator needs besides the per-step model and data.
+    """What every estimator needs besides the per-step model and data (each estimator's own
+    options are its ``Options`` class, e.g. :class:`~ubfmpc.estimators.ubf.UBFOptions`).
 
     Attributes
     ----------
@@ -46,13 +43,6 @@ class EstimatorSettings:
     r : (ny,) measurement-noise bound r > 0, units of the output.
     prior_lo, prior_hi : (n,) the prior box x_0 ∈ [prior_lo, prior_hi] (paper eq. 2).
     C : (ny, n) output matrix.
-    ubf_update : ``"paper"`` (two-stage, eq. 9–11) or ``"joint"`` (docs/estimators.md §2.7).
-    on_empty : what the UBF does with an empty box ∩ strip (docs/estimators.md §2.6):
-        ``"inflate_r"``, ``"skip"`` or ``"raise"``.
-    win_window : WIN window length M; the window holds M+1 samples.
-    win_solver : how WIN solves its LPs: ``"dual"`` (the default: our dual simplex on the
-        window's banded basis, ``estimators.win_lp``) or ``"highs"`` (HiGHS models, the
-        reference).
 
     Arrays are copied to float arrays and checked on construction.
     """
@@ -62,10 +52,6 @@ class EstimatorSettings:
     prior_lo: np.ndarray
     prior_hi: np.ndarray
     C: np.ndarray
-    ubf_update: str = "paper"
-    on_empty: str = "inflate_r"
-    win_window: int = 20
-    win_solver: str = "dual"
 
     def __post_init__(self) -> None:
         C = np.array(self.C, dtype=float)
@@ -86,16 +72,6 @@ class EstimatorSettings:
             raise ValueError("rho and r must be positive")
         if np.any(self.prior_lo > self.prior_hi):
             raise ValueError("prior_lo must not exceed prior_hi")
-        if self.ubf_update not in UBF_UPDATES:
-            raise ValueError(f"ubf_update: expected one of {UBF_UPDATES}, got {self.ubf_update!r}")
-        if self.on_empty not in ON_EMPTY_POLICIES:
-            raise ValueError(
-                f"on_empty: expected one of {ON_EMPTY_POLICIES}, got {self.on_empty!r}"
-            )
-        if self.win_solver not in WIN_SOLVERS:
-            raise ValueError(f"win_solver: expected one of {WIN_SOLVERS}, got {self.win_solver!r}")
-        if int(self.win_window) < 1:
-            raise ValueError(f"win_window: expected an integer ≥ 1, got {self.win_window}")
 
     @property
     def n(self) -> int:
@@ -146,7 +122,12 @@ class Estimate:
 
 
 class Estimator(Protocol):
-    """A recursive state estimator (see the module docstring for the timing convention)."""
+    """A recursive state estimator (see the module docstring for the timing convention).
+
+    Built as ``Kind(settings, options)`` from the common :class:`EstimatorSettings` and its own
+    options, an instance of its class attribute ``Options`` (a frozen dataclass of
+    :mod:`ubfmpc.options`; the config section ``estimator.<kind>`` is built from it).
+    """
 
     def initial(self) -> Estimate:
         """The estimate at k = 0: the prior centre and the prior box; also resets the estimator."""

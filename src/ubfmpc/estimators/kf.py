@@ -10,6 +10,8 @@ The set is the 3σ ellipsoid (x − x̂)ᵀ P⁻¹ (x − x̂) ≤ 3², whose bo
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ubfmpc.estimators.base import Estimate, EstimatorSettings, prior_estimate
@@ -42,11 +44,19 @@ def kf_update(
     return x + K @ (y - C @ x), 0.5 * (P_new + P_new.T)
 
 
+@dataclass(frozen=True)
+class KFOptions:
+    """The Kalman filter has no options of its own (its variances come from ρ, r, the prior)."""
+
+
 class KF:
     """Kalman filter keeping (x̂, P); see the module docstring for Q, R, P_0 and the box."""
 
-    def __init__(self, settings: EstimatorSettings):
+    Options = KFOptions
+
+    def __init__(self, settings: EstimatorSettings, options: KFOptions | None = None):
         self.settings = settings
+        self.options = KFOptions() if options is None else options
         self.Q = np.diag(settings.rho**2 / 3.0)
         self.R = np.diag(settings.r**2 / 3.0)
         self.initial()

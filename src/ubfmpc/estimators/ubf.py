@@ -31,6 +31,8 @@ and solved with HiGHS (``highspy``) on a model built once and modified in place.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Literal
 
 import highspy
 import numpy as np
@@ -43,6 +45,7 @@ from ubfmpc.estimators.base import (
     prior_estimate,
 )
 from ubfmpc.estimators.highs import quiet_highs, run_highs
+from ubfmpc.options import check_options
 from ubfmpc.sets import Box as BoxSet
 
 FEAS_TOL = 1e-9
@@ -336,12 +339,31 @@ def ubf_joint_update(
 # --------------------------------------------------------------------------- the filter
 
 
+@dataclass(frozen=True)
+class UBFOptions:
+    """The UBF's own options (``estimator.ubf`` in a config)."""
+
+    update: Literal["paper", "joint"] = field(
+        default="paper",
+        metadata={"doc": "paper: two-stage time + data update (eq. 9–11); joint: the bounding "
+                         "box of the exact one-step posterior (docs/estimators.md §2.7)"},
+    )  # fmt: skip
+    on_empty: Literal["inflate_r", "skip", "raise"] = field(
+        default="inflate_r",
+        metadata={"doc": "policy when the data contradict the box (docs/estimators.md §2.6)"},
+    )
+
+    def __post_init__(self) -> None:
+        check_options(self)
+
+
 class UBF:
     """The uniform Bayesian filter; keeps the box, the LP models and the event books.
 
     Parameters
     ----------
-    settings : ``rho``, ``r``, the prior box, ``C``, ``ubf_update`` and ``on_empty`` are used.
+    settings : ``rho``, ``r``, the prior box and ``C``.
+    options : the UBF's own (:class:`UBFOptions`: ``update``, ``on_empty``).
     tol : relative feasibility tolerance (see ``FEAS_TOL``).
     warm_start : LPs start from the previous basis (results agree to rounding either way).
 
@@ -352,14 +374,22 @@ class UBF:
     last_inflation : λ* of the most recent ``inflate_r`` event (1.0 if none yet).
     """
 
+    Options = UBFOptions
+
     def __init__(
-        self, settings: EstimatorSettings, *, tol: float = FEAS_TOL, warm_start: bool = True
+        self,
+        settings: EstimatorSettings,
+        options: UBFOptions | None = None,
+        *,
+        tol: float = FEAS_TOL,
+        warm_start: bool = True,
     ):
         self.settings = settings
+        self.options = UBFOptions() if options is None else options
         self.tol = tol
         n, ny = settings.n, settings.ny
         self._rows = unit_rows(settings.C)
-        joint = settings.ubf_update == "joint"
+        joint = self.options.update == "joint"
         self._lp: BoxPolytopeBBox | None = None
         if joint or self._rows is None:
             self._lp = BoxPolytopeBBox(2 * n if joint else n, ny, warm_start=warm_start, tol=tol)
@@ -376,14 +406,14 @@ class UBF:
 
     def step(self, u_prev: np.ndarray, A: np.ndarray, B: np.ndarray, y: np.ndarray) -> Estimate:
         """One cycle k−1 → k from u_{k−1}, A_{k−1}, B_{k−1} and y_k; see the module docstring."""
-        s = self.settings
+        s, joint = self.settings, self.options.update == "joint"
         self.k += 1
         Bu = B @ u_prev
         pred = ubf_time_update(self._lo, self._hi, A, Bu, s.rho)
         lp, rows, tol = self._lp, self._rows, self.tol
 
         def solve(r: np.ndarray) -> Edges | None:
-            if s.ubf_update == "joint":
+            if joint:
                 lo, hi = self._lo, self._hi
                 return ubf_joint_update(lo, hi, A, Bu, s.rho, s.C, y, r, lp=lp, rows=rows, tol=tol)
             return ubf_data_update(*pred, s.C, y, r, lp=lp, rows=rows, tol=tol)
@@ -393,7 +423,7 @@ class UBF:
         if box is None:
             events = 1
             self.n_events += 1
-            if s.ubf_update == "joint":
+            if joint:
                 c, d, G, _ = _joint_problem(self._lo, self._hi, A, Bu, s.rho, s.C)
             else:
                 c, d, G = 0.5 * (pred[0] + pred[1]), 0.5 * (pred[1] - pred[0]), s.C
@@ -410,8 +440,8 @@ class UBF:
         residual: np.ndarray,
     ) -> Edges:
         """Apply the ``on_empty`` policy (§2.6); the fallback of every policy is ``pred``."""
-        s = self.settings
-        if s.on_empty == "raise":
+        s, policy = self.settings, self.options.on_empty
+        if policy == "raise":
             reach = np.abs(G) @ d + self.tol * (1.0 + np.abs(residual))
             bad = np.flatnonzero(np.abs(residual) > reach + s.r)
             which = (
@@ -420,10 +450,10 @@ class UBF:
                 else f"outputs {list(range(s.ny))} are jointly inconsistent"
             )
             raise EmptyIntersectionError(
-                f"UBF step k={self.k}: empty box ∩ strip ({s.ubf_update} update): {which} "
+                f"UBF step k={self.k}: empty box ∩ strip ({self.options.update} update): {which} "
                 f"(residual y − C x̂⁻ = {residual.tolist()}, r = {s.r.tolist()})"
             )
-        if s.on_empty == "inflate_r":
+        if policy == "inflate_r":
             self.last_inflation = min_inflation(d, G, residual, s.r)
             box = solve(self.last_inflation * (1.0 + INFLATE_MARGIN) * s.r)
             if box is not None:

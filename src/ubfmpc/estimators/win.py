@@ -45,12 +45,15 @@ of its measurement rows.
   LPs restarts from the basis the same LP ended with one step earlier (the ring keeps a time
   at its place, so that basis is nearly optimal: typically 0–2 simplex iterations).
 
-With ``settings.win_solver = "dual"`` (the default) the same LPs are solved by
+With ``WINOptions.solver = "dual"`` (the default) the same LPs are solved by
 :class:`win_lp.DualWindow` instead of the two HiGHS models (a dual simplex on the window's banded
 basis, numba; see ``win_lp``); the estimate and the fallback are the same.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
 
 import highspy
 import numpy as np
@@ -59,6 +62,7 @@ from ubfmpc.estimators.base import Estimate, EstimatorSettings, prior_estimate
 from ubfmpc.estimators.highs import HIGHS_THREADS, quiet_highs, run_highs
 from ubfmpc.estimators.ubf import ubf_time_update
 from ubfmpc.estimators.win_lp import DualWindow
+from ubfmpc.options import check_options
 from ubfmpc.sets import Box
 
 INF = highspy.kHighsInf
@@ -197,13 +201,31 @@ class _RingLP:
         self.h.changeRowsBounds(self.nrows, rows, lo, hi)  # type: ignore[attr-defined]
 
 
+@dataclass(frozen=True)
+class WINOptions:
+    """WIN's own options (``estimator.win`` in a config)."""
+
+    window: int = field(
+        default=20, metadata={"doc": "M: the window holds M+1 samples [-]", "ge": 1}
+    )
+    solver: Literal["dual", "highs"] = field(
+        default="dual",
+        metadata={"doc": "LP solver of the window: dual (our dual simplex on the window's banded "
+                         "basis, the default) or highs (HiGHS, the reference)"},
+    )  # fmt: skip
+
+    def __post_init__(self) -> None:
+        check_options(self)
+
+
 class WIN:
     """Moving-window LP estimator; keeps the two HiGHS models, their bases and the window data.
 
     Parameters
     ----------
-    settings : ``rho`` (= ρ̄), ``r`` (= r̄), the prior box, ``C``, ``win_window`` (= M) and
-        ``win_solver`` (``"highs"`` or ``"dual"``).
+    settings : ``rho`` (= ρ̄), ``r`` (= r̄), the prior box and ``C``.
+    options : WIN's own (:class:`WINOptions`: ``window`` (= M), ``solver`` (``"dual"`` or
+        ``"highs"``)).
     warm_start : start each LP from its basis of the previous step (default); without it the
         solvers are cleared before every solve. The estimate agrees to solver tolerance either
         way whenever the window is observable (θ* and the box optima are unique).
@@ -217,19 +239,23 @@ class WIN:
     B_{τ−1}u_{τ−1}, state block τ mod (M+1) the measurement y_τ.
     """
 
+    Options = WINOptions
+
     def __init__(
         self,
         settings: EstimatorSettings,
+        options: WINOptions | None = None,
         *,
         warm_start: bool = True,
         box_inflation: float = BOX_INFLATION,
     ):
         self.settings = settings
+        self.options = WINOptions() if options is None else options
         self.warm_start = warm_start
         self.box_inflation = box_inflation
-        M = int(settings.win_window)
+        M = int(self.options.window)
         self.M = M
-        self._dual = DualWindow(settings, M) if settings.win_solver == "dual" else None
+        self._dual = DualWindow(settings, M) if self.options.solver == "dual" else None
         if self._dual is None:
             self._theta_lp = _RingLP(settings, M, scaled=True)
             self._box_lp = _RingLP(settings, M, scaled=False)

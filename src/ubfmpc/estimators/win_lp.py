@@ -1,4 +1,4 @@
-"""WIN's LPs by a dual simplex on the window's banded basis (``win_solver="dual"``).
+"""WIN's LPs by a dual simplex on the window's banded basis (``WINOptions.solver = "dual"``).
 
 The LPs are those of :mod:`ubfmpc.estimators.win` (min-θ fit, then the 2n window-end bounds).
 In the scaled state ξ_τ = x_τ / ρ̄ (elementwise; ρ̄ = ``settings.rho``) every constraint of the
