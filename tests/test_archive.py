@@ -608,7 +608,7 @@ def test_a_table_write_is_all_or_nothing(tmp_path: Path, monkeypatch: pytest.Mon
 
 def test_a_killed_writers_temporary_file_is_removed_by_the_next_run(tmp_path: Path) -> None:
     """Regression: a SIGKILL during `run`'s write left `.NAME.h5.tmp-PID` for good."""
-    from ubfmpc.archive.single import remove_stale_temporaries
+    from ubfmpc.atomic import remove_stale_temporaries
 
     path = tmp_path / "r.h5"
     dead = subprocess.Popen(["true"])

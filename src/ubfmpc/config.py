@@ -33,6 +33,7 @@ from pydantic import (
     BeforeValidator,
     ConfigDict,
     Field,
+    PrivateAttr,
     StrictBool,
     StrictInt,
     StrictStr,
@@ -425,6 +426,9 @@ class Config(_Model):
     model: Model = Field(default_factory=Model)
     estimator: Estimator = Field(default_factory=Estimator)
     controller: Controller = Field(default_factory=Controller)
+    # what the config builds once and hands on (:func:`build_plant`, :func:`reference_of`)
+    _plant: tuple[Any, PlantInfo] | None = PrivateAttr(default=None)
+    _reference: Reference | None = PrivateAttr(default=None)
 
     @model_validator(mode="before")
     @classmethod
@@ -830,8 +834,12 @@ def _diag(v: float | list[float], n: int) -> np.ndarray:
 
 
 def build_plant(cfg: Config) -> tuple[Any, PlantInfo]:
-    """The config's plant object and its :class:`~ubfmpc.plants.PlantInfo` (names, units, C)."""
-    return make_plant(cfg.plant.model, cfg.plant.params)
+    """The config's plant object and its :class:`~ubfmpc.plants.PlantInfo` (names, units, C),
+    built once per config object (the validation's check of the sizes builds it) and handed on
+    to whoever asks again: the run, its figures."""
+    if cfg._plant is None:
+        cfg._plant = make_plant(cfg.plant.model, cfg.plant.params)
+    return cfg._plant
 
 
 def estimator_settings(cfg: Config, C: np.ndarray | None = None) -> EstimatorSettings:
@@ -878,7 +886,13 @@ def mpc_settings(cfg: Config, ny: int | None = None, nu: int | None = None) -> M
 
 
 def reference_of(cfg: Config) -> Reference:
-    """The sampled reference trajectory of the config."""
+    """The sampled reference trajectory of the config, built once per config object."""
+    if cfg._reference is None:
+        cfg._reference = _sampled_reference(cfg)
+    return cfg._reference
+
+
+def _sampled_reference(cfg: Config) -> Reference:
     r = cfg.reference
     return build_reference(
         np.asarray(r.points, dtype=float),
@@ -916,4 +930,5 @@ def loop_setup(cfg: Config) -> LoopSetup:
         cost=cfg.controller.cost,
         seed=cfg.seed,
         config_yaml=resolved_yaml(cfg),
+        config=resolved_dict(cfg),
     )

@@ -40,6 +40,9 @@ class RunResult:
     config_yaml : str
         The fully resolved configuration as YAML (provenance). The run identity is the hash of
         the canonical JSON of the same resolved config (``archive.run_id``), not of this text.
+    config : dict
+        The same resolved configuration as data, for whoever needs a setting of the run (the
+        figures, the report); empty when the run was set up by hand.
     plant : PlantInfo
         The plant's name, state/input/output names and units and ``C`` (ny, n): the sizes
         n, nu, ny of the arrays below.
@@ -89,6 +92,7 @@ class RunResult:
     started_utc: str = ""
     finished_utc: str = ""
     wall_s: float = 0.0
+    config: dict[str, Any] = field(default_factory=dict)
 
     @property
     def n_steps(self) -> int:
@@ -189,7 +193,8 @@ class LoopSetup:
     integrator : ``"rk4"`` (the plant's nonlinear model, eq. 29) or ``"discrete"`` (its own
         discretised linear-like model at the true state: no model mismatch).
     substeps : RK4 sub-steps per sampling period.
-    name, estimator_kind, cost, seed, config_yaml : what the run record says of itself.
+    name, estimator_kind, cost, seed, config_yaml, config : what the run record says of itself
+        (``config`` the resolved config as data, ``config_yaml`` its text).
     """
 
     plant: Any
@@ -209,6 +214,7 @@ class LoopSetup:
     cost: str = ""
     seed: int = 0
     config_yaml: str = ""
+    config: dict[str, Any] = field(default_factory=dict)
     u_prev: np.ndarray | None = None
 
 
@@ -374,6 +380,7 @@ def simulate(
         cost=setup.cost,
         seed=setup.seed,
         config_yaml=setup.config_yaml,
+        config=setup.config,
         plant=info,
         t=ref.t.copy(),
         w=ref.w.copy(),

@@ -12,6 +12,7 @@ from typing import Any
 
 from ubfmpc.loop import RunResult
 
+from ..atomic import atomic_path, remove_stale_temporaries
 from .layout import ArchiveExistsError, PathLike
 from .store import Archive
 
@@ -29,24 +30,6 @@ def save_run(
         return target.add_run(result, config=config, metrics=metrics, replace=replace)
     with Archive(target, "a") as archive:
         return archive.add_run(result, config=config, metrics=metrics, replace=replace)
-
-
-def remove_stale_temporaries(path: Path) -> list[Path]:
-    """Remove ``.<name>.tmp-<pid>`` files beside ``path`` whose writer process is gone (a run
-    killed while it wrote its archive); returns what was removed."""
-    removed = []
-    for tmp in path.parent.glob(f".{path.name}.tmp-*"):
-        pid = tmp.name.rpartition("-")[2]
-        if not pid.isdigit():
-            continue
-        try:
-            os.kill(int(pid), 0)  # the writer is alive: its file is not ours to remove
-        except ProcessLookupError:
-            tmp.unlink(missing_ok=True)
-            removed.append(tmp)
-        except PermissionError:  # alive, another user's
-            continue
-    return removed
 
 
 def occupant(path: PathLike, run_id: str) -> str | None:
@@ -108,28 +91,26 @@ def write_single_run(
     """
     path = Path(path)
     remove_stale_temporaries(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        with Archive(tmp, "w") as archive:
-            rid = archive.add_run(result, config=config, metrics=metrics)
+    rid = ""
+
+    def publish(tmp: Path, path: Path) -> None:
         with tmp.open("rb") as fh:
             os.fsync(fh.fileno())
         if force:
             os.replace(tmp, path)
-        else:
-            try:
-                os.link(tmp, path)  # exclusive: fails if another writer published first
-                tmp.unlink()
-            except FileExistsError:
-                check_replace(path, rid)
-                os.replace(tmp, path)  # the same run, recomputed
-            except OSError:  # a file system without hard links: check, then rename
-                check_replace(path, rid)
-                os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
+            return
+        try:
+            os.link(tmp, path)  # exclusive: fails if another writer published first
             tmp.unlink()
-        raise
+        except FileExistsError:
+            check_replace(path, rid)
+            os.replace(tmp, path)  # the same run, recomputed
+        except OSError:  # a file system without hard links: check, then rename
+            check_replace(path, rid)
+            os.replace(tmp, path)
+
+    with atomic_path(path, publish) as tmp, Archive(tmp, "w") as archive:
+        rid = archive.add_run(result, config=config, metrics=metrics)
     with contextlib.suppress(OSError):  # make the rename durable; not all systems allow it
         fd = os.open(path.parent, os.O_RDONLY)
         try:

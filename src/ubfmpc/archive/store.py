@@ -23,6 +23,7 @@ from ubfmpc.loop import TIMING_PARTS, RunResult
 from ubfmpc.metrics import COMPONENTS, is_scalar
 from ubfmpc.version import __version__
 
+from ..atomic import atomic_path
 from .identity import Provenance, utc_now
 from .layout import (
     _CHUNK_BYTES,
@@ -323,8 +324,20 @@ def _read_result(g: Any) -> RunResult:
         started_utc=_str(a["started_utc"]),
         finished_utc=_str(a["finished_utc"]),
         wall_s=float(a["wall_s"]),
+        config=_config_of(a),
     )
     return result
+
+
+def _config_of(attrs: Any) -> dict[str, Any]:
+    """The run's resolved config as data: its canonical JSON, or for a run written before that
+    attribute existed, its YAML text (read by the config's hardened reader)."""
+    if "config_json" in attrs:
+        return dict(json.loads(_str(attrs["config_json"])))
+    from ..config import parse_yaml
+
+    data = parse_yaml(_str(attrs["config_yaml"]))
+    return data if isinstance(data, dict) else {}
 
 
 class Archive:
@@ -694,24 +707,17 @@ def compact(source: PathLike, dest: PathLike) -> list[str]:
     source, dest = Path(source), Path(dest)
     if dest.resolve() == source.resolve():
         raise ValueError("compact: dest must differ from source")
-    tmp = dest.with_name(f".{dest.name}.tmp-{os.getpid()}")
-    try:
-        with Archive(source, "r") as src, Archive(tmp, "w") as out:
-            for key in ("ubfmpc_version", "created_utc"):
-                if key in src._file.attrs:
-                    out._file.attrs[key] = src._file.attrs[key]
-            damaged = src.damaged(src.run_ids())
-            ids = [rid for rid in src.run_ids() if rid not in damaged]
-            for rid in ids:
-                src._file.copy(src._file["runs"][rid], out._file["runs"], name=rid)
-            if "tables" in src._file:
-                src._file.copy(src._file["tables"], out._file, name="tables")
-            out._file.flush()
-        os.replace(tmp, dest)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
-        raise
+    with atomic_path(dest) as tmp, Archive(source, "r") as src, Archive(tmp, "w") as out:
+        for key in ("ubfmpc_version", "created_utc"):
+            if key in src._file.attrs:
+                out._file.attrs[key] = src._file.attrs[key]
+        damaged = src.damaged(src.run_ids())
+        ids = [rid for rid in src.run_ids() if rid not in damaged]
+        for rid in ids:
+            src._file.copy(src._file["runs"][rid], out._file["runs"], name=rid)
+        if "tables" in src._file:
+            src._file.copy(src._file["tables"], out._file, name="tables")
+        out._file.flush()
     if damaged:
         listed = "; ".join(f"{rid} ({why})" for rid, why in damaged.items())
         warnings.warn(

@@ -5,20 +5,19 @@ overlapped with drawing the next figure, and any figure in the format of its ext
 
 from __future__ import annotations
 
-import contextlib
 import gc
 import io
 import os
-import uuid
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any
 
 from matplotlib import image as mimage
 from matplotlib.figure import Figure
 
+from ..atomic import atomic_file
 from ..loop import RunResult
 from ..plants.base import PLANT_ERRORS, describe
 from ..plants.pkm4rrr import PKM
@@ -42,21 +41,6 @@ def _render(fig: Figure) -> memoryview:
     fig.savefig(buf, format="raw", dpi=DPI)
     width, height = fig.canvas.get_width_height(physical=True)
     return buf.getbuffer().cast("B", (height, width, 4))
-
-
-@contextlib.contextmanager
-def atomic_file(path: Path) -> Iterator[BinaryIO]:
-    """A new binary file for ``path``: written as a temporary file beside it and renamed over
-    ``path`` (``os.replace``) only when the block ends; on any error, Ctrl-C included, the
-    temporary is removed and ``path`` is left as it was — never a truncated file."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        with open(tmp, "xb") as fh:  # the umask's file mode, unlike mkstemp's 0600
-            yield fh
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
 def figure_formats() -> dict[str, str]:

@@ -8,7 +8,6 @@ import re
 from collections.abc import Sequence
 
 import numpy as np
-import yaml
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -170,8 +169,7 @@ def _fit_margins(
 
 def _noise_bound(result: RunResult) -> np.ndarray:
     """r of the simulated measurement noise (the run's ``sensor.noise_bound``), (ny,)."""
-    cfg = yaml.safe_load(result.config_yaml)
-    return np.asarray(cfg["sensor"]["noise_bound"], dtype=float)
+    return np.asarray(result.config["sensor"]["noise_bound"], dtype=float)
 
 
 def _done(result: RunResult) -> int:

@@ -146,12 +146,9 @@ def plot_inputs(result: RunResult, window: tuple[float, float] | None = None) ->
 
 def _unmeasured_note(result: RunResult, outside: np.ndarray) -> str:
     """Why a paper-mode UBF box misses an unmeasured state (one C does not read), or ""."""
-    import yaml
-
     if result.estimator != "ubf":
         return ""
-    cfg = yaml.safe_load(result.config_yaml) or {}
-    if cfg.get("estimator", {}).get("ubf", {}).get("update", "paper") != "paper":
+    if result.config.get("estimator", {}).get("ubf", {}).get("update", "paper") != "paper":
         return ""
     measured = set(result.plant.measured.tolist())
     missed = [i for i in range(result.plant.n) if i not in measured and outside[:, i].any()]

@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from ..archive import Archive, StoredRun
+from ..atomic import write_text
 from ..config import flatten
 from ..paper import PAPER_PLANT, is_paper_plant
 from ..version import __version__
@@ -238,9 +239,9 @@ def _report(
     files = [p for paths in figures.values() for p in paths]
     writers = {"md": _table1_markdown, "csv": _table1_csv, "tex": _table1_tex}
     for fmt in formats if rows else ():
-        files.append(_write_text(out / f"table1.{fmt}", writers[fmt](rows)))
-    files.append(_write_text(out / "study.csv", study_csv(study_table, list(study.axes))))
-    files.append(_write_text(out / "study.md", study_markdown(study_table, list(study.axes))))
+        files.append(write_text(out / f"table1.{fmt}", writers[fmt](rows)))
+    files.append(write_text(out / "study.csv", study_csv(study_table, list(study.axes))))
+    files.append(write_text(out / "study.md", study_markdown(study_table, list(study.axes))))
     report = Report(
         archive=archive_path,
         out_dir=out,
@@ -255,7 +256,7 @@ def _report(
         files=files,
         provenance={**_provenance(archive_path, entries), "table_in_archive": table_in_archive},
     )
-    files.append(_write_text(out / "report.md", render_markdown(report)))
+    files.append(write_text(out / "report.md", render_markdown(report)))
     if table_in_archive:
         with Archive(archive_path, "a") as arc:
             arc.write_table(
@@ -281,18 +282,6 @@ def _report(
                     },
                 )
     return report
-
-
-def _write_text(path: Path, text: str) -> Path:
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-        raise
-    return path
 
 
 #: The fields of ``/tables/table1`` (docs/archive.md).

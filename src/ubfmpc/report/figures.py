@@ -29,12 +29,6 @@ FIG3_INPUTS = (1, 3)
 FIG4_OUTPUTS = (0, 1)
 
 
-_STATE_NAMES = ("x", "y", "ψ", "ẋ", "ẏ", "ψ̇")
-
-
-_STATE_UNITS = ("mm", "mm", "mrad", "mm/s", "mm/s", "mrad/s")
-
-
 _DPI = 120
 
 
@@ -126,27 +120,35 @@ def _fig4(by_label: Mapping[str, RunResult], seed: int) -> Figure:
 def _band_figure(by_label: Mapping[str, RunResult], cost: str, seed: int) -> Figure:
     """Box width x_hi − x_lo per state of each estimator (log scale); the paper's UBF and WIN
     are drawn last (on top), other variants dashed. Each axes' title gives the RMSE of x̂ − x."""
-    from ..plots import paper_colour
+    from ..plots import display, paper_colour, pretty
 
-    fig = Figure(figsize=(11.0, 8.0), dpi=_DPI, layout="constrained")
-    grid = fig.add_gridspec(3, 2)
-    axes: list[Axes] = []
-    for i in range(6):
-        axes.append(fig.add_subplot(grid[i % 3, i // 3], sharex=axes[0] if axes else None))
-    extra = iter(f"C{j}" for j in (4, 5, 6, 7, 8, 9))
     first = next(iter(by_label.values()))
-    r_noise = _noise_bound(first)
+    info = first.plant  # names, units and the measured states from the run, not from constants
+    n, rows = info.n, -(-info.n // 2)
+    units = [display(u) for u in info.state_units]
+    scale = np.array([f for _, f in units])
+    # state → the output that measures it alone (a unit row of C): where a strip bounds the box
+    measured = {
+        int(np.flatnonzero(row)[0]): i for i, row in enumerate(info.C) if np.sum(row != 0) == 1
+    }
+    fig = Figure(figsize=(11.0, 8.0 * rows / 3), dpi=_DPI, layout="constrained")
+    grid = fig.add_gridspec(rows, 2)
+    axes: list[Axes] = []
+    for i in range(n):
+        axes.append(fig.add_subplot(grid[i % rows, i // rows], sharex=axes[0] if axes else None))
+    extra = iter(f"C{j}" for j in (4, 5, 6, 7, 8, 9))
+    r_noise = first.config["sensor"]["noise_bound"] if first.config else None
     paper_first = sorted(by_label.items(), key=lambda kv: paper_colour(kv[0]) is not None)
     lows: list[np.ndarray] = []
-    rms_text: list[list[str]] = [[] for _ in range(6)]
+    rms_text: list[list[str]] = [[] for _ in range(n)]
     for label, res in by_label.items():  # in the table's order
-        rms = 1e3 * np.sqrt(np.nanmean((res.x_hat - res.x)[1:] ** 2, axis=0))
-        for i in range(6):
+        rms = scale * np.sqrt(np.nanmean((res.x_hat - res.x)[1:] ** 2, axis=0))
+        for i in range(n):
             rms_text[i].append(f"{label.split(' & ')[0]} {rms[i]:.3g}")
     for label, res in paper_first:
         colour = paper_colour(label) or next(extra)
         name = label.split(" & ")[0]
-        width = 1e3 * (res.x_hi - res.x_lo)
+        width = scale * (res.x_hi - res.x_lo)
         ls = "-" if paper_colour(label) is not None else "--"
         for i, ax in enumerate(axes):
             ax.plot(res.t, width[:, i], color=colour, lw=1.0, ls=ls, label=name, gid=label)
@@ -154,25 +156,24 @@ def _band_figure(by_label: Mapping[str, RunResult], cost: str, seed: int) -> Fig
         if finite.size:
             lows.append(np.percentile(finite, 0.5, axis=0))
     for i, ax in enumerate(axes):
-        if i < 3 and r_noise is not None:
-            ax.axhline(
-                2e3 * r_noise[i], color="0.4", ls=":", lw=1.0, label="2r (measurement strip)"
-            )
+        if i in measured and r_noise is not None:  # a state its own output measures
+            strip = 2 * scale[i] * r_noise[measured[i]]
+            ax.axhline(strip, color="0.4", ls=":", lw=1.0, label="2r (measurement strip)")
         ax.set_yscale("log")
         if lows:  # the prior box at k = 0 may be far narrower; do not let it set the scale
             low = float(np.min([lo[i] for lo in lows]))
             if low > 0:
                 ax.set_ylim(bottom=0.5 * low)
-        ax.set_ylabel(f"width {_STATE_NAMES[i]} [{_STATE_UNITS[i]}]")
-        ax.set_title(
-            f"RMSE of x̂ − x [{_STATE_UNITS[i]}]: " + ", ".join(rms_text[i]), fontsize="x-small"
-        )
+        name, unit = pretty(info.state_names[i]), units[i][0]
+        ax.set_ylabel(f"width {name} [{unit}]")
+        ax.set_title(f"RMSE of x̂ − x [{unit}]: " + ", ".join(rms_text[i]), fontsize="x-small")
         ax.grid(True, which="both", alpha=0.3)
-        if i % 3 == 2:
+        if i % rows == rows - 1 or i == n - 1:
             ax.set_xlabel("time t [s]")
     fig.legend(handles=axes[0].get_lines(), loc="outside lower center", ncols=6, fontsize="small")
     kinds = {"ubf": "UBF box", "win": "WIN window-end box", "kf": "KF ±3σ"}
-    shown = sorted({r.estimator for r in by_label.values()}, key=list(kinds).index)
+    order = [*kinds, *sorted({r.estimator for r in by_label.values()} - set(kinds))]
+    shown = sorted({r.estimator for r in by_label.values()}, key=order.index)
     what = ", ".join(kinds.get(k, k) for k in shown)
     fig.suptitle(
         f"Estimation bands — Exp. I, {COST_NAMES.get(cost, cost)}, seed {seed}: box width "
@@ -180,16 +181,6 @@ def _band_figure(by_label: Mapping[str, RunResult], cost: str, seed: int) -> Fig
         fontsize="medium",
     )
     return fig
-
-
-def _noise_bound(res: RunResult) -> np.ndarray | None:
-    import yaml
-
-    try:
-        cfg = yaml.safe_load(res.config_yaml)
-        return np.asarray(cfg["sensor"]["noise_bound"], dtype=float)
-    except Exception:
-        return None
 
 
 def _pick(
@@ -214,6 +205,17 @@ def _pick(
 
 def _missing(combos: Sequence[tuple[str, str]], have: Mapping[tuple[str, str], Any]) -> str:
     return ", ".join(combo_label(*c) for c in combos if c not in have)
+
+
+#: The report's figures of the paper: file stem → caption (report.md); the one registry that
+#: both the drawing (:func:`_make_figures`) and the Markdown read, so a figure is never written
+#: without being linked.
+FIGURE_CAPTIONS = {
+    "fig2-wireframe": "Fig. 2 — robot wireframe and the testing trajectory",
+    "fig3-inputs": "Fig. 3 — Exp. I, zoomed u₂ and u₄ of the four combinations",
+    "fig4-outputs": "Fig. 4 — Exp. II, zoomed y₁ and y₂ over the hold, reference magenta",
+    "estimation-bands": "Estimation bands — box width per state, each estimator, Exp. I",
+}
 
 
 def _make_figures(
@@ -268,9 +270,9 @@ def _make_figures(
         "fig4-outputs": fig4,
         "estimation-bands": bands,
     }
-    for stem, make in makers.items():
+    for stem in FIGURE_CAPTIONS:
         try:
-            fig = make()
+            fig = makers[stem]()
         except _MissingRunsError as why:
             notes.append(f"{stem} skipped: {why}")
             continue

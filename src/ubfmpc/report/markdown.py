@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from .figures import FIGURE_CAPTIONS
 from .groups import _exp, run_label
 from .record import Report
 from .stats import TOLERANCE, Comparison, Stat
@@ -108,13 +109,7 @@ def render_markdown(report: Report) -> str:
         lines.append("")
     lines += _study_section(report)
     lines += ["## Figures", ""]
-    captions = {
-        "fig2-wireframe": "Fig. 2 — robot wireframe and the testing trajectory",
-        "fig3-inputs": "Fig. 3 — Exp. I, zoomed u₂ and u₄ of the four combinations",
-        "fig4-outputs": "Fig. 4 — Exp. II, zoomed y₁ and y₂ over the hold, reference magenta",
-        "estimation-bands": "Estimation bands — box width per state, each estimator, Exp. I",
-    }
-    for stem, caption in captions.items():
+    for stem, caption in FIGURE_CAPTIONS.items():
         if stem in report.figures:
             png, pdf = report.figures[stem]
             lines += [f"**{caption}** ([PDF]({pdf.name}))", "", f"![{caption}]({png.name})", ""]

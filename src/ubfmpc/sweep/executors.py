@@ -56,7 +56,7 @@ def failed_result(task: Task, error: str) -> RunResult:
         x_lo=np.zeros((0, n)), x_hi=np.zeros((0, n)), u=np.zeros((0, nu)),
         A=np.zeros((0, n, n)), B=np.zeros((0, n, nu)), cost_J=e,
         timing={p: e for p in TIMING_PARTS}, events_empty=np.zeros(0, dtype=np.int64),
-        status="failed", error=error, steps=0,
+        status="failed", error=error, steps=0, config=cfg,
     )  # fmt: skip
 
 
