@@ -47,6 +47,7 @@ from .estimators import ESTIMATORS, make_estimator
 from .estimators.base import EstimatorSettings
 from .loop import LoopSetup
 from .mpc import Constraint, InputBox, MPCSettings, make_mpc, support_problem
+from .mpc.base import SOLVER_NAMES
 from .options import option_types
 from .plants import (
     LTI,
@@ -319,10 +320,11 @@ class Controller(_Model):
     u_max: PosWeight | None = Field(
         None, description="optional input bound |u| <= u_max, scalar or nu values"
     )
-    solver: Literal["auto", "qr", "riccati"] = Field(
+    solver: Literal[SOLVER_NAMES] = Field(  # type: ignore[valid-type]
         "auto",
         description="qr: the paper's condensed QR (eq. 24-28); riccati: square-root Riccati, "
-        "linear in N, no u_max; auto: riccati above N = 10 without u_max, else qr",
+        "linear in N, no constraints; auto: riccati above N = 10 when it keeps every "
+        "constraint, else qr",
     )
 
     def constraints(self) -> tuple[Constraint, ...]:
