@@ -168,7 +168,7 @@ h = highspy.Highs(); h.setOptionValue("output_flag", False)
 h.addVar(0.0, 1.0); h.changeColCost(0, -1.0); h.run()
 assert h.getModelStatus() == highspy.HighsModelStatus.kOptimal
 from ubfmpc.estimators import EstimatorSettings
-from ubfmpc.estimators.win import WIN
+from ubfmpc.estimators.win import WIN, WINOptions
 s = EstimatorSettings(rho=np.full(2, 1e-3), r=np.full(1, 1e-2), prior_lo=-np.ones(2),
                       prior_hi=np.ones(2), C=np.eye(1, 2))
 win = WIN(s, WINOptions(window=3, solver="highs"))
