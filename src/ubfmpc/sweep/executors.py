@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..config import (
+    to_yaml,
     validate_config,
 )
 from ..loop import TIMING_PARTS, RunResult
@@ -38,8 +39,6 @@ class RunOutcome:
 def failed_result(task: Task, error: str) -> RunResult:
     """A failed run that produced no trajectory (the worker itself failed): zero-length arrays
     with the plant's sizes (none when even the plant could not be built)."""
-    import yaml
-
     from ..plants import PlantInfo, make_plant
 
     cfg = task.config
@@ -51,7 +50,7 @@ def failed_result(task: Task, error: str) -> RunResult:
     e = np.zeros((0,))
     return RunResult(
         name=cfg["name"], estimator=cfg["estimator"]["kind"], cost=cfg["controller"]["cost"],
-        seed=cfg["seed"], config_yaml=yaml.safe_dump(cfg, sort_keys=False), plant=info, t=e,
+        seed=cfg["seed"], config_yaml=to_yaml(cfg), plant=info, t=e,
         w=np.zeros((0, ny)), x=np.zeros((0, n)), y=np.zeros((0, ny)), x_hat=np.zeros((0, n)),
         x_lo=np.zeros((0, n)), x_hi=np.zeros((0, n)), u=np.zeros((0, nu)),
         A=np.zeros((0, n, n)), B=np.zeros((0, n, nu)), cost_J=e,

@@ -15,6 +15,7 @@ from ..archive import canonical_json, run_id
 from ..budget import MAX_RUNS, Budget, budget_problems
 from ..config import (
     ConfigError,
+    YAMLError,
     apply_overrides,
     build_plant,
     parse_override,
@@ -120,8 +121,6 @@ def parse_seeds(text: str | Sequence[int]) -> list[int]:
 def parse_grid(items: Sequence[str], option: str = "--grid") -> dict[str, list[Any]]:
     """``["controller.horizon=5,10,20"]`` → {"controller.horizon": [5, 10, 20]} (YAML values;
     lists too: ``noise=[1,1],[2,2]``). ``option`` names the option in messages."""
-    import yaml
-
     grid: dict[str, list[Any]] = {}
     for item in items:
         key, sep, values = item.partition("=")
@@ -129,7 +128,7 @@ def parse_grid(items: Sequence[str], option: str = "--grid") -> dict[str, list[A
             raise SweepError(f"{option} {item!r}: expected key.path=v1,v2,…")
         try:
             parsed = parse_yaml(f"[{values}]")
-        except yaml.YAMLError:
+        except YAMLError:
             raise SweepError(f"{option} {item!r:.80}: the values are not valid YAML") from None
         except ConfigError as exc:
             raise SweepError(f"{option} {item!r:.80}: {exc.problems[0]}") from None

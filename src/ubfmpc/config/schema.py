@@ -1,6 +1,7 @@
-"""Experiment configuration: the YAML schema (docs/configuration.md) as frozen pydantic models.
+"""The configuration schema (docs/configuration.md) as frozen pydantic models, and what a config
+builds once and hands on: its plant and its reference.
 
-This is the only module that imports pydantic and yaml. ``load_config`` turns a YAML file and
+``load_config`` turns a YAML file and
 ``--set key.path=value`` overrides into a validated :class:`Config`; ``build_plant`` and the
 ``*_settings`` functions convert it once into the numeric objects the closed loop takes.
 
@@ -17,16 +18,12 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import difflib
 import functools
 import math
-import re
 from collections.abc import Callable, Mapping, Sequence
-from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import numpy as np
-import yaml
 from pydantic import (
     AfterValidator,
     BaseModel,
@@ -42,35 +39,24 @@ from pydantic import (
     model_validator,
 )
 
-from .discretize import discretizer
-from .estimators import ESTIMATORS, make_estimator
-from .estimators.base import EstimatorSettings
-from .loop import LoopSetup
-from .mpc import Constraint, InputBox, MPCSettings, make_mpc, support_problem
-from .mpc.base import SOLVER_NAMES
-from .options import option_types
-from .plants import (
+from ..estimators import ESTIMATORS
+from ..mpc import Constraint, InputBox, support_problem
+from ..mpc.base import SOLVER_NAMES
+from ..options import option_types
+from ..plants import (
     LTI,
     PLANT_ERRORS,
     PlantInfo,
-    add_search_path,
     describe,
     fingerprint,
     make_plant,
     shape_problems,
 )
-from .reference import Reference, build_reference
+from ..reference import Reference, build_reference
+from .errors import _error_lines
+from .overrides import _get, _put, flatten
 
 
-class ConfigError(ValueError):
-    """One or more configuration problems; ``problems`` holds one line per problem."""
-
-    def __init__(self, problems: Sequence[str]) -> None:
-        self.problems = list(problems)
-        super().__init__("\n".join(self.problems))
-
-
-# --------------------------------------------------------------------------- field types
 def _number(v: Any, positive: bool) -> float:
     """A finite number (not a boolean, not a quoted string: ``"1e-3"`` is text in YAML)."""
     if isinstance(v, bool) or not isinstance(v, int | float):
@@ -114,15 +100,29 @@ def _non_negative(v: Any) -> Any:
 
 
 PosFloat = Annotated[float, BeforeValidator(_scalar(True))]
+
+
 NonNegFloat = Annotated[float, BeforeValidator(_scalar(False)), Field(ge=0)]
+
+
 Vec = Annotated[list[float], BeforeValidator(_vector())]
+
+
 PosVec = Annotated[list[float], BeforeValidator(_vector(positive=True))]
+
+
 NonNegVec = Annotated[list[float], BeforeValidator(_vector()), AfterValidator(_non_negative)]
+
+
 Weight = Annotated[
     float | list[float], BeforeValidator(_vector(scalar=True)), AfterValidator(_non_negative)
 ]
 # Q_u > 0: with N·nu inputs and only N·ny outputs, R₁ of eq. 27 is singular without it.
+
+
 PosWeight = Annotated[float | list[float], BeforeValidator(_vector(positive=True, scalar=True))]
+
+
 Matrix = Annotated[list[Vec], Field(min_length=1)]
 
 
@@ -130,7 +130,6 @@ class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
 
 
-# --------------------------------------------------------------------------- plants' params
 class RobotParams(_Model):
     """``plant.params`` of ``model: pkm4rrr``, the paper's 4-RRR robot (docs/robot.md §8)."""
 
@@ -176,10 +175,14 @@ class LTIParams(_Model):
 
 #: The schema of ``plant.params`` for each built-in plant; a user plant's params go to its
 #: factory as keywords, which validates them itself.
+
+
 PLANT_PARAMS: dict[str, type[_Model]] = {"pkm4rrr": RobotParams, "lti": LTIParams}
 
 #: Config keys whose length depends on the plant and that a plant may give defaults for
 #: (its ``defaults``); without one they must be in the config. Key → the size it needs.
+
+
 SIZED_KEYS: dict[str, str] = {
     "plant.x0": "n",
     "sensor.noise_bound": "ny",
@@ -190,7 +193,6 @@ SIZED_KEYS: dict[str, str] = {
 }
 
 
-# --------------------------------------------------------------------------- schema
 class Integrator(_Model):
     method: Literal["rk4", "discrete"] = Field(
         "rk4",
@@ -276,6 +278,8 @@ def options_section(cls: type) -> type[BaseModel]:
 
 
 #: ``estimator.<kind>``: the section of each registered estimator that has options of its own.
+
+
 ESTIMATOR_SECTIONS = {
     kind: options_section(cls.Options)
     for kind, cls in ESTIMATORS.items()
@@ -339,28 +343,6 @@ class Controller(_Model):
         return self
 
 
-def _get(data: dict[str, Any], key: str) -> Any:
-    node: Any = data
-    for part in key.split("."):
-        if not isinstance(node, dict):
-            return None
-        node = node.get(part)
-    return node
-
-
-def _put(data: dict[str, Any], key: str, value: Any) -> None:
-    *parents, last = key.split(".")
-    node = data
-    for part in parents:
-        child = node.get(part)
-        if child is None:
-            child = node[part] = {}
-        elif not isinstance(child, dict):
-            return  # a malformed section: field validation reports it
-        node = child
-    node[last] = value
-
-
 def _resolve_plant(data: dict[str, Any]) -> dict[str, Any]:
     """Before validation: the plant's params validated by its schema, its defaults filled in
     for the plant-sized keys, and the fingerprint of a user plant's code.
@@ -386,7 +368,9 @@ def _resolve_plant(data: dict[str, Any]) -> dict[str, Any]:
         try:
             params = schema.model_validate(params).model_dump(mode="json")
         except ValidationError as exc:
-            raise ValueError("\n".join(_error_lines(exc, "plant.params"))) from None
+            raise ValueError(
+                "\n".join(_error_lines(exc, "plant.params", list(schema_order())))
+            ) from None
         plant_data["params"] = params
     try:
         plant, info = make_plant(model, params)
@@ -431,6 +415,14 @@ class Config(_Model):
     # what the config builds once and hands on (:func:`build_plant`, :func:`reference_of`)
     _plant: tuple[Any, PlantInfo] | None = PrivateAttr(default=None)
     _reference: Reference | None = PrivateAttr(default=None)
+
+    def __eq__(self, other: object) -> bool:
+        """Equal fields (what a config built and carries, its plant and reference, aside)."""
+        if not isinstance(other, Config):
+            return NotImplemented
+        return self.__dict__ == other.__dict__
+
+    __hash__ = _Model.__hash__
 
     @model_validator(mode="before")
     @classmethod
@@ -525,274 +517,12 @@ def _segment_problems(check_output: Callable[[np.ndarray], Any], pts: np.ndarray
     return problems
 
 
-# --------------------------------------------------------------------------- YAML
 #: Largest config or sweep file read [bytes]; larger is refused before parsing.
-MAX_FILE_BYTES = 1 << 20
-#: Largest number of values YAML aliases may add to a document by expanding (the values written
-#: out are bounded by :data:`MAX_FILE_BYTES`).
-MAX_NODES = 100_000
-#: Deepest nesting of a YAML document.
-MAX_DEPTH = 64
-
-#: YAML 1.2 floats that YAML 1.1 (PyYAML) reads as strings: ``1e-3``, ``1E+5``, ``.5e2``.
-_FLOAT_12 = re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$")
-
-
-class _Loader(yaml.SafeLoader):
-    """PyYAML's safe loader with YAML 1.2 exponent floats, duplicate keys refused, and a bound
-    on the expanded size and depth of the document (an alias bomb of a few hundred bytes
-    otherwise expands to gigabytes)."""
-
-    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
-        seen: dict[Any, yaml.Node] = {}
-        for key_node, _ in node.value:
-            key = self.construct_object(key_node, deep=True)
-            if isinstance(key, list | dict):
-                continue  # unhashable: the base class says so
-            if key in seen:
-                first = seen[key].start_mark.line + 1
-                raise yaml.constructor.ConstructorError(
-                    None, None,
-                    f"duplicate key {str(key)[:40]!r} (first at line {first}, again at line "
-                    f"{key_node.start_mark.line + 1}); keep one",
-                    key_node.start_mark,
-                )  # fmt: skip
-            seen[key] = key_node
-        return super().construct_mapping(node, deep=deep)
-
-
-_Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_12, list("-+0123456789."))
-
-
-def _expanded(node: yaml.Node) -> tuple[int, int]:
-    """(nodes, depth) of ``node`` with every alias expanded, without expanding it; a
-    :class:`ConfigError` when the aliases add more than :data:`MAX_NODES` nodes to those
-    written out (an alias bomb), or it is nested deeper than :data:`MAX_DEPTH`."""
-    memo: dict[int, tuple[int, int]] = {}
-
-    def walk(n: yaml.Node, depth: int) -> tuple[int, int]:
-        if depth > MAX_DEPTH:
-            raise ConfigError([f"nested deeper than {MAX_DEPTH} levels; a config is flat"])
-        if id(n) in memo:
-            return memo[id(n)]
-        if isinstance(n, yaml.MappingNode):
-            children = [c for pair in n.value for c in pair]
-        elif isinstance(n, yaml.SequenceNode):
-            children = list(n.value)
-        else:
-            children = []
-        size, deepest = 1, 1
-        for c in children:
-            cs, cd = walk(c, depth + 1)
-            size, deepest = size + cs, max(deepest, cd + 1)
-            if size > MAX_NODES + len(memo) + 1:  # beyond the nodes written out so far
-                raise ConfigError(
-                    [f"expands to more than {MAX_NODES} values beyond those written out "
-                     "(YAML aliases: an alias bomb?); write the values out"]
-                )  # fmt: skip
-        memo[id(n)] = (size, deepest)
-        return memo[id(n)]
-
-    return walk(node, 0)
-
-
-def parse_yaml(text: str) -> Any:
-    """YAML text → Python values, bounded (:data:`MAX_NODES`, :data:`MAX_DEPTH`), duplicate
-    keys refused, exponent floats read as floats (YAML 1.2). Raises ``yaml.YAMLError`` or
-    :class:`ConfigError` (a bound)."""
-    loader = _Loader(text)
-    try:
-        node = loader.get_single_node()
-        if node is None:
-            return None
-        _expanded(node)
-        return loader.construct_document(node)
-    except RecursionError:
-        raise ConfigError([f"nested deeper than {MAX_DEPTH} levels; a config is flat"]) from None
-    finally:
-        loader.dispose()
-
-
-# --------------------------------------------------------------------------- loading
-_UNION_TAG = re.compile(r"^(function-[\w-]+\[.*\]|list\[.*\]|float|int|str|none)$")
-
-
-def _format_loc(loc: Sequence[int | str]) -> str:
-    out = ""
-    for part in loc:
-        if isinstance(part, int):
-            out += f"[{part}]"
-        elif _UNION_TAG.match(part):
-            continue  # pydantic's names for union members and validators, not keys
-        else:
-            out += f".{part}" if out else part
-    return out
-
-
-def _error_lines(exc: ValidationError, prefix: str = "") -> list[str]:
-    """One ``key: message (found …)`` line per problem of ``exc``; keys below ``prefix``."""
-    lines = []
-    for err in exc.errors():
-        msg = str(err["msg"]).removeprefix("Value error, ")
-        loc = _format_loc(err["loc"])
-        if prefix:
-            loc = f"{prefix}.{loc}" if loc else prefix
-        if err["type"] == "extra_forbidden":
-            near = difflib.get_close_matches(loc, list(schema_order()), n=1, cutoff=0.7)
-            hint = f"did you mean {near[0]}?" if near else "`ubfmpc validate` prints every key"
-            msg = f"unknown key ({hint})"
-        elif err["type"] == "missing":
-            msg = "required key is missing"
-        found = err.get("input")
-        detail = ""
-        if err["type"] not in ("extra_forbidden", "missing", "value_error") and not isinstance(
-            found, dict
-        ):
-            detail = f" (found {found!r:.80})"
-        # Cross-field checks name their own keys ("stop_at: …", "reference.points[2]: …"),
-        # relative to the model they validate; one problem per line.
-        for part in msg.split("\n"):
-            key = re.match(r"^([A-Za-z_][\w.\[\]]*): ", part)
-            where = loc
-            if key:
-                where = f"{loc}.{key.group(1)}" if loc else key.group(1)
-                part = part[key.end() :]
-            lines.append(f"{where + ': ' if where else ''}{part}{detail}")
-    return lines
-
-
-def _problems(exc: ValidationError, source: str) -> list[str]:
-    return [f"{source}: {line}" for line in _error_lines(exc)]
-
-
-def parse_override(item: str) -> tuple[list[str], Any]:
-    """``"a.b.c=value"`` → (["a", "b", "c"], value parsed as YAML)."""
-    key, sep, raw = item.partition("=")
-    if not sep or not key.strip():
-        raise ConfigError([f"--set {item!r}: expected key.path=value, e.g. controller.horizon=20"])
-    try:
-        value = parse_yaml(raw) if raw.strip() else None
-    except yaml.YAMLError:
-        raise ConfigError([f"--set {item!r:.80}: the value is not valid YAML"]) from None
-    except ConfigError as exc:
-        raise ConfigError([f"--set {item!r:.80}: {p}" for p in exc.problems]) from None
-    return key.strip().split("."), value
-
-
-def override_item(key: str, value: Any) -> str:
-    """``key=value`` as :func:`apply_overrides` reads it, the (plain) value as one-line YAML
-    that reads back as exactly ``value`` (floats by their repr, NaN and ±inf as ``.nan``,
-    ``.inf``)."""
-    text = yaml.safe_dump(value, default_flow_style=True, width=1 << 30)
-    return f"{key}=" + text.removesuffix("\n").removesuffix("\n...").strip()
-
-
-def merged(old: Any, new: Any) -> Any:
-    """``new`` laid over ``old``: a mapping over a mapping merges key by key (recursively, as
-    Hydra does: ``controller={horizon: 6}`` keeps the section's other keys); anything else —
-    a list, a number, null — replaces ``old`` whole."""
-    if not (isinstance(old, dict) and isinstance(new, dict)):
-        return new
-    return {**old, **{key: merged(old.get(key), value) for key, value in new.items()}}
-
-
-def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
-    """Apply ``--set key.path=value`` items to a (nested) dict; returns a new dict. A mapping
-    value merges into the mapping it sets (:func:`merged`); other values replace."""
-    data = copy.deepcopy(data)
-    for item in overrides:
-        path, value = parse_override(item)
-        node: Any = data
-        for i, part in enumerate(path):
-            last = i == len(path) - 1
-            where = ".".join(path[: i + 1])
-            if isinstance(node, list):
-                if not part.isdigit() or int(part) >= len(node):
-                    raise ConfigError(
-                        [f"--set {item!r}: {where}: expected a list index 0…{len(node) - 1}"]
-                    )
-                key: int | str = int(part)
-            elif isinstance(node, dict):
-                key = part
-                if not last and node.get(part) is None:
-                    node[part] = {}
-            else:
-                raise ConfigError([f"--set {item!r}: {where}: the parent key is a value"])
-            if last:
-                node[key] = merged(node.get(key) if isinstance(node, dict) else node[key], value)
-            else:
-                node = node[key]
-    return data
-
-
-def read_yaml(path: Path) -> dict[str, Any]:
-    """The top-level mapping of a YAML file, with a :class:`ConfigError` for every failure."""
-    if not path.is_file():
-        what = "a directory, not a config file" if path.is_dir() else "no such config file"
-        raise ConfigError([f"{path}: {what} (check the path)"])
-    if path.stat().st_size > MAX_FILE_BYTES:
-        raise ConfigError(
-            [f"{path}: {path.stat().st_size} bytes, larger than a config can be "
-             f"({MAX_FILE_BYTES // 1024} KiB); is it the right file?"]
-        )  # fmt: skip
-    try:
-        text = path.read_text(encoding="utf-8")
-        data = parse_yaml(text)
-    except UnicodeDecodeError:
-        raise ConfigError([f"{path}: not a text file; expected a YAML config"]) from None
-    except ConfigError as exc:
-        raise ConfigError([f"{path}: {p}" for p in exc.problems]) from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None)
-        detail = f": {problem}" if problem and "duplicate key" in str(problem) else ""
-        raise ConfigError([f"{path}: not valid YAML{where}{detail}"]) from None
-    if data is None:
-        raise ConfigError([f"{path}: the file is empty; expected a YAML mapping of config keys"])
-    if not isinstance(data, dict):
-        raise ConfigError(
-            [f"{path}: expected a YAML mapping of config keys, got {type(data).__name__}"]
-        )
-    return data
-
-
-def validate_config(
-    data: dict[str, Any], source: str = "<config>", search_path: Sequence[str | Path] = ()
-) -> Config:
-    """Validate a config mapping; every problem becomes one line of a :class:`ConfigError`.
-
-    ``search_path``: directories where a ``module:attr`` plant is looked for, besides the
-    working directory (a config file's own directory)."""
-    add_search_path(search_path)
-    try:
-        return Config.model_validate(data)
-    except ValidationError as exc:
-        raise ConfigError(_problems(exc, source)) from None
-
-
-def load_config(path: str | Path, overrides: Sequence[str] = ()) -> Config:
-    """YAML file + ``--set key.path=value`` overrides → validated :class:`Config`."""
-    path = Path(path)
-    data = apply_overrides(read_yaml(path), overrides)
-    source = f"{path}" + (" (with --set)" if overrides else "")
-    return validate_config(data, source, [path.parent])
 
 
 def resolved_dict(cfg: Config) -> dict[str, Any]:
     """The fully resolved config as plain data (what archives store and the run id hashes)."""
     return cfg.model_dump(mode="json")
-
-
-def flatten(data: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    """A nested config as dotted keys → leaf values (``{"controller.horizon": 10, …}``)."""
-    out: dict[str, Any] = {}
-    for k, v in data.items():
-        if isinstance(v, Mapping):
-            out.update(flatten(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
 
 
 @functools.cache
@@ -825,16 +555,6 @@ def varying_keys(
     return out
 
 
-def resolved_yaml(cfg: Config) -> str:
-    """The fully resolved config as YAML, keys in schema order."""
-    return yaml.safe_dump(resolved_dict(cfg), sort_keys=False, default_flow_style=None)
-
-
-# --------------------------------------------------------------------------- numeric settings
-def _diag(v: float | list[float], n: int) -> np.ndarray:
-    return np.full(n, float(v)) if isinstance(v, int | float) else np.asarray(v, dtype=float)
-
-
 def build_plant(cfg: Config) -> tuple[Any, PlantInfo]:
     """The config's plant object and its :class:`~ubfmpc.plants.PlantInfo` (names, units, C),
     built once per config object (the validation's check of the sizes builds it) and handed on
@@ -842,49 +562,6 @@ def build_plant(cfg: Config) -> tuple[Any, PlantInfo]:
     if cfg._plant is None:
         cfg._plant = make_plant(cfg.plant.model, cfg.plant.params)
     return cfg._plant
-
-
-def estimator_settings(cfg: Config, C: np.ndarray | None = None) -> EstimatorSettings:
-    """Estimator settings; the prior box is centred on ``estimator.prior_center``, by default
-    the true initial state ``plant.x0``. ``C`` (ny, n) is the plant's (built when not given)."""
-    est = cfg.estimator
-    if C is None:
-        C = build_plant(cfg)[1].C
-    centre = np.asarray(cfg.plant.x0 if est.prior_center is None else est.prior_center, dtype=float)
-    half = np.asarray(est.prior_halfwidth, dtype=float)
-    return EstimatorSettings(
-        rho=np.asarray(est.rho, dtype=float),
-        r=np.asarray(est.r, dtype=float),
-        prior_lo=centre - half,
-        prior_hi=centre + half,
-        C=np.array(C, dtype=float),
-    )
-
-
-def estimator_options(cfg: Config) -> Any:
-    """The chosen estimator's own options (its ``Options``) from ``estimator.<kind>``."""
-    cls = ESTIMATORS[cfg.estimator.kind].Options
-    section = getattr(cfg.estimator, cfg.estimator.kind, None)
-    return cls() if section is None else cls(**section.model_dump())
-
-
-def mpc_settings(cfg: Config, ny: int | None = None, nu: int | None = None) -> MPCSettings:
-    """MPC weights (diagonals, inside the norms); StCF sets Q_Δy = 0 (paper Sec. IV-B).
-
-    ``ny``, ``nu``: the plant's sizes (taken from the plant when not given)."""
-    if ny is None or nu is None:
-        info = build_plant(cfg)[1]
-        ny, nu = info.ny, info.nu
-    c = cfg.controller
-    q_dy = _diag(c.q_dy, ny) if c.cost == "incf" else np.zeros(ny)
-    return MPCSettings(
-        horizon=c.horizon,
-        q_yw=_diag(c.q_yw, ny),
-        q_dy=q_dy,
-        q_u=_diag(c.q_u, nu),
-        constraints=c.constraints(),
-        solver=c.solver,
-    )
 
 
 def reference_of(cfg: Config) -> Reference:
@@ -905,32 +582,4 @@ def _sampled_reference(cfg: Config) -> Reference:
         r.tail,
         r.stop_at,
         r.hold,
-    )
-
-
-def loop_setup(cfg: Config) -> LoopSetup:
-    """The config as the numeric objects of the closed loop (the one place this happens)."""
-    plant, info = build_plant(cfg)
-    p = cfg.plant
-    return LoopSetup(
-        plant=plant,
-        info=info,
-        reference=reference_of(cfg),
-        discretize=discretizer(cfg.model.discretization),
-        mpc=make_mpc(mpc_settings(cfg, info.ny, info.nu), info.C, info.nu),
-        estimator=make_estimator(
-            cfg.estimator.kind, estimator_settings(cfg, info.C), estimator_options(cfg)
-        ),
-        Ts=cfg.sampling_period,
-        x0=np.asarray(p.x0, dtype=float),
-        noise_bound=np.asarray(cfg.sensor.noise_bound, dtype=float),
-        process_noise=None if p.process_noise is None else np.asarray(p.process_noise),
-        integrator=p.integrator.method,
-        substeps=p.integrator.substeps,
-        name=cfg.name,
-        estimator_kind=cfg.estimator.kind,
-        cost=cfg.controller.cost,
-        seed=cfg.seed,
-        config_yaml=resolved_yaml(cfg),
-        config=resolved_dict(cfg),
     )
