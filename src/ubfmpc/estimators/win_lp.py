@@ -53,16 +53,23 @@ is the dual simplex above with the new rows, the new θ_b and (box LPs) the new 
 sides bound flipping sets. Every LP is solved in the deviation δ = ξ − ξ̄ from its carried vertex
 (:func:`_deviation`): ξ is ≈ 10⁵ for the robot while a strip of noise-free data is ≈ 10⁻⁶ wide.
 
-Linear algebra: the rows of B sorted by time form a band matrix (a row touches at most two
-consecutive blocks of n columns; the θ column is a dense border), factorised by Gaussian
-elimination with threshold partial pivoting on a *pool* of candidate rows (:func:`_factor`):
-a column without a pivot gets an artificial row (rank repair), a row left over at the end is
-dependent and dropped. With band width w ≈ 2n a factorisation costs O(N w²) and a solve
-O(N w): linear in the window length M. A basis is factorised once per LP; each pivot replaces
-one row in place and appends an eta (the product form of the update, :func:`_push_eta`), so a
-pivot costs two solves, O(N w + t N) after t updates, instead of a factorisation.
-:func:`_solve_step` runs a whole step — the carry of every basis, the min-θ LP, the 2n box LPs
-and their retries — in one compiled call.
+Linear algebra (:mod:`ubfmpc.estimators.banded_lu`): the rows of B sorted by time form a band
+matrix (a row touches at most two consecutive blocks of n columns; the θ column is a dense
+border), factorised by Gaussian elimination with threshold partial pivoting on a *pool* of
+candidate rows (:func:`_factor` loads them, :func:`banded_lu.factor` eliminates): a column
+without a pivot gets an artificial row (rank repair), a row left over at the end is dependent
+and dropped. With band width w ≈ 2n a factorisation costs O(N w²) and a solve O(N w): linear in
+the window length M. A basis is factorised once per LP; each pivot replaces one row in place and
+appends an eta (the product form of the update, :func:`banded_lu.push_eta`), so a pivot costs
+two solves, O(N w + t N) after t updates, instead of a factorisation. :func:`_solve_step` runs a
+whole step — the carry of every basis, the min-θ LP, the 2n box LPs and their retries — in one
+compiled call.
+
+Named structures (typed named tuples, passed to the compiled functions as they are):
+:class:`WindowData` the window's data ring, :class:`Window` the window's geometry s … k,
+:class:`Bases` every LP's basis between steps, :class:`Workspace` the factors, eta file and
+vectors one LP solve reuses, :class:`Pool` and :class:`Rows` the candidate rows of a
+factorisation and every row of the window during one LP.
 
 Row codes: ``code = τ·R + slot`` with R = 3n + ny; slots [0, n) transition into τ, [n, n+ny)
 measurement, [n+ny, 2n+ny) prior, [2n+ny, 3n+ny) artificial. Sorting by code sorts by time.
@@ -70,9 +77,22 @@ measurement, [n+ny, 2n+ny) prior, [2n+ny, 3n+ny) artificial. Sorting by code sor
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
+from ubfmpc.estimators.banded_lu import (
+    BandedLU,
+    EtaFile,
+    apply_etas,
+    factor,
+    fsolve,
+    new_eta_file,
+    new_lu,
+    push_eta,
+    tsolve,
+)
 from ubfmpc.estimators.base import EstimatorSettings
 
 BIG = 1e8
@@ -80,14 +100,10 @@ BIG = 1e8
 FEAS_TOL = 1e-9
 """Largest violation an optimal vertex may leave, in scaled state units (rows have unit
 coefficients)."""
-PIVOT_TOL = 1e-11
-"""Smallest pivot the factorisation accepts; below it the column gets an artificial row."""
 RATIO_TOL = 1e-7
 """Entries of α below RATIO_TOL·max(1, max|α|) are not pivots of the ratio test."""
 DUAL_TOL = 1e-12
 """Harris's tolerance on μ ≥ 0 (relative to max μ)."""
-THRESHOLD = 0.1
-"""Threshold pivoting: a pooled row is preferred if its pivot is ≥ THRESHOLD × the largest."""
 
 MAX_ITER_PER_COLUMN = 10
 """Iteration limit of one LP: this many per column of the window."""
@@ -96,20 +112,105 @@ MAX_ITER_PER_COLUMN = 10
 OPTIMAL, SINGULAR, INFEASIBLE, ITERATIONS, ARTIFICIAL = 0, 1, 2, 3, 4
 
 
+class WindowData(NamedTuple):
+    """The data of the last M + 1 times in scaled units, time τ in ring block b = τ mod (M+1).
+
+    ``At`` (M+1, n, n): Ã_{τ−1} = diag(1/ρ̄) A_{τ−1} diag(ρ̄); ``bt`` (M+1, n): the centres
+    b̃ = B_{τ−1}u_{τ−1}/ρ̄ of the transitions into τ; ``yt`` (M+1, ny): κ y_τ/r̄; ``Ct``
+    (ny, n): κ C̃ (unit rows); ``kap`` (ny,): κ, the weight t of the measurement rows; ``pmid``,
+    ``phw`` (n,): the prior box's centre and half-width / ρ̄.
+    """
+
+    At: np.ndarray
+    bt: np.ndarray
+    yt: np.ndarray
+    Ct: np.ndarray
+    kap: np.ndarray
+    pmid: np.ndarray
+    phw: np.ndarray
+
+
+class Window(NamedTuple):
+    """The window τ = s … k of a ring of M + 1 blocks, n states and ny outputs; R = 3n + ny
+    row slots per time, ncol = n (k − s + 1) state columns, nloc = R (k − s + 1) local codes."""
+
+    s: int
+    k: int
+    M: int
+    n: int
+    ny: int
+    R: int
+    ncol: int
+    nloc: int
+
+
+class Bases(NamedTuple):
+    """Every LP's basis between steps (n_lp = 2n + 1 LPs, ``size`` ≥ the largest basis):
+    ``codes``, ``sides`` (n_lp, size) its rows (code, σ), ``counts`` (n_lp, 1) how many, and
+    ``centres`` (n_lp, M+1, n) its last vertex ξ (ring), where the next step starts."""
+
+    codes: np.ndarray
+    sides: np.ndarray
+    counts: np.ndarray
+    centres: np.ndarray
+
+
+class Workspace(NamedTuple):
+    """The arrays one LP solve reuses: the factors ``lu`` and eta file ``eta`` of its basis
+    (:mod:`banded_lu`), ``buf`` (2n,) one row's coefficients, ``z`` (N,) the vertex."""
+
+    lu: BandedLU
+    eta: EtaFile
+    buf: np.ndarray
+    z: np.ndarray
+
+
+class Pool(NamedTuple):
+    """The candidate rows of a factorisation, sorted by (code, side): ``code``, ``sign`` (σ)
+    and ``prio`` (0 a basis row, 1 a spare one), each (Pmax,)."""
+
+    code: np.ndarray
+    sign: np.ndarray
+    prio: np.ndarray
+
+
+class Rows(NamedTuple):
+    """Every row of the window by local code lc = (τ − s) R + slot (nloc,): ``ex`` whether it
+    exists (0 no, 1 yes, 2 an artificial row), ``tl``, ``cl``, ``hl`` its t, c, h (|g·ξ − c| ≤
+    tθ + h), ``gz``, ``gd`` the residual g·z − c and the rate g·d, ``inb`` (nloc, 2) whether
+    (row, side σ = −1 | +1) is in the basis, ``skip`` (phase 1) violated at its start."""
+
+    ex: np.ndarray
+    tl: np.ndarray
+    cl: np.ndarray
+    hl: np.ndarray
+    gz: np.ndarray
+    gd: np.ndarray
+    inb: np.ndarray
+    skip: np.ndarray
+
+
 @njit(cache=True)
-def _row(code, s, n, ny, M, At, Ct, kap, buf):
-    """Row ``code`` in the local columns of the window starting at time s.
+def _window(s, k, M, n, ny):
+    """The :class:`Window` s … k."""
+    R = 3 * n + ny
+    return Window(s, k, M, n, ny, R, n * (k - s + 1), R * (k - s + 1))
+
+
+@njit(cache=True)
+def _row(code, w, At, Ct, kap, buf):
+    """Row ``code`` of window ``w`` in its local columns.
 
     Writes the coefficients g into ``buf[:length]`` (columns ``lo … lo + length − 1``) and
     returns ``(lo, length, t)``: the row reads |g·ξ − c| ≤ tθ + h, with c and h those of
     :func:`_row_constants` (called per row in the factorisation, so it takes only the arrays
     it reads: each array argument costs a reference count).
     """
-    R = 3 * n + ny
+    n, ny, R = w.n, w.ny, w.R
     tau = code // R
     slot = code - tau * R
-    b = tau % (M + 1)
-    base = n * (tau - s)
+    b = tau % (w.M + 1)
+    base = n * (tau - w.s)
     if slot < n:  # ξ_{τ,i} − (Ã ξ_{τ−1})_i ∈ b̃_i ± θ
         for j in range(n):
             buf[j] = -At[b, slot, j]
@@ -129,19 +230,21 @@ def _row(code, s, n, ny, M, At, Ct, kap, buf):
 
 
 @njit(cache=True)
-def _row_constants(s, k, M, n, ny, data, xbar, ex, tl, cl, hl):
-    """For every local code (τ − s)·R + slot of the window s … k: whether the row exists
-    (``ex``: 0 no (:func:`_exists`), 1 yes, 2 an artificial row) and its t, c, h
-    (|g·ξ − c| ≤ tθ + h, as :func:`_row`), so that the loops over rows index arrays instead of
-    calling a function with the data per row."""
-    bt, yt, kap, pmid, phw = data[1], data[2], data[4], data[5], data[6]
-    R = 3 * n + ny
-    for tau in range(s, k + 1):
-        b = tau % (M + 1)
-        lc0 = (tau - s) * R
+def _row_constants(w, data, xbar, rows):
+    """For every local code lc of window ``w``: whether the row exists (``rows.ex``: 0 no
+    (:func:`_exists`), 1 yes, 2 an artificial row) and its t, c, h (``rows.tl``, ``cl``,
+    ``hl``; |g·ξ − c| ≤ tθ + h, as :func:`_row`), so that the loops over rows index arrays
+    instead of calling a function with the data per row. ``xbar`` (M+1, n): the artificial
+    rows' centres ξ̄ (ring)."""
+    n, ny, R = w.n, w.ny, w.R
+    bt, yt, kap, pmid, phw = data.bt, data.yt, data.kap, data.pmid, data.phw
+    ex, tl, cl, hl = rows.ex, rows.tl, rows.cl, rows.hl
+    for tau in range(w.s, w.k + 1):
+        b = tau % (w.M + 1)
+        lc0 = (tau - w.s) * R
         for slot in range(R):
             lc = lc0 + slot
-            ex[lc] = (2 if slot >= 2 * n + ny else 1) if _exists(tau, slot, s, n, ny) else 0
+            ex[lc] = (2 if slot >= 2 * n + ny else 1) if _exists(tau, slot, w.s, n, ny) else 0
             if slot < n:
                 tl[lc], cl[lc], hl[lc] = 1.0, bt[b, slot], 0.0
             elif slot < n + ny:
@@ -154,13 +257,15 @@ def _row_constants(s, k, M, n, ny, data, xbar, ex, tl, cl, hl):
 
 
 @njit(cache=True)
-def _residuals(s, k, M, n, ny, At, bt, yt, Ct, pmid, xbar, z, gz, d, gd, with_d):
-    """g_j·z − c_j into ``gz`` and (``with_d``) g_j·d into ``gd`` for every row of the window
-    s … k, indexed by local code (τ − s)·R + slot; the same sums as over :func:`_row`'s
-    coefficients, block by block (≈ (n² + n·ny)·(k − s + 1) multiply-adds)."""
-    R = 3 * n + ny
-    for tau in range(s, k + 1):
-        b = tau % (M + 1)
+def _residuals(w, data, xbar, z, gz, d, gd, with_d):
+    """gz_lc = g_j·z − c_j and (``with_d``) gd_lc = g_j·d for every row j of window ``w``,
+    indexed by local code lc (gz, gd (nloc,); z, d (ncol,) by local column; ``xbar`` (M+1, n)
+    the artificial rows' centres): the same sums as over :func:`_row`'s coefficients, block by
+    block (≈ (n² + n·ny)·(k − s + 1) multiply-adds)."""
+    n, ny, R, s = w.n, w.ny, w.R, w.s
+    At, bt, yt, Ct, pmid = data.At, data.bt, data.yt, data.Ct, data.pmid
+    for tau in range(s, w.k + 1):
+        b = tau % (w.M + 1)
         base = n * (tau - s)
         lc0 = (tau - s) * R
         if tau > s:  # ξ_{τ,i} − (Ã ξ_{τ−1})_i − b̃_i
@@ -196,241 +301,49 @@ def _residuals(s, k, M, n, ny, At, bt, yt, Ct, pmid, xbar, z, gz, d, gd, with_d)
 
 
 @njit(cache=True)
-def _row_start(code, s, n, ny):
-    """First block column of row ``code`` (nondecreasing along sorted codes)."""
-    R = 3 * n + ny
-    tau = code // R
-    base = n * (tau - s)
-    return base - n if code - tau * R < n else base
+def _row_start(code, w):
+    """First block column of row ``code`` of window ``w`` (nondecreasing along sorted codes)."""
+    tau = code // w.R
+    base = w.n * (tau - w.s)
+    return base - w.n if code - tau * w.R < w.n else base
 
 
 @njit(cache=True)
-def _factor(pool_code, pool_sign, pool_prio, P, ncol, has_theta, s, n, ny, M, data, xbar, ws):
-    """Factorise the rows of the pool (sorted by code) into a basis; returns (status, P).
+def _factor(pool, P, w, has_theta, data, ws):
+    """Load the P rows of the pool (sorted by code) into ``ws.lu`` and factorise them into a
+    basis of window ``w`` (:func:`banded_lu.factor`); → (status, P).
 
-    Gaussian elimination column by column (θ last): the pivot of column j is taken among the
-    live rows covering j, largest first, a basis row (prio 0) preferred to a spare one
-    (prio 1) if within THRESHOLD. A column with no pivot ≥ PIVOT_TOL gets an artificial row
-    (appended to the pool); rows never chosen are dependent and leave the basis. ``ws``
-    keeps the factors: ``piv[j]`` the pivot row of column j, the rows' values ``V`` in a
-    circular buffer over columns, and the elimination ``row_r −= l·row_p`` as ops.
+    Row r of F is (g_r, −σ_r t_r) (the θ entry only with ``has_theta``). A column without a
+    pivot gets an artificial row ξ_j ∈ ξ̄_j ± BIG (appended to the pool, side +1); rows
+    never chosen are dependent and leave the basis (``ws.lu.used``).
     """
-    At, Ct, kap = data[0], data[3], data[4]
-    V, lo, hi, tv, used, piv, op_r, op_p, op_l, nops, buf, live = ws
+    lu, buf = ws.lu, ws.buf
+    V, lo, hi, tv, start = lu.V, lu.lo, lu.hi, lu.tv, lu.start
+    At, Ct, kap = data.At, data.Ct, data.kap
+    code, sign = pool.code, pool.sign
     W = V.shape[1] - 1  # a mask: the width is a power of two
     for r in range(P):
-        code = pool_code[r]
-        lo_r, length, t = _row(code, s, n, ny, M, At, Ct, kap, buf)
+        lo_r, length, t = _row(code[r], w, At, Ct, kap, buf)
         for j in range(length):
             V[r, (lo_r + j) & W] = buf[j]
         lo[r] = lo_r
         hi[r] = lo_r + length - 1
-        tv[r] = -pool_sign[r] * t if has_theta else 0.0  # F row (g_j, −σ_j t_j)
-        used[r] = False
-    nlive = 0
-    nxt = 0
-    k_ops = 0
-    for j in range(ncol):
-        while nxt < P and _row_start(pool_code[nxt], s, n, ny) <= j:
-            live[nlive] = nxt
-            nlive += 1
-            nxt += 1
-        best, best_v = -1, 0.0
-        for a in range(nlive):
-            r = live[a]
-            if lo[r] <= j <= hi[r]:
-                v = abs(V[r, j & W])
-                if v > best_v:
-                    best, best_v = r, v
-        if best_v < PIVOT_TOL:  # rank repair: an artificial row ξ_j ∈ ξ̄_j ± BIG
-            if pool_code.shape[0] <= P:
-                return SINGULAR, P
-            tau = s + j // n
-            pool_code[P] = tau * (3 * n + ny) + 2 * n + ny + (j % n)
-            pool_sign[P] = 1
-            pool_prio[P] = 0
-            V[P, j & W] = 1.0
-            lo[P] = j
-            hi[P] = j
-            tv[P] = 0.0
-            used[P] = False
-            best = P
-            P += 1
-        else:  # threshold pivoting: a basis row before a spare one, then the largest
-            vbest = 0.0
-            best = -1
-            for a in range(nlive):
-                r = live[a]
-                if lo[r] <= j <= hi[r]:
-                    v = abs(V[r, j & W])
-                    if v >= THRESHOLD * best_v and (
-                        best < 0
-                        or pool_prio[r] < pool_prio[best]
-                        or (pool_prio[r] == pool_prio[best] and v > vbest)
-                    ):
-                        best, vbest = r, v
-        p = best
-        used[p] = True
-        piv[j] = p
-        vp = V[p, j & W]
-        hp = hi[p]
-        m = 0
-        for a in range(nlive):
-            r = live[a]
-            if r == p:
-                continue
-            if lo[r] <= j <= hi[r]:
-                vr = V[r, j & W]
-                V[r, j & W] = 0.0
-                lo[r] = j + 1
-                if vr != 0.0:
-                    lr = vr / vp
-                    if hp > hi[r]:
-                        if hp - lo[r] > W:  # the span would exceed the width W + 1
-                            return SINGULAR, P
-                        for col in range(hi[r] + 1, hp + 1):
-                            V[r, col & W] = 0.0
-                        hi[r] = hp
-                    for col in range(j + 1, hp + 1):
-                        V[r, col & W] -= lr * V[p, col & W]
-                    tv[r] -= lr * tv[p]
-                    op_r[k_ops] = r
-                    op_p[k_ops] = p
-                    op_l[k_ops] = lr
-                    k_ops += 1
-            live[m] = r
-            m += 1
-        nlive = m
-    if has_theta:
-        while nxt < P:
-            live[nlive] = nxt
-            nlive += 1
-            nxt += 1
-        best_v = 0.0
-        for a in range(nlive):
-            r = live[a]
-            if not used[r]:
-                best_v = max(best_v, abs(tv[r]))
-        if best_v < PIVOT_TOL:
-            return SINGULAR, P
-        best, vbest = -1, 0.0
-        for a in range(nlive):  # threshold pivoting as for the other columns
-            r = live[a]
-            v = abs(tv[r])
-            if (
-                not used[r]
-                and v >= THRESHOLD * best_v
-                and (
-                    best < 0
-                    or pool_prio[r] < pool_prio[best]
-                    or (pool_prio[r] == pool_prio[best] and v > vbest)
-                )
-            ):
-                best, vbest = r, v
-        used[best] = True
-        piv[ncol] = best
-    nops[0] = k_ops
-    return OPTIMAL, P
+        tv[r] = -sign[r] * t if has_theta else 0.0  # F row (g_j, −σ_j t_j)
+        start[r] = _row_start(code[r], w)
+    ok, P_out = factor(lu, pool.prio, P, w.ncol, has_theta)
+    for r in range(P, P_out):  # the unit rows of rank repair: artificial rows
+        j = lo[r]
+        code[r] = (w.s + j // w.n) * w.R + 2 * w.n + w.ny + (j % w.n)
+        sign[r] = 1
+    return (OPTIMAL if ok else SINGULAR), P_out
 
 
 @njit(cache=True)
-def _apply_etas(y, eta_q, eta_a, neta, first, P):
-    """y ← E_t⁻¹ ⋯ E_{first+1}⁻¹ y, E⁻¹x: x_q ← x_q/α_q, x_r −= α_r x_q (r ≠ q)."""
-    for i in range(first, neta[0]):
-        q = eta_q[i]
-        yq = y[q] / eta_a[i, q]
-        for r in range(P):
-            y[r] -= eta_a[i, r] * yq
-        y[q] = yq
-
-
-@njit(cache=True)
-def _tsolve_eta(
-    cvec, ncol, has_theta, V, hi, tv, piv, op_r, op_p, op_l, nops, ct, y, eta_q, eta_a, neta, P
-):
-    """y = F_t⁻ᵀ c for the basis after t row replacements (y indexed by pool row, 0 off the
-    basis). F_tᵀ = F_0ᵀ E_1 ⋯ E_t (see :func:`_push_eta`), so y = E_t⁻¹ ⋯ E_1⁻¹ F_0⁻ᵀ c, and
-    F_0⁻ᵀ c is Uᵀν = c, then y = Eᵀν. The factors (:func:`_factor`) and the eta file are
-    passed array by array: unpacking a tuple per call costs a reference count per array."""
-    W = V.shape[1] - 1  # a mask: the width is a power of two
-    N = ncol + 1 if has_theta else ncol
-    for j in range(N):
-        ct[j] = cvec[j]
-    for r in range(P):
-        y[r] = 0.0
-    for j in range(ncol):
-        p = piv[j]
-        nu = ct[j] / V[p, j & W]
-        y[p] = nu
-        for col in range(j + 1, hi[p] + 1):
-            ct[col] -= V[p, col & W] * nu
-        if has_theta:
-            ct[ncol] -= tv[p] * nu
-    if has_theta:
-        p = piv[ncol]
-        y[p] = ct[ncol] / tv[p]
-    for a in range(nops[0] - 1, -1, -1):  # y_p −= l y_r in reverse order
-        y[op_p[a]] -= op_l[a] * y[op_r[a]]
-    _apply_etas(y, eta_q, eta_a, neta, 0, P)
-
-
-@njit(cache=True)
-def _fsolve_eta(
-    rhs, ncol, has_theta, V, hi, tv, piv, op_r, op_p, op_l, nops, w, z, eta_q, eta_a, neta, P
-):
-    """z = F_t⁻¹ rhs = F_0⁻¹ E_1⁻ᵀ ⋯ E_t⁻ᵀ rhs (rhs indexed by pool row; ``w`` a work copy);
-    E⁻ᵀx: x_q ← (x_q − Σ_{r≠q} α_r x_r)/α_q; then F_0⁻¹: the ops, then back substitution."""
-    W = V.shape[1] - 1  # a mask: the width is a power of two
-    for r in range(P):
-        w[r] = rhs[r]
-    for i in range(neta[0] - 1, -1, -1):
-        q = eta_q[i]
-        acc = 0.0
-        for r in range(P):
-            acc += eta_a[i, r] * w[r]
-        acc -= eta_a[i, q] * w[q]  # Σ_{r≠q} α_r x_r
-        w[q] = (w[q] - acc) / eta_a[i, q]
-    for a in range(nops[0]):  # w_r −= l w_p in elimination order
-        w[op_r[a]] -= op_l[a] * w[op_p[a]]
-    zt = 0.0
-    if has_theta:
-        p = piv[ncol]
-        zt = w[p] / tv[p]
-        z[ncol] = zt
-    for j in range(ncol - 1, -1, -1):  # U z = w
-        p = piv[j]
-        acc = w[p] - tv[p] * zt
-        for col in range(j + 1, hi[p] + 1):
-            acc -= V[p, col & W] * z[col]
-        z[j] = acc / V[p, j & W]
-
-
-@njit(cache=True)
-def _push_eta(eta, q, alpha, P):
-    """Record the replacement of basis slot q by a row with α = F_{t−1}⁻ᵀ F_new (pool-row
-    index): F_tᵀ = F_{t−1}ᵀ E_t, E_t = I + (α − e_q) e_qᵀ (the product form of the basis
-    update); False when the file is full or the pivot α_q is below PIVOT_TOL·max(1, max|α|)
-    (a nearly singular update): then the basis is refactorised, with rank repair."""
-    eta_q, eta_a, neta = eta
-    t = neta[0]
-    if t >= eta_q.shape[0]:
-        return False
-    amax = 1.0
-    for r in range(P):
-        amax = max(amax, abs(alpha[r]))
-    if abs(alpha[q]) < PIVOT_TOL * amax:
-        return False
-    eta_q[t] = q
-    eta_a[t, :P] = alpha[:P]
-    neta[0] = t + 1
-    return True
-
-
-@njit(cache=True)
-def _sort_rows(code, sign, prio, P):
+def _sort_rows(pool, P):
     """Sort the first P pool entries by (code, sign), stably, in place: an insertion sort, as a
     pool is nearly sorted (a carried basis keeps its order and gains rows of the newest time;
     a solved one holds a few rows replaced in place), so it costs O(P + inversions)."""
+    code, sign, prio = pool.code, pool.sign, pool.prio
     for a in range(1, P):
         c, sg, pr = code[a], sign[a], prio[a]
         key = 2 * c + (1 if sg > 0 else 0)
@@ -442,8 +355,10 @@ def _sort_rows(code, sign, prio, P):
 
 
 @njit(cache=True)
-def _compact(code, sign, prio, used, P, q, q_code, q_sign):
-    """Keep the pivot rows of the pool (row q replaced by (q_code, q_sign)), sorted; → count."""
+def _compact(pool, used, P, q, q_code, q_sign):
+    """Keep the pivot rows (``used``) of the pool (row q replaced by (q_code, q_sign)), as
+    basis rows, sorted; → their count."""
+    code, sign, prio = pool.code, pool.sign, pool.prio
     m = 0
     for r in range(P):
         if used[r]:
@@ -453,48 +368,26 @@ def _compact(code, sign, prio, used, P, q, q_code, q_sign):
                 code[m], sign[m] = code[r], sign[r]
             prio[m] = 0
             m += 1
-    _sort_rows(code, sign, prio, m)
+    _sort_rows(pool, m)
     return m
 
 
 @njit(cache=True)
-def _replace_row(code, sign, prio, used, P, q, q_code, q_sign, eta, alpha):
-    """Basis slot q takes row (q_code, q_sign): in place with an eta (→ P), or, when the eta
-    file is full, compacted for a new factorisation (→ −count)."""
-    if _push_eta(eta, q, alpha, P):
-        code[q], sign[q], prio[q] = q_code, q_sign, 0
+def _replace_row(pool, used, P, q, q_code, q_sign, eta, alpha):
+    """Basis slot q takes row (q_code, q_sign): in place with an eta (α = F⁻ᵀF_new, pool-row
+    index; :func:`banded_lu.push_eta`) → P, or, when the eta file is full or the update
+    nearly singular, compacted for a new factorisation → −count."""
+    if push_eta(eta, q, alpha, P):
+        pool.code[q], pool.sign[q], pool.prio[q] = q_code, q_sign, 0
         return P
-    return -_compact(code, sign, prio, used, P, q, q_code, q_sign)
+    return -_compact(pool, used, P, q, q_code, q_sign)
 
 
-MAX_ETA = 64
-"""Row replacements between two factorisations of a basis."""
-
-
-def _eta_file(Pmax: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(q, α, count) of up to MAX_ETA row replacements of bases with up to Pmax pool rows."""
-    return np.zeros(MAX_ETA, np.int64), np.zeros((MAX_ETA, Pmax)), np.zeros(1, np.int64)
-
-
-@njit(cache=True)
-def _workspace(N, nspare, n):
-    """Arrays of one LP solve (pool rows ≤ 2N + nspare + 2, circular row width ≥ 8n + 2)."""
+def _workspace(N: int, nspare: int, n: int) -> Workspace:
+    """The arrays of one LP solve: bases of N columns, pool rows ≤ Pmax = 2N + nspare + 2,
+    band rows of width ≥ 8n + 2 (a row spans ≤ 2n columns; fill-in within a band of 2n)."""
     Pmax = 2 * N + nspare + 2
-    W = 1 << int(np.ceil(np.log2(8 * n + 2)))  # ≥ 8n + 2, a power of two (index by mask)
-    return (
-        np.zeros((Pmax, W)),  # V: row values, circular over columns
-        np.zeros(Pmax, np.int64),  # lo: first column a row may be nonzero in
-        np.zeros(Pmax, np.int64),  # hi: last column
-        np.zeros(Pmax),  # tv: θ entry of F
-        np.zeros(Pmax, np.bool_),  # used: the row is a pivot row (in the basis)
-        np.zeros(N, np.int64),  # piv: pivot row of each column
-        np.zeros(Pmax * W, np.int64),  # op_r
-        np.zeros(Pmax * W, np.int64),  # op_p
-        np.zeros(Pmax * W),  # op_l
-        np.zeros(1, np.int64),  # nops
-        np.zeros(2 * n),  # buf
-        np.zeros(Pmax, np.int64),  # live
-    )
+    return Workspace(new_lu(Pmax, N, 8 * n + 2), new_eta_file(Pmax), np.zeros(2 * n), np.zeros(N))
 
 
 @njit(cache=True)
@@ -510,33 +403,26 @@ def _exists(tau, slot, s, n, ny):
 
 
 @njit(cache=True)
-def _primal_ratio(
-    s, k, M, n, ny, data, xbar, has_theta, theta, z, q, delta, sign, P, ws, inb, skip, rhs, wv, d,
-    eta, gz, gd, ex, tl, hl,
-):  # fmt: skip
-    """Phase 1's step: along the edge B d = δ e_q, the first row to become active.
+def _primal_ratio(w, data, xbar, rows, ws, has_theta, theta, z, q, delta, sign, P, rhs, wv, d):
+    """Phase 1's step from vertex z = (ξ, θ): along the edge F d = δ σ_q e_q (basis row q
+    released, d (N,) by column), the first row to become active.
 
     slack_j(t) = h_j + t_j θ(t) − σ(g_j·ξ(t) − c_j) falls at the rate σ g_j·d_ξ − t_j d_θ;
     Harris's two passes (bounds relaxed by FEAS_TOL, then the largest rate). Rows in the
-    basis, skipped rows and artificial rows do not block. Returns (code, side) or (−1, 0).
+    basis (``rows.inb``), skipped rows and artificial rows do not block. ``rhs``, ``wv``
+    (Pmax,) scratch; ``xbar`` (M+1, n) the artificial rows' centres. → (code, side) or (−1, 0).
     """
-    At, bt, yt, Ct, _kap, pmid, _phw = data
-    V, hi, tv, piv, op_r, op_p, op_l, nops = ws[0], ws[2], ws[3], ws[5], ws[6], ws[7], ws[8], ws[9]
-    eta_q, eta_a, neta = eta
-    R = 3 * n + ny
-    ncol = n * (k - s + 1)
-    nloc = (k - s + 1) * R
+    R, ncol = w.R, w.ncol
+    inb, skip, gz, gd, ex, tl, hl = rows.inb, rows.skip, rows.gz, rows.gd, rows.ex, rows.tl, rows.hl
     rhs[:P] = 0.0
     rhs[q] = delta * sign[q]  # F d = δ σ_q e_q
-    _fsolve_eta(
-        rhs, ncol, has_theta, V, hi, tv, piv, op_r, op_p, op_l, nops, wv, d, eta_q, eta_a, neta, P
-    )
+    fsolve(ws.lu, ws.eta, ncol, has_theta, P, rhs, wv, d)
     dth = d[ncol] if has_theta else 0.0
     rtol = RATIO_TOL * np.max(np.abs(d[: ncol + 1 if has_theta else ncol]))
-    _residuals(s, k, M, n, ny, At, bt, yt, Ct, pmid, xbar, z, gz, d, gd, True)
+    _residuals(w, data, xbar, z, gz, d, gd, True)
     best_t, best_rate, j_code, j_sign = np.inf, 0.0, -1, 0
     for pass_ in range(2):
-        for lc_ in range(nloc):
+        for lc_ in range(w.nloc):
             if skip[lc_] or ex[lc_] != 1:  # artificial rows (ex = 2) do not block
                 continue
             t, h = tl[lc_], hl[lc_]
@@ -551,62 +437,59 @@ def _primal_ratio(
                 if pass_ == 0:  # Harris: the step with the bounds relaxed by FEAS_TOL
                     best_t = min(best_t, (slack + FEAS_TOL) / rate)
                 elif slack / rate <= best_t and rate > best_rate:
-                    best_rate, j_code, j_sign = rate, s * R + lc_, sg
+                    best_rate, j_code, j_sign = rate, w.s * R + lc_, sg
     return j_code, j_sign
 
 
 @njit(cache=True)
 def solve_window_lp(
-    s, k, M, n, ny, data, xbar, has_theta, theta_1, theta_2, obj_col, obj_sign,
-    bcode, bsign, nb, spare, nspare, z, max_iter, phase_1, ws, eta,
+    w, data, xbar, has_theta, theta_1, theta_2, obj_col, obj_sign, bcode, bsign, nb, spare,
+    max_iter, phase_1, ws,
 ):  # fmt: skip
-    """One window LP from the basis ``bcode, bsign`` (``nb[0]`` rows); returns (status, its).
+    """One LP of window ``w`` from the basis ``bcode, bsign`` (``nb[0]`` rows); its vertex
+    z = (ξ, θ) into ``ws.z``; → (status, iterations).
 
-    ``has_theta``: min θ over z = (ξ, θ); else max obj_sign·ξ[obj_col] with θ = θ_b.
+    ``has_theta``: max −θ over z = (ξ, θ); else max obj_sign·ξ[obj_col] with θ = θ_b.
 
     ``phase_1`` = 0 (a cold basis): the sides are set for dual feasibility (bound flipping,
     Stiefel's signs) and the dual simplex runs. ``phase_1`` ≥ 1 (a basis carried over from
-    the previous step, whose vertex is ``xbar`` (ξ̄, and θ when ``has_theta``) with the box
-    bound θ_b = ``theta_1``): *phase 1*, a primal simplex that starts at that vertex
-    (the artificial rows the factorisation adds are centred there) and ignores the rows it
-    violates. It first releases each artificial row along its edge (the direction that does
+    the previous step, whose vertex is ``xbar`` (ξ̄ (M+1, n), ring, and θ when ``has_theta``)
+    with the box bound θ_b = ``theta_1``): *phase 1*, a primal simplex that starts at that
+    vertex (the artificial rows the factorisation adds are centred there) and ignores the rows
+    it violates. It first releases each artificial row along its edge (the direction that does
     not lower cᵀz) up to the first blocking row; with ``phase_1`` = 2 it then leaves each row
     of negative multiplier until μ ≥ 0. *Phase 2* is the dual simplex with θ_b = ``theta_2``
-    and all rows (box LP: after bound flipping for the new objective). ``spare``: rows the
-    factorisation may take besides the basis (at lower priority), each on the side its
-    residual has at ``xbar``. On return the basis arrays
-    hold the final basis and z its vertex.
+    and all rows (box LP: after bound flipping for the new objective). ``spare``: codes of rows
+    the factorisation may take besides the basis (at lower priority), each on the side its
+    residual has at ``xbar``. On return the basis arrays hold the final basis.
 
-    ``ws`` (:func:`_workspace`, sized for the full window) and ``eta`` (:func:`_eta_file`)
-    are the caller's, reused across calls. The basis is factorised once (again only after a
-    change of Stiefel's sides or when the eta file is full); each pivot replaces one row in
-    place and appends one eta (:func:`_push_eta`).
+    ``ws`` (:func:`_workspace`, sized for the full window) is the caller's, reused across
+    calls. The basis is factorised once (again only after a change of Stiefel's sides or when
+    the eta file is full); each pivot replaces one row in place and appends one eta
+    (:func:`banded_lu.push_eta`).
     """
-    At, bt, yt, Ct, kap, pmid, _phw = data
-    V, hi, tv, piv, op_r, op_p, op_l, nops = ws[0], ws[2], ws[3], ws[5], ws[6], ws[7], ws[8], ws[9]
-    eta_q, eta_a, neta = eta
-    ncol = n * (k - s + 1)
+    n, ny, R, s, ncol, nloc = w.n, w.ny, w.R, w.s, w.ncol, w.nloc
+    yt, Ct, kap = data.yt, data.Ct, data.kap
+    lu, eta, buf, z = ws.lu, ws.eta, ws.buf, ws.z
     N = ncol + 1 if has_theta else ncol
-    R = 3 * n + ny
-    Pmax = ws[0].shape[0]
-    used, buf = ws[4], ws[10]
-    code = np.zeros(Pmax, np.int64)
-    sign = np.zeros(Pmax, np.int64)
-    prio = np.zeros(Pmax, np.int64)
+    Pmax = lu.V.shape[0]
+    used = lu.used
+    pool = Pool(np.zeros(Pmax, np.int64), np.zeros(Pmax, np.int64), np.zeros(Pmax, np.int64))
+    code, sign, prio = pool.code, pool.sign, pool.prio
     P = nb[0]
     code[:P] = bcode[:P]
     sign[:P] = bsign[:P]
-    for a in range(nspare):  # the side of its residual at the carried vertex ξ̄ (−10 % pivots)
+    for a in range(spare.shape[0]):  # the side of its residual at the carried ξ̄ (−10 % pivots)
         sc = spare[a]
         tau_a = sc // R
         m = sc - tau_a * R - n
-        ba = tau_a % (M + 1)
+        ba = tau_a % (w.M + 1)
         res = -yt[ba, m]
         for j in range(n):
             res += Ct[m, j] * xbar[ba, j]
         code[P], sign[P], prio[P] = sc, 1 if res > 0 else -1, 1
         P += 1
-    _sort_rows(code, sign, prio, P)
+    _sort_rows(pool, P)
     cvec = np.zeros(N)
     if has_theta:
         cvec[ncol] = -1.0  # max −θ
@@ -616,13 +499,18 @@ def solve_window_lp(
     alpha_f = np.zeros(Pmax)
     ct, ap, d = np.zeros(N), np.zeros(N), np.zeros(N)
     cen, hw, tt = np.zeros(Pmax), np.zeros(Pmax), np.zeros(Pmax)
-    nloc = (k - s + 1) * R
-    inb = np.zeros((nloc, 2), np.bool_)  # (local code, side) in the basis
-    skip = np.zeros(nloc, np.bool_)  # phase 1: rows violated at its start
-    gz, gd = np.zeros(nloc), np.zeros(nloc)  # residuals g·z − c and rates g·d of every row
-    ex = np.zeros(nloc, np.int64)
-    tl, cl, hl = np.zeros(nloc), np.zeros(nloc), np.zeros(nloc)
-    _row_constants(s, k, M, n, ny, data, xbar, ex, tl, cl, hl)
+    rows = Rows(
+        ex=np.zeros(nloc, np.int64),
+        tl=np.zeros(nloc),
+        cl=np.zeros(nloc),
+        hl=np.zeros(nloc),
+        gz=np.zeros(nloc),  # residuals g·z − c of every row
+        gd=np.zeros(nloc),  # rates g·d
+        inb=np.zeros((nloc, 2), np.bool_),  # (local code, side) in the basis
+        skip=np.zeros(nloc, np.bool_),  # phase 1: rows violated at its start
+    )
+    ex, tl, cl, hl, gz, inb, skip = rows.ex, rows.tl, rows.cl, rows.hl, rows.gz, rows.inb, rows.skip
+    _row_constants(w, data, xbar, rows)
     phase = 1 if phase_1 > 0 else 2
     theta_b = theta_1 if phase == 1 else theta_2
     first = True  # phase 1 has not yet marked the rows it skips
@@ -634,10 +522,10 @@ def solve_window_lp(
     while True:
         if need_factor:
             lam_etas = -1
-            status, P = _factor(code, sign, prio, P, ncol, has_theta, s, n, ny, M, data, xbar, ws)
+            status, P = _factor(pool, P, w, has_theta, data, ws)
             if status != OPTIMAL:
                 return status, it
-            eta[2][0] = 0
+            eta.filled[0] = 0
             need_factor = False
         for r in range(P):
             if used[r]:
@@ -647,28 +535,10 @@ def solve_window_lp(
                     h = 0.0  # phase 1: an artificial row pins ξ_j at ξ̄_j
                 cen[r], hw[r], tt[r] = cl[lc], h, tl[lc]
         if lam_etas < 0:  # λ = F⁻ᵀc, μ = σλ
-            _tsolve_eta(
-                cvec,
-                ncol,
-                has_theta,
-                V,
-                hi,
-                tv,
-                piv,
-                op_r,
-                op_p,
-                op_l,
-                nops,
-                ct,
-                lam,
-                eta_q,
-                eta_a,
-                neta,
-                P,
-            )
+            tsolve(lu, eta, ncol, has_theta, P, cvec, ct, lam)
         else:  # the etas since: λ ← E⁻¹λ (the same operations as a solve from scratch)
-            _apply_etas(lam, eta_q, eta_a, neta, lam_etas, P)
-        lam_etas = eta[2][0]
+            apply_etas(eta, lam, lam_etas, P)
+        lam_etas = eta.filled[0]
         y[:P] = lam[:P]
         if signfix and phase == 2:
             signfix = False
@@ -684,7 +554,7 @@ def solve_window_lp(
                         flip = flip or sg != sign[r]
                         sign[r] = sg
                 if flip:  # the θ column of F holds −σt: factorise again
-                    P = _compact(code, sign, prio, used, P, -1, 0, 0)
+                    P = _compact(pool, used, P, -1, 0, 0)
                     need_factor = True
                     continue
             elif not has_theta:  # bound flipping: σ = sign λ makes μ = σλ ≥ 0
@@ -695,25 +565,7 @@ def solve_window_lp(
         for r in range(P):
             extra = 0.0 if has_theta else tt[r] * theta_b
             rhs[r] = sign[r] * (hw[r] + extra) + cen[r]
-        _fsolve_eta(
-            rhs,
-            ncol,
-            has_theta,
-            V,
-            hi,
-            tv,
-            piv,
-            op_r,
-            op_p,
-            op_l,
-            nops,
-            wv,
-            z,
-            eta_q,
-            eta_a,
-            neta,
-            P,
-        )
+        fsolve(lu, eta, ncol, has_theta, P, rhs, wv, z)
         theta = z[ncol] if has_theta else theta_b
         inb[:, :] = False
         for r in range(P):
@@ -722,7 +574,7 @@ def solve_window_lp(
         if phase == 1:
             if first:  # the rows violated at the start of phase 1 wait for phase 2
                 first = False
-                _residuals(s, k, M, n, ny, At, bt, yt, Ct, pmid, xbar, z, gz, d, gd, False)
+                _residuals(w, data, xbar, z, gz, d, rows.gd, False)
                 for lc_ in range(nloc):
                     skip[lc_] = False
                     if ex[lc_] == 1:
@@ -751,32 +603,7 @@ def solve_window_lp(
             j_code, j_sign = -1, 0
             for _attempt in range(2 if artificial else 1):  # an artificial edge: either way
                 j_code, j_sign = _primal_ratio(
-                    s,
-                    k,
-                    M,
-                    n,
-                    ny,
-                    data,
-                    xbar,
-                    has_theta,
-                    theta,
-                    z,
-                    q,
-                    delta,
-                    sign,
-                    P,
-                    ws,
-                    inb,
-                    skip,
-                    rhs,
-                    wv,
-                    d,
-                    eta,
-                    gz,
-                    gd,
-                    ex,
-                    tl,
-                    hl,
+                    w, data, xbar, rows, ws, has_theta, theta, z, q, delta, sign, P, rhs, wv, d
                 )
                 if j_code >= 0:
                     break
@@ -786,7 +613,7 @@ def solve_window_lp(
             enter_code, enter_sign = j_code, j_sign
         else:  # phase 2: the most violated inequality enters
             best_v, best_code, best_sign = FEAS_TOL, -1, 0
-            _residuals(s, k, M, n, ny, At, bt, yt, Ct, pmid, xbar, z, gz, d, gd, False)
+            _residuals(w, data, xbar, z, gz, d, rows.gd, False)
             for lc_ in range(nloc):
                 if ex[lc_] == 0:
                     continue
@@ -798,7 +625,7 @@ def solve_window_lp(
                 if viol > best_v and not inb[lc_, 1 if sg > 0 else 0]:
                     best_v, best_code, best_sign = viol, code_j, sg
             if best_code < 0:  # optimal
-                P = _compact(code, sign, prio, used, P, -1, 0, 0)
+                P = _compact(pool, used, P, -1, 0, 0)
                 for r in range(P):  # an artificial bound may not be active at the optimum
                     if code[r] - (code[r] // R) * R >= 2 * n + ny:
                         return ARTIFICIAL, it
@@ -811,16 +638,13 @@ def solve_window_lp(
             it += 1
             enter_code, enter_sign = best_code, best_sign
         # α = B⁻ᵀa_p = σ_p σ_B F⁻ᵀF_p: the entering row (g_p, −σ_p t_p) in terms of the basis rows
-        lo_p, length, t = _row(enter_code, s, n, ny, M, At, Ct, kap, buf)
+        lo_p, length, t = _row(enter_code, w, data.At, Ct, kap, buf)
         ap[:] = 0.0
         for a in range(length):
             ap[lo_p + a] = buf[a]
         if has_theta:
             ap[ncol] = -enter_sign * t
-        _tsolve_eta(
-            ap, ncol, has_theta, V, hi, tv, piv, op_r, op_p, op_l, nops, ct, alpha_f, eta_q, eta_a,
-            neta, P,
-        )  # fmt: skip
+        tsolve(lu, eta, ncol, has_theta, P, ap, ct, alpha_f)
         if phase == 2:  # the dual ratio test picks the row q to leave (phase 1 has its q)
             alpha[:P] = alpha_f[:P]
             amax, mumax = 0.0, 0.0
@@ -841,34 +665,37 @@ def solve_window_lp(
             for r in range(P):  # pass 2: the largest pivot within that step
                 if alpha[r] > atol and max(y[r], 0.0) / alpha[r] <= tmax and alpha[r] > qa:
                     q, qa = r, alpha[r]
-        P = _replace_row(code, sign, prio, used, P, q, enter_code, enter_sign, eta, alpha_f)
+        P = _replace_row(pool, used, P, q, enter_code, enter_sign, eta, alpha_f)
         need_factor = P < 0
         P = abs(P)
 
 
 @njit(cache=True)
-def _cold_basis(codes, sides, counts, lp, s, k, n, ny):
-    """The prior (s = 0) or artificial rows of x_s and every transition of the window."""
-    R = 3 * n + ny
-    first = (n + ny if s == 0 else 2 * n + ny) + s * R
+def _cold_basis(bases, lp, w):
+    """LP ``lp``'s basis ← the prior (s = 0) or artificial rows of x_s and every transition
+    of window ``w`` (all on side +1)."""
+    codes, sides, R = bases.codes, bases.sides, w.R
+    first = (w.n + w.ny if w.s == 0 else 2 * w.n + w.ny) + w.s * R
     m = 0
-    for i in range(n):
+    for i in range(w.n):
         codes[lp, m], sides[lp, m] = first + i, 1
         m += 1
-    for tau in range(s + 1, k + 1):
-        for i in range(n):
+    for tau in range(w.s + 1, w.k + 1):
+        for i in range(w.n):
             codes[lp, m], sides[lp, m] = tau * R + i, 1
             m += 1
-    counts[lp, 0] = m
+    bases.counts[lp, 0] = m
 
 
 @njit(cache=True)
-def _carry(codes, sides, counts, centres, At, bt, lp, s, k, theta, n, ny, M):
-    """Drop the rows of the time that left (τ < s, and the transitions into s), add the
-    n transitions into k, each on the side of the transition into k − 1 of the same state if
-    that one is in the basis (the disturbance of a state tends to keep its sign at a bound;
-    box LPs: ≈ 15 % fewer pivots), else +1; the centre of block k is that vertex's ξ_k."""
-    R = 3 * n + ny
+def _carry(bases, data, lp, w, theta):
+    """LP ``lp``'s basis of the previous window → window ``w`` = s … k. Drop the rows of the
+    time that left (τ < s, and the transitions into s), add the n transitions into k, each on
+    the side of the transition into k − 1 of the same state if that one is in the basis (the
+    disturbance of a state tends to keep its sign at a bound; box LPs: ≈ 15 % fewer pivots),
+    else +1; the centre of block k is that vertex's ξ_k = Ãξ_{k−1} + b̃ ± θ."""
+    codes, sides, counts, centres = bases.codes, bases.sides, bases.counts, bases.centres
+    n, R, s, k = w.n, w.R, w.s, w.k
     kept = 0
     for a in range(counts[lp, 0]):
         tau, slot = codes[lp, a] // R, codes[lp, a] % R
@@ -883,7 +710,8 @@ def _carry(codes, sides, counts, centres, At, bt, lp, s, k, theta, n, ny, M):
     for i in range(n):
         codes[lp, kept + i], sides[lp, kept + i] = k * R + i, side[i]
     counts[lp, 0] = kept + n
-    b, bp = k % (M + 1), (k - 1) % (M + 1)
+    At, bt = data.At, data.bt
+    b, bp = k % (w.M + 1), (k - 1) % (w.M + 1)
     for i in range(n):  # ξ_k = Ãξ_{k−1} + b̃ ± θ
         acc = 0.0
         for j in range(n):
@@ -892,25 +720,25 @@ def _carry(codes, sides, counts, centres, At, bt, lp, s, k, theta, n, ny, M):
 
 
 @njit(cache=True)
-def _deviation(s, k, M, n, ny, data, xbar):
-    """The window's data in the deviation δ = ξ − ξ̄ from the vertex ξ̄ = ``xbar`` (ring):
-    → (data with the centres c_j − g_j·ξ̄, the centres ξ̄ − ξ̄ = 0, ξ̄ in local columns).
+def _deviation(w, data, xbar):
+    """The data of window ``w`` in the deviation δ = ξ − ξ̄ from the vertex ξ̄ = ``xbar``
+    ((M+1, n), ring): → (:class:`WindowData` with the centres c_j − g_j·ξ̄, the centres
+    ξ̄ − ξ̄ = 0 (M+1, n), ξ̄ in local columns (ncol,)).
 
     Why: a state in ρ̄ units is large (0.1 m / 10⁻⁶ = 10⁵) while a strip of noise-free data is
     narrow (θ_b ≥ THETA_FLOOR = 10⁻⁶): rounding of order 10⁻¹⁶·|ξ|·cond(B) in the vertex and
     the residuals then exceeds the strip and the tolerances, and the simplex sees a row violated
     on both sides (a false proof of infeasibility). In δ the vertex and the residuals are of the
     size of the step's change, and c_j − g_j·ξ̄ is formed once, to the data's own rounding."""
-    At, bt, yt, Ct, kap, pmid, phw = data
-    R = 3 * n + ny
-    zbar = np.empty(n * (k - s + 1))
-    for tau in range(s, k + 1):
+    n, ny, R, s, M = w.n, w.ny, w.R, w.s, w.M
+    zbar = np.empty(w.ncol)
+    for tau in range(s, w.k + 1):
         for i in range(n):
             zbar[n * (tau - s) + i] = xbar[tau % (M + 1), i]
-    gz = np.zeros((k - s + 1) * R)  # g_j·ξ̄ − c_j; with_d off: d, gd are not read
-    _residuals(s, k, M, n, ny, At, bt, yt, Ct, pmid, xbar, zbar, gz, zbar, gz, False)
-    bt_d, yt_d, pmid_d = np.zeros_like(bt), np.zeros_like(yt), pmid.copy()
-    for tau in range(s, k + 1):
+    gz = np.zeros(w.nloc)  # g_j·ξ̄ − c_j; with_d off: d, gd are not read
+    _residuals(w, data, xbar, zbar, gz, zbar, gz, False)
+    bt_d, yt_d, pmid_d = np.zeros_like(data.bt), np.zeros_like(data.yt), data.pmid.copy()
+    for tau in range(s, w.k + 1):
         b, lc0 = tau % (M + 1), (tau - s) * R
         for i in range(n):
             bt_d[b, i] = -gz[lc0 + i]
@@ -919,52 +747,53 @@ def _deviation(s, k, M, n, ny, data, xbar):
     if s == 0:
         for i in range(n):
             pmid_d[i] = -gz[n + ny + i]
-    return (At, bt_d, yt_d, Ct, kap, pmid_d, phw), np.zeros_like(xbar), zbar
+    data_d = WindowData(data.At, bt_d, yt_d, data.Ct, data.kap, pmid_d, data.phw)
+    return data_d, np.zeros_like(xbar), zbar
 
 
 @njit(cache=True)
-def _lp(lp, s, k, M, n, ny, data, codes, sides, counts, centres, z, ws, eta, t1, t2, phase_1):
-    """Solve LP ``lp`` of the window s … k into ``z``, in the deviation from its centre (the
-    vertex carried from the previous step, :func:`_deviation`); its vertex becomes its centre."""
-    R = 3 * n + ny
-    ncol = n * (k - s + 1)
-    nspare = ny if lp == 0 else 0
+def _lp(lp, w, data, bases, ws, t1, t2, phase_1):
+    """Solve LP ``lp`` of window ``w`` into ``ws.z``, in the deviation from its centre (the
+    vertex carried from the previous step, :func:`_deviation`); its vertex becomes its centre.
+    LP 0: min θ; LP 1 + 2i + side: max (side 0) or min (side 1) of ξ_{k,i} with θ_b = ``t1``
+    (phase 1) then ``t2``. → the status."""
+    n, ncol = w.n, w.ncol
+    nspare = w.ny if lp == 0 else 0
     spare = np.empty(nspare, np.int64)
     for a in range(nspare):
-        spare[a] = k * R + n + a
+        spare[a] = w.k * w.R + n + a
     obj_col = ncol - n + (lp - 1) // 2
     obj_sign = 1.0 if lp % 2 == 1 else -1.0
-    data_d, xbar_d, zbar = _deviation(s, k, M, n, ny, data, centres[lp])
+    data_d, xbar_d, zbar = _deviation(w, data, bases.centres[lp])
     status, _ = solve_window_lp(
-        s, k, M, n, ny, data_d, xbar_d, lp == 0, t1, t2, obj_col, obj_sign, codes[lp],
-        sides[lp], counts[lp], spare, nspare, z, MAX_ITER_PER_COLUMN * ncol, phase_1, ws, eta,
+        w, data_d, xbar_d, lp == 0, t1, t2, obj_col, obj_sign, bases.codes[lp], bases.sides[lp],
+        bases.counts[lp], spare, MAX_ITER_PER_COLUMN * ncol, phase_1, ws,
     )  # fmt: skip
+    z = ws.z
     z[:ncol] += zbar
     if status == OPTIMAL:
-        for tau in range(s, k + 1):
-            b = tau % (M + 1)
+        for tau in range(w.s, w.k + 1):
+            b = tau % (w.M + 1)
             for i in range(n):
-                centres[lp, b, i] = z[n * (tau - s) + i]
+                bases.centres[lp, b, i] = z[n * (tau - w.s) + i]
     return status
 
 
 @njit(cache=True)
-def _solve_step(
-    k, M, n, ny, data, codes, sides, counts, centres, z, ws, eta, cold, theta_prev,
-    theta_b_prev, inflation, floor, ends,
-):  # fmt: skip
+def _solve_step(k, M, data, bases, ws, cold, theta_prev, theta_b_prev, inflation, floor, ends):
     """All LPs of the window ending at k in one call: the min-θ LP, then the 2n box LPs (each
     from its basis of the previous step, or the cold basis; a failed warm start is retried
-    cold). Fills ``ends`` (scaled units: max in row 0, min in row 1); → (status, θ*, θ_b)."""
-    s = max(0, k - M)
-    At, bt = data[0], data[1]
+    cold). Fills ``ends`` ((2, n), scaled units: max in row 0, min in row 1);
+    → (status, θ*, θ_b = (1 + inflation) θ* + floor)."""
+    n, ny = data.At.shape[1], data.yt.shape[1]
+    w = _window(max(0, k - M), k, M, n, ny)
     for lp in range(2 * n + 1):
         if cold:
-            _cold_basis(codes, sides, counts, lp, s, k, n, ny)
+            _cold_basis(bases, lp, w)
         else:
-            th = theta_prev if lp == 0 else theta_b_prev
-            _carry(codes, sides, counts, centres, At, bt, lp, s, k, th, n, ny, M)
+            _carry(bases, data, lp, w, theta_prev if lp == 0 else theta_b_prev)
     theta, theta_b = 0.0, 0.0
+    z = ws.z
     for lp in range(2 * n + 1):
         warm_phase = 2 if lp == 0 else 1  # phase 1 of a carried basis (see solve_window_lp)
         t1, t2 = (0.0, 0.0) if lp == 0 else (theta_b_prev, theta_b)
@@ -973,19 +802,16 @@ def _solve_step(
             if attempt == 1:
                 if cold or status == OPTIMAL:
                     break
-                _cold_basis(codes, sides, counts, lp, s, k, n, ny)
+                _cold_basis(bases, lp, w)
             phase_1 = 0 if cold or attempt == 1 else warm_phase
-            status = _lp(
-                lp, s, k, M, n, ny, data, codes, sides, counts, centres, z, ws, eta, t1, t2,
-                phase_1,
-            )  # fmt: skip
+            status = _lp(lp, w, data, bases, ws, t1, t2, phase_1)
         if status != OPTIMAL:
             return status, 0.0, 0.0
         if lp == 0:
-            theta = max(z[n * (k - s + 1)], 0.0)
+            theta = max(z[w.ncol], 0.0)
             theta_b = (1.0 + inflation) * theta + floor
         else:
-            ends[(lp - 1) % 2, (lp - 1) // 2] = z[n * (k - s) + (lp - 1) // 2]
+            ends[(lp - 1) % 2, (lp - 1) // 2] = z[n * (k - w.s) + (lp - 1) // 2]
     return OPTIMAL, theta, theta_b
 
 
@@ -1013,23 +839,23 @@ class DualWindow:
         self.At = np.zeros((M + 1, n, n))
         self.bt = np.zeros((M + 1, n))
         self.yt = np.zeros((M + 1, ny))
-        self.data = (self.At, self.bt, self.yt, self.Ct, self.kap, pmid, phw)
+        self.data = WindowData(self.At, self.bt, self.yt, self.Ct, self.kap, pmid, phw)
         n_lp = 2 * n + 1
         size = n * (M + 1) + 1 + n + ny
-        self.codes = np.zeros((n_lp, size), np.int64)
-        self.sides = np.ones((n_lp, size), np.int64)
-        self.counts = np.zeros((n_lp, 1), np.int64)
-        self.centres = np.zeros((n_lp, M + 1, n))
-        self.z = np.zeros(n * (M + 1) + 1)
-        self.ws = _workspace(self.z.size, ny, n)
-        self.eta = _eta_file(self.ws[0].shape[0])
+        self.bases = Bases(
+            codes=np.zeros((n_lp, size), np.int64),
+            sides=np.ones((n_lp, size), np.int64),
+            counts=np.zeros((n_lp, 1), np.int64),
+            centres=np.zeros((n_lp, M + 1, n)),
+        )
+        self.ws = _workspace(n * (M + 1) + 1, ny, n)
         self.reset()
 
     def reset(self) -> None:
         """Every LP's basis: the prior rows of x_0; no data, no vertices; the previous θ,
         θ_b = 0 (nothing of an earlier run stays: the same data give the same estimates)."""
-        self.counts[:] = 0
-        self.centres[:] = 0.0
+        self.bases.counts[:] = 0
+        self.bases.centres[:] = 0.0
         self.theta = 0.0
         self.theta_b = 0.0
         self.cold = True
@@ -1048,8 +874,7 @@ class DualWindow:
         cold = self.cold or not warm
         ends = np.empty((2, self.n))
         status, theta, theta_b = _solve_step(
-            k, self.M, self.n, self.ny, self.data, self.codes, self.sides, self.counts,
-            self.centres, self.z, self.ws, self.eta, cold, self.theta, self.theta_b,
+            k, self.M, self.data, self.bases, self.ws, cold, self.theta, self.theta_b,
             inflation, floor, ends,
         )  # fmt: skip
         if status != OPTIMAL:
