@@ -18,6 +18,10 @@ A pivot of the simplex replaces one basis row in place and appends an *eta* (:fu
 the product form of the update): after t replacements Fₜᵀ = F₀ᵀ E₁ ⋯ Eₜ with
 Eᵢ = I + (αᵢ − e_q) e_qᵀ, so a solve costs O(N w + t P) until :data:`MAX_ETA` replacements, when
 the caller factorises again. All vectors of a solve are indexed by pool row (0 off the basis).
+
+The solves are inlined into their callers (``inline="always"``): a compiled call increments
+and decrements the reference count of every array of :class:`BandedLU` and :class:`EtaFile`,
+and the simplex solves twice per pivot (≈ 1 % of a WIN step).
 """
 
 from __future__ import annotations
@@ -222,7 +226,7 @@ def apply_etas(eta, y, first, P):
         y[q] = yq
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def tsolve(lu, eta, ncol, has_theta, P, c, work, y):
     """y = Fₜ⁻ᵀ c for the basis after t row replacements: c (N,) by column, y (Pmax,) by pool
     row (0 off the basis), ``work`` (N,) scratch.
@@ -253,7 +257,7 @@ def tsolve(lu, eta, ncol, has_theta, P, c, work, y):
     apply_etas(eta, y, 0, P)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def fsolve(lu, eta, ncol, has_theta, P, rhs, work, z):
     """z = Fₜ⁻¹ rhs = F₀⁻¹ E₁⁻ᵀ ⋯ Eₜ⁻ᵀ rhs: rhs (Pmax,) by pool row, z (N,) by column,
     ``work`` (Pmax,) scratch. E⁻ᵀx: x_q ← (x_q − Σ_{r≠q} α_r x_r)/α_q; then F₀⁻¹: the
