@@ -4,6 +4,8 @@
   B_k, y_{k+1} fed to a fresh estimator of each solver; θ*, the box and x̂ compared step by step.
 * Exactness: at chosen steps the window LPs are rebuilt densely from the raw data (independently
   of ``win_lp``'s row code) and solved by ``scipy.optimize.linprog`` (HiGHS, tolerances 1e-10).
+* The banded LU (``estimators.banded_lu``) against numpy's dense solves: with the θ column, after
+  row replacements through the eta file, and with rank repair.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from scipy.optimize import linprog
 
 from ubfmpc.config import estimator_settings, load_config
 from ubfmpc.estimators import EstimatorSettings
+from ubfmpc.estimators.banded_lu import factor, fsolve, new_eta_file, new_lu, push_eta, tsolve
 from ubfmpc.estimators.win import BOX_INFLATION, THETA_FLOOR, WIN
 from ubfmpc.estimators.win_lp import FEAS_TOL
 from ubfmpc.experiment import run_experiment
@@ -226,3 +229,77 @@ def test_dual_agrees_with_highs_and_the_exact_box_on_noise_free_data(noise) -> N
         np.testing.assert_allclose(theta, ref_theta, rtol=1e-7, atol=FEAS_TOL)
         assert_close_to_box(est.x_lo, lo, lo, hi, s.rho, 1e-7, f"x_lo at k = {k}")
         assert_close_to_box(est.x_hi, hi, lo, hi, s.rho, 1e-7, f"x_hi at k = {k}")
+
+
+def _banded_pool(rng, ncol, width):
+    """A random band matrix F ((ncol + 1) × (ncol + 1), the last column θ dense) loaded as pool
+    rows into fresh factors, sorted by first column; → (lu, eta, F, prio)."""
+    N, P = ncol + 1, ncol + 1
+    lu, eta = new_lu(2 * P, N, width), new_eta_file(2 * P)
+    mask = lu.V.shape[1] - 1
+    F = np.zeros((P, N))
+    for r in range(P):
+        lo = min(r, ncol - 1)
+        hi = min(lo + 2, ncol - 1)
+        F[r, lo : hi + 1] = rng.uniform(-1.0, 1.0, hi - lo + 1)
+        F[r, lo] += 3.0  # well conditioned: dominant on the diagonal
+        F[r, ncol] = rng.uniform(0.5, 1.0)
+        for c in range(lo, hi + 1):
+            lu.V[r, c & mask] = F[r, c]
+        lu.lo[r], lu.hi[r], lu.start[r], lu.tv[r] = lo, hi, lo, F[r, ncol]
+    return lu, eta, F, np.zeros(2 * P, np.int64)
+
+
+def test_banded_lu_solves_agree_with_dense_solves_before_and_after_row_replacements() -> None:
+    """F z = b and Fᵀ y = c by the banded factors (pool-row indexing) equal numpy's dense
+    solves, also after basis rows are replaced through the eta file (F_t = F with row q ← a)."""
+    rng = np.random.default_rng(3)
+    ncol = 12
+    lu, eta, F, prio = _banded_pool(rng, ncol, width=8)
+    N = P = ncol + 1
+    ok, P_out = factor(lu, prio, P, ncol, True)
+    assert ok and P_out == P and lu.used[:P].all()
+    for replaced in range(4):
+        if replaced:  # row q ← a dense row a: α = F⁻ᵀa, recorded as an eta
+            q, a = int(rng.integers(P)), rng.uniform(-1.0, 1.0, N)
+            a[q if q < ncol else ncol - 1] += 3.0
+            alpha = np.zeros(2 * P)
+            tsolve(lu, eta, ncol, True, P, a, np.zeros(N), alpha)
+            assert push_eta(eta, q, alpha, P)
+            F[q] = a
+        b, c = rng.uniform(-1.0, 1.0, P), rng.uniform(-1.0, 1.0, N)
+        z, y = np.zeros(N), np.zeros(2 * P)
+        fsolve(lu, eta, ncol, True, P, np.concatenate([b, np.zeros(P)]), np.zeros(2 * P), z)
+        tsolve(lu, eta, ncol, True, P, c, np.zeros(N), y)
+        # to 1e-12: F is well conditioned (cond ≈ 10); the solves are exact but for rounding
+        np.testing.assert_allclose(z, np.linalg.solve(F, b), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(y[:P], np.linalg.solve(F.T, c), rtol=0, atol=1e-12)
+    assert eta.filled[0] == 3
+
+
+def test_banded_lu_repairs_a_column_without_a_pivot_by_a_unit_row() -> None:
+    """A pool whose column j has no nonzero: factor appends e_j as pool row P (priority 0) and
+    the factors solve the repaired matrix."""
+    rng = np.random.default_rng(4)
+    ncol, j = 8, 5
+    lu, eta, F, prio = _banded_pool(rng, ncol, width=8)
+    P = ncol + 1
+    mask = lu.V.shape[1] - 1
+    for r in range(P):  # empty column j: drop its entries, and row j altogether
+        F[r, j] = 0.0
+        lu.V[r, j & mask] = 0.0
+    keep = [r for r in range(P) if r != j]
+    F = F[keep]
+    for field in ("lo", "hi", "start", "tv"):
+        getattr(lu, field)[: P - 1] = getattr(lu, field)[keep]
+    lu.V[: P - 1] = lu.V[keep]
+    ok, P_out = factor(lu, prio, P - 1, ncol, True)
+    assert ok and P_out == P  # one row added
+    assert (lu.lo[P - 1], lu.hi[P - 1], lu.tv[P - 1], prio[P - 1]) == (j, j, 0.0, 0)
+    unit = np.zeros(ncol + 1)
+    unit[j] = 1.0
+    F = np.vstack([F, unit])
+    b = rng.uniform(-1.0, 1.0, P)
+    z = np.zeros(ncol + 1)
+    fsolve(lu, eta, ncol, True, P, np.concatenate([b, np.zeros(P)]), np.zeros(2 * P), z)
+    np.testing.assert_allclose(z, np.linalg.solve(F, b), rtol=0, atol=1e-12)
