@@ -22,6 +22,10 @@ the caller factorises again. All vectors of a solve are indexed by pool row (0 o
 The solves are inlined into their callers (``inline="always"``): a compiled call increments
 and decrements the reference count of every array of :class:`BandedLU` and :class:`EtaFile`,
 and the simplex solves twice per pivot (≈ 1 % of a WIN step).
+
+numba's on-disk cache keys each kernel on its own source file only: the kernels of ``win_lp``
+that inline or call these keep their cached code when only this file changes, so after editing
+it clear ``estimators/__pycache__/win_lp.*.nb[ic]`` too.
 """
 
 from __future__ import annotations
