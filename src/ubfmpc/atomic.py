@@ -23,14 +23,15 @@ def temporary_for(path: Path) -> Path:
 
 
 @contextlib.contextmanager
-def atomic_path(path: Path, publish: Callable[[Path, Path], None] = os.replace) -> Iterator[Path]:
+def atomic_path(path: Path, publish: Callable[[Path, Path], None] | None = None) -> Iterator[Path]:
     """The temporary path to write ``path``'s content to; when the block ends it is published
-    (``publish(tmp, path)``, by default a rename over ``path``); on any error it is removed."""
+    (``publish(tmp, path)``, by default ``os.replace``, looked up then: a rename over ``path``);
+    on any error it is removed."""
     tmp = temporary_for(path)
     tmp.unlink(missing_ok=True)  # a leftover of this very pid (a reused pid after a kill)
     try:
         yield tmp
-        publish(tmp, path)
+        (os.replace if publish is None else publish)(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

@@ -129,15 +129,24 @@ def rk4(
     """Integrate ``ẋ = derivative(x, u)`` over [0, Ts] with u held, by ``substeps`` classical
     RK4 steps of h = Ts/substeps (global error O(h⁴)); x (n,), u (nu,) → x(Ts) (n,).
 
-    Any plant's ``derivative`` (plain numpy is fine); exceptions it raises propagate.
+    Any plant's ``derivative`` (plain numpy is fine); exceptions it raises propagate, and a
+    derivative of another shape than x is a ValueError at once (broadcast through the stages, it
+    would grow by a dimension per call).
     """
     x = np.array(x, dtype=float)
     u = np.asarray(u, dtype=float)
     h = Ts / substeps
+
+    def f(z: np.ndarray) -> np.ndarray:
+        dz = np.asarray(derivative(z, u), dtype=float)
+        if dz.shape != x.shape:
+            raise ValueError(f"derivative returned shape {dz.shape}, expected {x.shape}")
+        return dz
+
     for _ in range(int(substeps)):
-        k1 = np.asarray(derivative(x, u), dtype=float)
-        k2 = np.asarray(derivative(x + 0.5 * h * k1, u), dtype=float)
-        k3 = np.asarray(derivative(x + 0.5 * h * k2, u), dtype=float)
-        k4 = np.asarray(derivative(x + h * k3, u), dtype=float)
+        k1 = f(x)
+        k2 = f(x + 0.5 * h * k1)
+        k3 = f(x + 0.5 * h * k2)
+        k4 = f(x + h * k3)
         x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     return x
