@@ -227,6 +227,37 @@ def test_the_set_contains_the_true_state_at_every_step(unit_rows):
             assert est.set.G.shape[1] <= f.q_max
 
 
+def test_on_the_robot_model_the_set_holds_the_true_state():
+    """The robot's own discrete model at the true state (A_k, B_k change every step: the
+    ``discrete`` plant under state feedback), its bounds (ρ = 10⁻⁶, r = 1 mm, the noise often at
+    its bounds), 400 steps of the input 0.1·(cos, cos, −cos, −cos) on 5 seeds: the true state is
+    in the hull at every step and in the set (LP) every 20th, no event, and the box never leaves
+    the paper-mode UBF's."""
+    from ubfmpc.discretize import zoh
+    from ubfmpc.plants.pkm4rrr import PKM
+
+    plant = PKM()
+    C = np.hstack((np.eye(3), np.zeros((3, 3))))
+    rho, r = np.full(6, 1e-6), np.full(3, 1e-3)
+    half = np.r_[np.full(3, 1e-3), np.full(3, 1e-6)]
+    for seed in range(5):
+        rng = np.random.default_rng(300 + seed)
+        x = np.zeros(6)
+        prior = x + rng.uniform(-half, half)
+        s = EstimatorSettings(rho, r, prior - half, prior + half, C, ubf_update="paper")
+        f, ubf = ZONO(s, ZonoSettings(order=10)), UBF(s)
+        for k in range(400):
+            wave = np.cos(2 * np.pi * 0.01 * k * np.array([0.5, 0.8]))
+            u = 0.1 * np.r_[wave, -wave]
+            A, B = zoh(*plant.linear_like(x), 0.01)
+            x = A @ x + B @ u + rho * rng.choice((-1.0, 1.0), 6)
+            y = C @ x + rng.uniform(-r, r)
+            z, b = f.step(u, A, B, y), ubf.step(u, A, B, y)
+            assert z.events == 0 and z.set.hull().contains(x, TOL), (seed, k)
+            assert k % 20 or z.set.contains(x, TOL), (seed, k)
+            assert np.all(z.x_lo >= b.x_lo - TOL) and np.all(z.x_hi <= b.x_hi + TOL)
+
+
 def exact_support(A, B, C, rho, r, lo, hi, us, ys, V):
     """max vᵀx_k over the exact posterior {x_k : x_0 ∈ [lo, hi], |ν_j| ≤ ρ, |y_j − C x_j| ≤ r,
     j = 1..k}: an LP in (x_0, ν_1..ν_k), x_j = A x_{j−1} + B u_{j−1} + ν_j, for each column v."""

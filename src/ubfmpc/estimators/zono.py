@@ -70,8 +70,10 @@ class ZonoSettings:
     Attributes
     ----------
     order : at most ``order`` generators per state dimension (``order · n`` in all), ≥ 1;
-        ``order = 1`` keeps a box-like zonotope. The default is the measured trade-off of
-        docs/estimators.md (widths against time per step).
+        ``order = 1`` keeps a box-like zonotope. The default 20 is a measured trade-off: on a
+        lightly damped two-mass system (positions measured, 20 s) the velocities' box over the
+        second half is 0.50, 0.11, 0.06, 0.04, 0.04 of the paper-mode UBF's at orders 1, 5, 10,
+        20, 40 (no gain beyond 20), at ≈ 20 + 0.15·order·n µs a step (n = 6, ny = 3).
     store_generators : archive the zonotope (centre and generators) at every step.
     """
 
@@ -88,9 +90,9 @@ class ZonoSettings:
 
 # --------------------------------------------------------------------------- the zonotope
 #
-# Numba kernels: the step runs every sample, and at n = 6 with 60 generators numpy's per-call
-# overhead made it ≈ 6× slower than the fused kernel (docs/estimators.md). Each is a pure function
-# over arrays and can be called from Python.
+# Numba kernels: the step runs every sample, and at n = 6, ny = 3 with 60 generators the same
+# steps in numpy took ≈ 290 µs against ≈ 30 µs for these (numpy's per-call overhead on small
+# arrays). Each is a pure function over arrays and can be called from Python.
 
 
 @njit(cache=True)
