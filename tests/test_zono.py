@@ -164,10 +164,10 @@ def test_strip_update_gain_minimises_the_f_radius():
 
 def test_girard_reduction_encloses_and_bounds_the_generator_count():
     rng = np.random.default_rng(8)
-    n, q = 3, 9
+    n, q = 3, 7
     c, G = rng.standard_normal(n), rng.standard_normal((n, q))
     G[:, 2] *= 1e-3  # a small generator, the first to go
-    for q_max in (n, 5, 8):
+    for q_max in (n, 5, 6):
         R = reduce_girard(G, q_max)
         assert R.shape == (n, q_max)
         V = rng.standard_normal((n, 200))
@@ -175,7 +175,7 @@ def test_girard_reduction_encloses_and_bounds_the_generator_count():
         reduced = Zonotope(c, R)
         assert all(reduced.contains(x, TOL) for x in vertices(c, G).T)
     np.testing.assert_array_equal(reduce_girard(G, q), G)
-    kept = reduce_girard(G, 8)[:, :5]  # 9 − 8 + 3 = 4 generators go into a box of 3
+    kept = reduce_girard(G, 6)[:, :3]  # 7 − 6 + 3 = 4 generators go into a box of 3
     idx = [int(np.flatnonzero((g[:, None] == G).all(axis=0))[0]) for g in kept.T]
     assert idx == sorted(idx) and 2 not in idx  # kept in order; the small one went
 
@@ -307,8 +307,11 @@ def test_the_support_encloses_the_exact_polytope_posterior():
             for z in (est.set, Zonotope(est.set.c, est.set.G)):
                 h = z.support(V)
                 assert np.all(h >= exact - TOL), (n, k)
-                excess.append(np.max((h - exact) / width))
-    print(f"zonotope support above the exact posterior's: max {max(excess):.3f} of its width")
+                excess.extend((h - exact) / width)
+    print(
+        f"zonotope support above the exact posterior's, in its width along v: "
+        f"median {np.median(excess):.3f}, max {max(excess):.3f}"
+    )
     assert max(excess) < 1.0
 
 
