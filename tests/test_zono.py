@@ -416,3 +416,21 @@ def test_the_initial_set_is_the_prior_box_as_a_zonotope():
     np.testing.assert_array_equal(est.x_lo, [-1.0, 0.0])
     np.testing.assert_array_equal(est.x_hi, [1.0, 4.0])
     np.testing.assert_array_equal(est.x_hat, [0.0, 2.0])
+
+
+def test_rows_in_turn_give_the_joint_f_radius_update():
+    """Two strips one after the other equal the joint update ⟨c + Λ(y − Cc), [(I − ΛC)G, ΛR]⟩,
+    Λ = PCᵀ(CPCᵀ + R²)⁻¹, P = GGᵀ, R = diag r (column by column; the other order swaps the
+    two new generators), up to rounding."""
+    rng = np.random.default_rng(13)
+    c, G, C = rng.standard_normal(4), rng.standard_normal((4, 6)), rng.standard_normal((2, 4))
+    y, r = rng.standard_normal(2), np.array([0.3, 0.7])
+    P = G @ G.T
+    Lam = P @ C.T @ np.linalg.inv(C @ P @ C.T + np.diag(r**2))
+    joint_c, joint_G = c + Lam @ (y - C @ c), np.hstack(((np.eye(4) - Lam @ C) @ G, Lam * r))
+    c1, G1 = strip_update(*strip_update(c, G, C[0], y[0], r[0]), C[1], y[1], r[1])
+    np.testing.assert_allclose(c1, joint_c, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(G1, joint_G, rtol=1e-12, atol=1e-12)
+    c2, G2 = strip_update(*strip_update(c, G, C[1], y[1], r[1]), C[0], y[0], r[0])
+    np.testing.assert_allclose(c2, joint_c, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(G2, joint_G[:, [0, 1, 2, 3, 4, 5, 7, 6]], rtol=1e-12, atol=1e-12)

@@ -5,12 +5,12 @@ The set of states consistent with the model and the data is kept as a zonotope
 UBF's box loses to the wrapping effect; beside it the filter keeps a box B, and the estimate's set
 is ``Z ∩ B`` (:class:`ubfmpc.sets.Zonotope` with ``bound = B``). One step k−1 → k:
 
-1. **Time update** (exact; Alamo, Bravo & Camacho, Automatica 41(6), 2005, §4)::
+1. **Time update** (exact for zonotopes; Alamo, Bravo & Camacho, Automatica 41(6), 2005)::
 
        Z⁻ = A Z ⊕ {B u} ⊕ [−ρ, ρ]:   c⁻ = A c + B u,   G⁻ = [A G, diag ρ]
 
 2. **Measurement update**, one output row hᵢᵀ = C[i] at a time, strip
-   ``Sᵢ = {x : |yᵢ − hᵢᵀ x| ≤ rᵢ}``. For every λ ∈ ℝⁿ (Alamo et al. 2005, Property 2)::
+   ``Sᵢ = {x : |yᵢ − hᵢᵀ x| ≤ rᵢ}``. For every λ ∈ ℝⁿ (the family of Alamo et al. 2005)::
 
        ⟨c, G⟩ ∩ Sᵢ ⊆ ⟨c + λ (yᵢ − hᵢᵀ c), [(I − λ hᵢᵀ) G, rᵢ λ]⟩
 
@@ -21,12 +21,16 @@ is ``Z ∩ B`` (:class:`ubfmpc.sets.Zonotope` with ``bound = B``). One step k−
 
    — a Kalman gain with P = G Gᵀ and R = rᵢ². The same λ minimises every weighted F-radius
    ‖W^{1/2}·‖_F (W ≻ 0 drops out of the stationarity condition), so the choice does not depend
-   on the states' units. Rows in turn equal the joint gain for all rows (the Joseph-form
-   identity), so the order of the rows changes only rounding.
+   on the states' units. Rows in turn give exactly the joint update of all rows,
+   ``⟨c + Λ(y − C c), [(I − ΛC) G, Λ diag r]⟩`` with ``Λ = GGᵀCᵀ(CGGᵀCᵀ + diag r²)⁻¹`` (the
+   Kalman filter's sequential-processing identity), so the order of the rows changes only
+   rounding.
 
 3. **Order reduction** to at most ``order · n`` generators: Girard's method (HSCC 2005, LNCS
-   3414, §3.4): the ``q − order·n + n`` generators with the smallest ‖g‖₁ − ‖g‖∞ are replaced by
-   the box diag(Σ |g|) that encloses their sum; the result encloses the input.
+   3414): the ``q − order·n + n`` generators with the smallest ‖g‖₁ − ‖g‖∞ are replaced by
+   the box diag(Σ |g|) that encloses their sum; the result encloses the input. The score is
+   taken in coordinates scaled by the hull's half-widths (:func:`reduce_girard`), so that the
+   choice does not depend on the states' units.
 
 4. **The box.** B⁻ = (the UBF's interval time update of B, paper eq. 9–10) ∩ hull(Z⁻), then B⁺ =
    (B⁻ clipped by each strip) ∩ hull(Z⁺), the hull taken before the reduction. The clip of a box
@@ -121,7 +125,7 @@ def strip_update(c, G, h, y, r):
 
         p = Gᵀh,   λ = G p / (pᵀp + r²),   c⁺ = c + λ (y − hᵀc),   G⁺ = [G − λ pᵀ, r λ]
 
-    (Alamo et al. 2005, Property 2, with Combastel 2015's F-radius-minimal λ.)
+    (the family of Alamo et al. 2005 with Combastel 2015's F-radius-minimal λ.)
 
     Parameters: c (n,), G (n, q), h (n,) the output row, y the measurement, r > 0 its bound.
     Returns (c⁺ (n,), G⁺ (n, q + 1)).
@@ -143,7 +147,7 @@ def strip_update(c, G, h, y, r):
 
 @njit(cache=True)
 def reduce_girard(G, q_max):
-    """Girard's order reduction (HSCC 2005, §3.4) to at most ``q_max ≥ n`` generators.
+    """Girard's order reduction (HSCC 2005) to at most ``q_max ≥ n`` generators.
 
     When q > q_max, the m = q − q_max + n generators with the smallest ‖D⁻¹g‖₁ − ‖D⁻¹g‖∞ (ties
     by position) are replaced by the n generators of the box diag(Σ_j |g_j|), which encloses
