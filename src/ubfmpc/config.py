@@ -16,13 +16,14 @@ was found, collected in a :class:`ConfigError`.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import difflib
 import functools
 import math
 import re
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import numpy as np
 import yaml
@@ -32,18 +33,30 @@ from pydantic import (
     BeforeValidator,
     ConfigDict,
     Field,
+    StrictBool,
     StrictInt,
     StrictStr,
     ValidationError,
+    create_model,
     model_validator,
 )
 
 from .discretize import discretizer
-from .estimators import make_estimator
+from .estimators import ESTIMATORS, make_estimator
 from .estimators.base import EstimatorSettings
 from .loop import LoopSetup
 from .mpc import Constraint, InputBox, MPCSettings, make_mpc, support_problem
-from .plants import PlantInfo, add_search_path, fingerprint, make_plant, shape_problems
+from .options import option_types
+from .plants import (
+    LTI,
+    PLANT_ERRORS,
+    PlantInfo,
+    add_search_path,
+    describe,
+    fingerprint,
+    make_plant,
+    shape_problems,
+)
 from .reference import Reference, build_reference
 
 
@@ -143,6 +156,20 @@ class LTIParams(_Model):
     state_units: list[str] | None = Field(None, description="n state units (default none)")
     input_units: list[str] | None = Field(None, description="nu input units (default none)")
     output_units: list[str] | None = Field(None, description="ny output units (default none)")
+    # null is left out of the resolved config: the run ids of configs without it stay as they were
+    state_bound: PosWeight | None = Field(
+        None,
+        exclude_if=lambda v: v is None,
+        description="|x_i| beyond which the run stops as diverged, one number or n (default: "
+        "10^6 × the largest |value| of the reference and x0, at least 1)",
+    )
+
+    @model_validator(mode="after")
+    def _builds(self) -> LTIParams:
+        """The sizes agree (B has n rows, C n columns, n/nu/ny names and units): the plant's own
+        checks, each reported at its key (``B: expected 2 rows …``)."""
+        LTI(**self.model_dump())
+        return self
 
 
 #: The schema of ``plant.params`` for each built-in plant; a user plant's params go to its
@@ -191,7 +218,8 @@ class Plant(_Model):
     fingerprint: str | None = Field(
         None,
         description="set by ubfmpc, not by you: what identifies a module:attr plant's code "
-        "(module and a hash of its source file), so the run identity changes with the code",
+        "(module and a hash of its source and of the modules of yours it imports), so the run "
+        "identity changes with the code",
     )
 
 
@@ -231,26 +259,32 @@ class Model(_Model):
     )
 
 
-class UBFSpec(_Model):
-    update: Literal["paper", "joint"] = Field(
-        "paper", description="paper: two-stage time + data update; joint: one-step posterior box"
+def options_section(cls: type) -> type[BaseModel]:
+    """The config section of an options class (:mod:`ubfmpc.options`): each field with its
+    type, default, description (``doc``) and bound (``ge``); integers and booleans strict."""
+    strict: dict[Any, Any] = {int: StrictInt, bool: StrictBool}
+    fields: dict[str, Any] = {
+        name: (
+            strict.get(kind, kind),
+            Field(f.default, description=f.metadata.get("doc"), ge=f.metadata.get("ge")),
+        )
+        for f, (name, kind) in zip(dataclasses.fields(cls), option_types(cls).items(), strict=True)
+    }
+    return create_model(f"{cls.__name__}Section", __base__=_Model, **fields)
+
+
+#: ``estimator.<kind>``: the section of each registered estimator that has options of its own.
+ESTIMATOR_SECTIONS = {
+    kind: options_section(cls.Options)
+    for kind, cls in ESTIMATORS.items()
+    if dataclasses.fields(cls.Options)
+}
+
+
+class _EstimatorCommon(_Model):
+    kind: Literal[tuple(ESTIMATORS)] = Field(  # type: ignore[valid-type]
+        "ubf", description=f"state estimator: {', '.join(ESTIMATORS)}"
     )
-    on_empty: Literal["inflate_r", "skip", "raise"] = Field(
-        "inflate_r", description="policy when the data contradict the box"
-    )
-
-
-class WINSpec(_Model):
-    window: StrictInt = Field(20, ge=1, description="M: the window holds M+1 samples [-]")
-    solver: Literal["dual", "highs"] = Field(
-        "dual",
-        description="LP solver of the window: dual (our dual simplex on the window's banded "
-        "basis: exact to ≈1e-7 of the box, 3–5× faster) or highs (HiGHS, the reference)",
-    )
-
-
-class Estimator(_Model):
-    kind: Literal["ubf", "win", "kf"] = Field("ubf", description="state estimator")
     rho: PosVec | None = Field(None, description="state disturbance bound rho (eq. 1), n values")
     r: PosVec | None = Field(None, description="measurement noise bound r (eq. 1), ny values")
     prior_halfwidth: PosVec | None = Field(
@@ -259,8 +293,16 @@ class Estimator(_Model):
     prior_center: Vec | None = Field(
         None, description="centre of the prior box (n values); null: the true x0, plant.x0"
     )
-    ubf: UBFSpec = Field(default_factory=UBFSpec)
-    win: WINSpec = Field(default_factory=WINSpec)
+
+
+if TYPE_CHECKING:
+    Estimator = _EstimatorCommon
+else:  # the common keys and one section per estimator with options, from the registry
+    Estimator = create_model(
+        "Estimator",
+        __base__=_EstimatorCommon,
+        **{k: (m, Field(default_factory=m)) for k, m in ESTIMATOR_SECTIONS.items()},
+    )
 
 
 class Controller(_Model):
@@ -428,50 +470,60 @@ class Config(_Model):
 def _domain_problems(plant: Any, cfg: Config) -> list[str]:
     """Turning points, the straight segments between them (19 inner points each) and x0
     checked by the plant's ``check_output`` and ``check`` hooks (the robot's workspace), and
-    the shapes ``linear_like`` and ``derivative`` return at x0."""
+    the shapes ``linear_like`` and ``derivative`` return at x0.
+
+    A hook that raises ``ValueError`` refuses the point; anything else it raises (or a
+    ``sys.exit`` in it) is the plant's own failure, reported once at ``plant.model``."""
     problems: list[str] = []
     check_output = getattr(plant, "check_output", None)
     pts = np.asarray(cfg.reference.points, dtype=float)
-    if check_output is not None:
-        for i, point in enumerate(pts):
+    x0 = np.asarray(cfg.plant.x0, dtype=float)
+    hook = "check_output on reference.points"
+    try:
+        if check_output is not None:
+            for i, point in enumerate(pts):
+                try:
+                    check_output(point)
+                except ValueError as exc:
+                    problems.append(f"reference.points[{i}]: expected a reachable point, {exc}")
+            if not problems:
+                problems += _segment_problems(check_output, pts)
+        check = getattr(plant, "check", None)
+        hook = "check at plant.x0"
+        if check is not None:
             try:
-                check_output(point)
+                check(x0)
             except ValueError as exc:
-                problems.append(f"reference.points[{i}]: expected a reachable point, {exc}")
-        if not problems:
-            for i in range(len(pts) - 1):
-                for s in np.linspace(0.0, 1.0, 21)[1:-1]:
-                    try:
-                        check_output(pts[i] + s * (pts[i + 1] - pts[i]))
-                    except ValueError as exc:
-                        problems.append(
-                            f"reference.points: the segment from point {i} to {i + 1} "
-                            f"leaves the plant's domain: {exc}"
-                        )
-                        break
-    check = getattr(plant, "check", None)
-    if check is not None:
-        try:
-            check(np.asarray(cfg.plant.x0, dtype=float))
-        except ValueError as exc:
-            problems.append(f"plant.x0: expected a state in the plant's domain, {exc}")
-    if not problems:  # the dynamics at x0 return what the contract says
-        try:
-            problems += [
-                f"plant.model: {p}"
-                for p in shape_problems(plant, np.asarray(cfg.plant.x0, dtype=float))
-            ]
-        except Exception as exc:  # the user's dynamics failed at x0
-            problems.append(
-                f"plant.model: its dynamics fail at plant.x0: {type(exc).__name__}: {exc}"
-            )
+                problems.append(f"plant.x0: expected a state in the plant's domain, {exc}")
+        hook = "its dynamics at plant.x0"
+        if not problems:  # the dynamics at x0 return what the contract says
+            problems += [f"plant.model: {p}" for p in shape_problems(plant, x0)]
+    except PLANT_ERRORS as exc:  # the user's hooks or dynamics failed
+        problems.append(f"plant.model: the plant's {hook} failed: {describe(exc)}")
+    return problems
+
+
+def _segment_problems(check_output: Callable[[np.ndarray], Any], pts: np.ndarray) -> list[str]:
+    """The first point of each segment between turning points that ``check_output`` refuses."""
+    problems = []
+    for i in range(len(pts) - 1):
+        for s in np.linspace(0.0, 1.0, 21)[1:-1]:
+            try:
+                check_output(pts[i] + s * (pts[i + 1] - pts[i]))
+            except ValueError as exc:
+                problems.append(
+                    f"reference.points: the segment from point {i} to {i + 1} "
+                    f"leaves the plant's domain: {exc}"
+                )
+                break
     return problems
 
 
 # --------------------------------------------------------------------------- YAML
 #: Largest config or sweep file read [bytes]; larger is refused before parsing.
 MAX_FILE_BYTES = 1 << 20
-#: Largest number of nodes a YAML document may expand to (aliases counted as often as used).
+#: Largest number of values YAML aliases may add to a document by expanding (the values written
+#: out are bounded by :data:`MAX_FILE_BYTES`).
 MAX_NODES = 100_000
 #: Deepest nesting of a YAML document.
 MAX_DEPTH = 64
@@ -507,7 +559,9 @@ _Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_12, list("-+0123
 
 
 def _expanded(node: yaml.Node) -> tuple[int, int]:
-    """(nodes, depth) of ``node`` with every alias expanded, without expanding it."""
+    """(nodes, depth) of ``node`` with every alias expanded, without expanding it; a
+    :class:`ConfigError` when the aliases add more than :data:`MAX_NODES` nodes to those
+    written out (an alias bomb), or it is nested deeper than :data:`MAX_DEPTH`."""
     memo: dict[int, tuple[int, int]] = {}
 
     def walk(n: yaml.Node, depth: int) -> tuple[int, int]:
@@ -525,8 +579,11 @@ def _expanded(node: yaml.Node) -> tuple[int, int]:
         for c in children:
             cs, cd = walk(c, depth + 1)
             size, deepest = size + cs, max(deepest, cd + 1)
-            if size > MAX_NODES:
-                raise ConfigError([f"expands to more than {MAX_NODES} values (YAML aliases?)"])
+            if size > MAX_NODES + len(memo) + 1:  # beyond the nodes written out so far
+                raise ConfigError(
+                    [f"expands to more than {MAX_NODES} values beyond those written out "
+                     "(YAML aliases: an alias bomb?); write the values out"]
+                )  # fmt: skip
         memo[id(n)] = (size, deepest)
         return memo[id(n)]
 
@@ -616,8 +673,26 @@ def parse_override(item: str) -> tuple[list[str], Any]:
     return key.strip().split("."), value
 
 
+def override_item(key: str, value: Any) -> str:
+    """``key=value`` as :func:`apply_overrides` reads it, the (plain) value as one-line YAML
+    that reads back as exactly ``value`` (floats by their repr, NaN and ±inf as ``.nan``,
+    ``.inf``)."""
+    text = yaml.safe_dump(value, default_flow_style=True, width=1 << 30)
+    return f"{key}=" + text.removesuffix("\n").removesuffix("\n...").strip()
+
+
+def merged(old: Any, new: Any) -> Any:
+    """``new`` laid over ``old``: a mapping over a mapping merges key by key (recursively, as
+    Hydra does: ``controller={horizon: 6}`` keeps the section's other keys); anything else —
+    a list, a number, null — replaces ``old`` whole."""
+    if not (isinstance(old, dict) and isinstance(new, dict)):
+        return new
+    return {**old, **{key: merged(old.get(key), value) for key, value in new.items()}}
+
+
 def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
-    """Apply ``--set key.path=value`` items to a (nested) dict; returns a new dict."""
+    """Apply ``--set key.path=value`` items to a (nested) dict; returns a new dict. A mapping
+    value merges into the mapping it sets (:func:`merged`); other values replace."""
     data = copy.deepcopy(data)
     for item in overrides:
         path, value = parse_override(item)
@@ -638,7 +713,7 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str,
             else:
                 raise ConfigError([f"--set {item!r}: {where}: the parent key is a value"])
             if last:
-                node[key] = value
+                node[key] = merged(node.get(key) if isinstance(node, dict) else node[key], value)
             else:
                 node = node[key]
     return data
@@ -773,11 +848,14 @@ def estimator_settings(cfg: Config, C: np.ndarray | None = None) -> EstimatorSet
         prior_lo=centre - half,
         prior_hi=centre + half,
         C=np.array(C, dtype=float),
-        ubf_update=est.ubf.update,
-        on_empty=est.ubf.on_empty,
-        win_window=est.win.window,
-        win_solver=est.win.solver,
     )
+
+
+def estimator_options(cfg: Config) -> Any:
+    """The chosen estimator's own options (its ``Options``) from ``estimator.<kind>``."""
+    cls = ESTIMATORS[cfg.estimator.kind].Options
+    section = getattr(cfg.estimator, cfg.estimator.kind, None)
+    return cls() if section is None else cls(**section.model_dump())
 
 
 def mpc_settings(cfg: Config, ny: int | None = None, nu: int | None = None) -> MPCSettings:
@@ -824,7 +902,9 @@ def loop_setup(cfg: Config) -> LoopSetup:
         reference=reference_of(cfg),
         discretize=discretizer(cfg.model.discretization),
         mpc=make_mpc(mpc_settings(cfg, info.ny, info.nu), info.C, info.nu),
-        estimator=make_estimator(cfg.estimator.kind, estimator_settings(cfg, info.C)),
+        estimator=make_estimator(
+            cfg.estimator.kind, estimator_settings(cfg, info.C), estimator_options(cfg)
+        ),
         Ts=cfg.sampling_period,
         x0=np.asarray(p.x0, dtype=float),
         noise_bound=np.asarray(cfg.sensor.noise_bound, dtype=float),

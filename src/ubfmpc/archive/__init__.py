@@ -81,6 +81,7 @@ from .layout import (
     TABLE1_DTYPE,
     TRAJECTORIES,
     ArchiveError,
+    ArchiveExistsError,
     StoredRun,
     Table,
 )
@@ -94,6 +95,7 @@ from .store import (
     load_run,
     open_archive,
     read_table,
+    require_free_space,
 )
 
 __all__ = [
@@ -105,6 +107,7 @@ __all__ = [
     "TRAJECTORIES",
     "Archive",
     "ArchiveError",
+    "ArchiveExistsError",
     "Provenance",
     "StoredRun",
     "Table",
@@ -118,6 +121,7 @@ __all__ = [
     "open_archive",
     "provenance",
     "read_table",
+    "require_free_space",
     "run_id",
     "save_run",
     "utc_now",

@@ -33,17 +33,17 @@ import dataclasses
 import json
 import os
 import uuid
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..archive import Archive, ArchiveError, StoredRun
+from ..archive import Archive, StoredRun
 from ..config import flatten
+from ..paper import PAPER_PLANT, is_paper_plant
 from ..version import __version__
-from .claims import Claim, check_claims, claim_unknown_bounds
+from .claims import check_claims, claim_unknown_bounds
 from .figures import _make_figures, _save_figure
 from .groups import (
     ReportError,
@@ -55,6 +55,7 @@ from .groups import (
     misspecified_runs,
 )
 from .markdown import render_markdown
+from .record import Report
 from .study import Study, archive_rows, find_study, study_csv, study_markdown, study_rows
 from .tables import (
     FORMATS,
@@ -62,49 +63,9 @@ from .tables import (
     _table1_csv,
     _table1_markdown,
     _table1_tex,
-    table1_grid,
     table1_rows,
 )
 from .trends import heatmap_figure, numeric_axes, trend_figure
-
-
-# --------------------------------------------------------------------------- the report
-@dataclass(frozen=True)
-class Report:
-    """What :func:`make_report` made.
-
-    archive, out_dir : the paths read and written.
-    runs : the complete runs used (each a :class:`~ubfmpc.archive.StoredRun` without its
-        trajectories), by group then seed.
-    failed : runs excluded — failed, unreadable, or without a classifiable config.
-    table1_rows : Table I in long form (:func:`table1_rows`; SI units, ``label`` to display),
-        from the runs of the paper's robot only.
-    study : the study's axes and groups (:class:`~ubfmpc.report.study.Study`);
-    study_rows : its tidy table (:func:`~ubfmpc.report.study.study_rows`).
-    claims : the :class:`Claim` (a)–(f) with verdicts and numbers.
-    figures : figure name → written paths (PNG, PDF); skipped figures are absent.
-    notes : figures skipped and why, warnings about the groups.
-    files : every file written into ``out_dir``.
-    provenance : archive path, ubfmpc version of the report and of the runs, git commits.
-    """
-
-    archive: Path
-    out_dir: Path
-    runs: list[StoredRun]
-    failed: list[StoredRun]
-    table1_rows: list[dict[str, Any]]
-    claims: list[Claim]
-    figures: dict[str, list[Path]]
-    notes: list[str]
-    files: list[Path]
-    provenance: dict[str, Any] = field(default_factory=dict)
-    study: Study | None = None
-    study_rows: list[dict[str, Any]] = field(default_factory=list)
-
-    def table1_grid(self) -> tuple[list[str], list[list[str]]]:
-        """Header and rows of Table I as strings, laid out as the paper's (see
-        :func:`table1_grid`)."""
-        return table1_grid(self.table1_rows)
 
 
 def _check_out_dir(out_dir: Path) -> None:
@@ -124,16 +85,11 @@ def _check_out_dir(out_dir: Path) -> None:
 
 
 def _load_all(archive: Archive) -> tuple[list[StoredRun], list[StoredRun]]:
-    """The complete runs to report (checked without reading their trajectories: only the
-    figures read those, of a few runs) and the runs excluded: failed, damaged, unreadable, or
-    stored without a config."""
+    """The complete runs to report (every dataset of each read once, so that a damaged run —
+    a missing dataset, a chunk whose checksum fails — is found before any figure needs it) and
+    the runs excluded: failed, damaged (status ``"damaged"``), or stored without a config."""
     used, excluded = [], []
-    for info in archive.list_runs():
-        try:
-            archive.check_run(info.run_id)
-        except ArchiveError as exc:
-            excluded.append(dataclasses.replace(info, status="unreadable", error=str(exc)))
-            continue
+    for info in archive.list_runs(verify=True):
         if info.status != "complete":
             excluded.append(info)
         elif _exp(info) == "?":
@@ -183,13 +139,63 @@ def make_report(
     Raises
     ------
     ArchiveError : the archive is missing, not a ubfmpc archive or damaged (from :mod:`archive`).
-    ReportError : no complete run; ``out_dir`` or the archive not writable; unknown format.
-        Raised before anything is written.
+    ReportError : no complete run; ``out_dir`` or the archive not writable; unknown format;
+        a paper config of another plant than the paper's robot; a sweep (or another report) is
+        writing the archive. Raised before anything is written.
+
+    The report takes the archive's lock (:func:`ubfmpc.sweep.archive_lock`, the sidecar file a
+    sweep holds, which works where libhdf5's own file locking is off) while it writes the
+    archive's tables, and refuses at once — never waits — an archive whose lock another process
+    holds; with ``table_in_archive=False`` it only checks the lock.
     """
     archive_path, out = Path(archive), Path(out_dir)
     unknown = [f for f in formats if f not in FORMATS]
     if unknown:
         raise ReportError(f"formats: unknown {unknown}; expected some of {list(FORMATS)}")
+    for cfg in paper_configs or ():
+        plant = cfg.get("plant", {}).get("model", PAPER_PLANT)  # the schema's default
+        if not is_paper_plant(plant):
+            raise ReportError(
+                f"paper config {cfg.get('name')!r} is of plant {plant!r}: the paper's settings "
+                f"(Table I, its claims and Figs. 2–4) are of its robot, {PAPER_PLANT}; pass a "
+                "config of the robot, or leave --paper-config out for the study alone"
+            )
+    with _archive_guard(archive_path, writes=table_in_archive):
+        return _report(archive_path, out, formats, table_in_archive, paper_configs)
+
+
+@contextlib.contextmanager
+def _archive_guard(path: Path, *, writes: bool) -> Iterator[None]:
+    """Hold the archive's lock while the report runs (``writes``), or check that nobody holds
+    it; :class:`ReportError` naming the holder if another process does."""
+    from ..sweep.driver import ArchiveLockedError, archive_lock, lock_holder
+    from ..sweep.spec import SweepError
+
+    with contextlib.ExitStack() as stack:
+        try:
+            if writes and path.is_file():
+                way_out = "report without writing into it (`ubfmpc report --no-archive-tables`)"
+                stack.enter_context(archive_lock(path, "report", way_out))
+            elif (held := lock_holder(path)) is not None:
+                raise held
+        except ArchiveLockedError as exc:
+            raise ReportError(
+                f"{path} is being written by a {exc.holder} (pid {exc.pid}); wait for it to "
+                "finish, then report it (a report neither reads nor writes an archive that "
+                "another ubfmpc process is writing)"
+            ) from None
+        except SweepError as exc:  # the lock file cannot be created beside the archive
+            raise ReportError(str(exc)) from None
+        yield
+
+
+def _report(
+    archive_path: Path,
+    out: Path,
+    formats: Sequence[str],
+    table_in_archive: bool,
+    paper_configs: Sequence[Mapping[str, Any]] | None,
+) -> Report:
     with Archive(archive_path, "r") as arc:
         entries, excluded = _load_all(arc)
         if not entries:
