@@ -16,7 +16,7 @@ from ubfmpc.estimators.base import EmptyIntersectionError, EstimatorSettings
 from ubfmpc.estimators.ubf import UBF
 from ubfmpc.estimators.zono import (
     ZONO,
-    ZonoSettings,
+    ZonoOptions,
     clip_strip,
     reduce_girard,
     strip_update,
@@ -215,7 +215,7 @@ def test_the_set_contains_the_true_state_at_every_step(unit_rows):
         half = rng.uniform(0.1, 1.0, n)
         prior = x0 + rng.uniform(-half, half)
         s = EstimatorSettings(rho, r, prior - half, prior + half, C)
-        f = ZONO(s, ZonoSettings(order=int(rng.choice([1, 3, 10, 20]))))
+        f = ZONO(s, ZonoOptions(order=int(rng.choice([1, 3, 10, 20]))))
         f.initial()
         for k, (x, u, y) in enumerate(zip(*simulate(rng, A, B, C, rho, r, x0, 60), strict=True)):
             est = f.step(u, A, B, y)
@@ -244,8 +244,8 @@ def test_on_the_robot_model_the_set_holds_the_true_state():
         rng = np.random.default_rng(300 + seed)
         x = np.zeros(6)
         prior = x + rng.uniform(-half, half)
-        s = EstimatorSettings(rho, r, prior - half, prior + half, C, ubf_update="paper")
-        f, ubf = ZONO(s, ZonoSettings(order=10)), UBF(s)
+        s = EstimatorSettings(rho, r, prior - half, prior + half, C)
+        f, ubf = ZONO(s, ZonoOptions(order=10)), UBF(s)
         for k in range(400):
             wave = np.cos(2 * np.pi * 0.01 * k * np.array([0.5, 0.8]))
             u = 0.1 * np.r_[wave, -wave]
@@ -292,7 +292,7 @@ def test_the_support_encloses_the_exact_polytope_posterior():
         rho, r = np.full(n, 0.05), np.array([0.1])
         x0, half = np.zeros(n), np.full(n, 0.5)
         s = EstimatorSettings(rho, r, x0 - half, x0 + half, C)
-        f = ZONO(s, ZonoSettings(order=10))
+        f = ZONO(s, ZonoOptions(order=10))
         f.initial()
         _, us, ys = simulate(rng, A, B, C, rho, r, x0, 8)
         V = rng.standard_normal((n, 20))
@@ -325,8 +325,8 @@ def test_the_box_is_never_wider_than_the_paper_mode_ubf_box():
         A, B, C = stable_system(rng, n, ny, unit_rows=True)
         rho, r = rng.uniform(0.01, 0.1, n), rng.uniform(0.01, 0.2, ny)
         x0 = rng.standard_normal(n)
-        s = EstimatorSettings(rho, r, x0 - 1.0, x0 + 1.0, C, ubf_update="paper")
-        f, ubf = ZONO(s, ZonoSettings(order=int(rng.choice([1, 5, 20])))), UBF(s)
+        s = EstimatorSettings(rho, r, x0 - 1.0, x0 + 1.0, C)
+        f, ubf = ZONO(s, ZonoOptions(order=int(rng.choice([1, 5, 20])))), UBF(s)
         for _, u, y in zip(*simulate(rng, A, B, C, rho, r, x0, 80), strict=True):
             z, b = f.step(u, A, B, y), ubf.step(u, A, B, y)
             assert np.all(z.x_lo >= b.x_lo - TOL) and np.all(z.x_hi <= b.x_hi + TOL)
@@ -340,7 +340,7 @@ def test_the_box_is_narrower_than_the_paper_mode_ubf_on_the_unmeasured_states():
     rng = np.random.default_rng(11)
     x0 = np.zeros(4)
     prior = x0 + rng.uniform(-half, half)
-    s = EstimatorSettings(rho, r, prior - half, prior + half, C, ubf_update="paper")
+    s = EstimatorSettings(rho, r, prior - half, prior + half, C)
     f, ubf = ZONO(s), UBF(s)
     T, x, widths = 2000, x0, []
     for k in range(T):
@@ -362,7 +362,7 @@ def test_same_data_same_numbers_and_initial_resets():
     rho, r = np.full(5, 0.05), np.full(2, 0.1)
     s = EstimatorSettings(rho, r, -np.ones(5), np.ones(5), C)
     data = list(zip(*simulate(rng, A, B, C, rho, r, np.zeros(5), 40), strict=True))
-    f, g = ZONO(s, ZonoSettings(order=3)), ZONO(s, ZonoSettings(order=3))
+    f, g = ZONO(s, ZonoOptions(order=3)), ZONO(s, ZonoOptions(order=3))
 
     def run(filt):
         filt.initial()
@@ -378,8 +378,8 @@ def test_same_data_same_numbers_and_initial_resets():
 def outlier_filter(on_empty: str) -> tuple[ZONO, tuple]:
     """A filter one step from a measurement 10 r beyond anything the prediction allows."""
     A, B, C = np.eye(2), np.zeros((2, 1)), np.array([[1.0, 0.0]])
-    s = EstimatorSettings([0.01, 0.01], [0.1], [-1.0, -1.0], [1.0, 1.0], C, on_empty=on_empty)
-    return ZONO(s), (np.zeros(1), A, B, np.array([2.11]))
+    s = EstimatorSettings([0.01, 0.01], [0.1], [-1.0, -1.0], [1.0, 1.0], C)
+    return ZONO(s, ZonoOptions(on_empty=on_empty)), (np.zeros(1), A, B, np.array([2.11]))
 
 
 def test_on_empty_raise_names_the_output():
@@ -405,8 +405,8 @@ def test_on_empty_inflate_r_meets_the_measurement():
 
 @pytest.mark.parametrize("order", [0, -2, 1.5, True, "10"])
 def test_the_order_must_be_a_positive_integer(order):
-    with pytest.raises(ValueError, match=r"zono\.order: expected an integer ≥ 1"):
-        ZonoSettings(order=order)
+    with pytest.raises(ValueError, match=r"^order: expected (an integer|a value ≥ 1), got"):
+        ZonoOptions(order=order)
 
 
 def test_the_initial_set_is_the_prior_box_as_a_zonotope():

@@ -288,9 +288,9 @@ class Run:
 
 
 def _run_id(config: Mapping[str, Any]) -> str:
-    from .archive import canonical_json, run_id
+    from .archive import identity_json, run_id
 
-    return run_id(canonical_json(dict(config)))
+    return run_id(identity_json(config))
 
 
 def run(

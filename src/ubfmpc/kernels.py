@@ -1,11 +1,11 @@
 """The numba-compiled kernels: whether the on-disk cache already holds them, and warming it.
 
 The robot's model, the RK4 plant, the matrix exponential, the UBF's interval steps, the WIN's
-dual simplex and the Riccati MPC are compiled with ``numba.njit(cache=True)``. The first run on
-a machine compiles them (≈ 50 s, 30 s of it the dual simplex); later processes load them from
-``__pycache__`` beside the sources. The command line says so before a run with a cold cache,
-and ``make`` warms the cache at setup (``python -m ubfmpc.kernels``), so no first run sits
-silently at step 0.
+dual simplex, the zonotope filter's step and the Riccati MPC are compiled with
+``numba.njit(cache=True)``. The first run on a machine compiles them (≈ 50 s, 30 s of it the
+dual simplex); later processes load them from ``__pycache__`` beside the sources. The command
+line says so before a run with a cold cache, and ``make`` warms the cache at setup (``python -m
+ubfmpc.kernels``), so no first run sits silently at step 0.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ COLD_CACHE_NOTE = "compiling the numerical kernels (first run on this machine on
 def _kernels() -> list[Any]:
     """The kernels every robot run needs (numba dispatchers)."""
     from . import discretize
-    from .estimators import ubf, win_lp
+    from .estimators import ubf, win_lp, zono
     from .plants import pkm4rrr
 
     return [
@@ -35,6 +35,7 @@ def _kernels() -> list[Any]:
         discretize._zoh,
         ubf._time_update,
         win_lp._solve_step,
+        zono.zono_step,
     ]
 
 
@@ -75,6 +76,7 @@ def warm() -> float:
         ["estimator.kind=ubf"],
         ["estimator.kind=kf", "controller.horizon=12"],
         ["estimator.kind=win", "estimator.win.window=3"],
+        ["estimator.kind=zono"],
     ):
         run_experiment(validate_config(apply_overrides({}, [*short, *extra]), "<warm-up>"))
     return time.perf_counter() - started

@@ -276,6 +276,7 @@ def simulate(
     rho_hat = np.full((T, n), nan)
     r_hat = np.full((T, ny), nan)
     has_bounds = False
+    recorded: dict[str, np.ndarray] = {}  # the estimator's extras, (T, …) each
 
     x_k = np.array(setup.x0, dtype=float)
     x[0] = x_k
@@ -296,6 +297,10 @@ def simulate(
             if est.rho_hat is not None and est.r_hat is not None:
                 rho_hat[k], r_hat[k] = est.rho_hat, est.r_hat
                 has_bounds = True
+            for name, value in est.extras.items():
+                if name not in recorded:
+                    recorded[name] = np.full((T, *np.shape(value)), nan)
+                recorded[name][k] = value
             _bounded("the state estimate", est.x_hat, k, bound, info, bound_of)
             _finite("the estimate's box x_lo", est.x_lo, k)
             _finite("the estimate's box x_hi", est.x_hi, k)
@@ -368,6 +373,7 @@ def simulate(
     steps = k + 1  # samples 0 … k hold x_k, y_k and x̂_k (all T for a complete run)
     finished = datetime.now(UTC)
     extras = {"rho_hat": rho_hat, "r_hat": r_hat} if has_bounds else {}
+    extras.update(recorded)
     return RunResult(
         name=setup.name,
         estimator=setup.estimator_kind,

@@ -21,8 +21,9 @@ Layout (``format_version = 1``)
           estimator, cost, git_commit (40 hex digits or "unknown"), git_dirty (bool),
           versions (JSON object: package → version), host, started_utc, finished_utc,
           wall_s (float64)
-          additions: steps (int64, RunResult.steps), config_json (the canonical JSON that
-          config_sha256 hashes), platform (platform.platform() of the writer);
+          additions: steps (int64, RunResult.steps), config_json (the canonical JSON of the
+          resolved config; config_sha256 hashes its identity view, see below), platform
+          (platform.platform() of the writer);
           the plant (0.2): plant (its name), state_names, input_names, output_names,
           state_units, input_units, output_units (JSON lists of str), C (float64 (ny, n));
           runs without them are the paper's robot's (n = 6, nu = 4, ny = 3);
@@ -43,9 +44,11 @@ filter, gzip level 4 and a Fletcher-32 checksum — all built into libhdf5, so a
 wrong numbers. Values are stored losslessly: float64 arrays round-trip bit for bit (−0.0, NaN
 payloads, ±inf included).
 
-Run identity. ``config_sha256 = sha256(canonical_json(config))`` of the fully resolved config
-(a plain JSON-able dict that the caller passes beside the result); ``run_id`` is its first 16 hex
-digits, so the stored ``config_sha256`` is exactly the digest the ``run_id`` truncates.
+Run identity. ``config_sha256 = sha256(identity_json(config))`` of the fully resolved config
+(a plain JSON-able dict that the caller passes beside the result): the canonical JSON of the
+config without the keys at the neutral default of a feature that is off (``identity_config``,
+the one list of them); ``run_id`` is its first 16 hex digits, so the stored ``config_sha256``
+is exactly the digest the ``run_id`` truncates.
 
 Crash safety (a writer killed with SIGKILL loses at most the run in flight).
 
@@ -72,7 +75,16 @@ files are written to a temporary file that is renamed into place, so readers nev
 half-written.
 """
 
-from .identity import Provenance, canonical_json, config_sha256, provenance, run_id, utc_now
+from .identity import (
+    Provenance,
+    canonical_json,
+    config_sha256,
+    identity_config,
+    identity_json,
+    provenance,
+    run_id,
+    utc_now,
+)
 from .layout import (
     FORMAT,
     FORMAT_VERSION,
@@ -115,6 +127,8 @@ __all__ = [
     "compact",
     "completed_ids",
     "config_sha256",
+    "identity_config",
+    "identity_json",
     "list_runs",
     "load_result",
     "load_run",

@@ -5,6 +5,7 @@ where a run was written (git commit, package versions, host).
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import hashlib
 import importlib.metadata
@@ -13,6 +14,7 @@ import os
 import platform
 import socket
 import subprocess
+from collections.abc import Mapping
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -20,6 +22,7 @@ from typing import Any
 
 import h5py
 
+from ubfmpc.estimators import ESTIMATORS
 from ubfmpc.version import __version__
 
 _GIT_TIMEOUT_S = 3.0
@@ -34,6 +37,49 @@ _VERSIONED = ("numpy", "scipy", "h5py", "highspy", "pydantic")
 def canonical_json(obj: Any) -> str:
     """The canonical JSON text of a resolved config: sorted keys, no whitespace, no NaN/inf."""
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+#: Estimators whose ``estimator.<kind>`` section every run's identity hashes, used or not: those
+#: whose sections ubfmpc 0.2 already had (dropping them now would change every existing run id).
+HASHED_SECTIONS = ("ubf", "win")
+
+
+@functools.cache
+def _default_section(kind: str) -> dict[str, Any]:
+    """``estimator.<kind>`` at its defaults, as resolved-config data."""
+    return dataclasses.asdict(ESTIMATORS[kind].Options())
+
+
+def identity_config(config: Mapping[str, Any]) -> dict[str, Any]:
+    """The resolved config as its run identity sees it (docs/archive.md, "Run identity").
+
+    Rule: a key whose value is the neutral default of a feature that is off is left out, so that
+    a new feature does not change the id of any existing run. The keys of this rule, all of them:
+
+    - ``estimator.<kind>`` of an estimator the run does not use (``kind ≠ estimator.kind``) when
+      the section is at its defaults — for every kind except those of :data:`HASHED_SECTIONS`.
+
+    (``plant.params.state_bound: null`` is left out of the resolved config itself, by its schema.)
+    """
+    est = config.get("estimator")
+    if not isinstance(est, Mapping):
+        return dict(config)
+    unused = [
+        kind
+        for kind in ESTIMATORS
+        if kind not in HASHED_SECTIONS
+        and kind != est.get("kind")
+        and kind in est
+        and est[kind] == _default_section(kind)
+    ]
+    if not unused:
+        return dict(config)
+    return {**config, "estimator": {k: v for k, v in est.items() if k not in unused}}
+
+
+def identity_json(config: Mapping[str, Any]) -> str:
+    """The canonical JSON a run's identity hashes: that of :func:`identity_config`."""
+    return canonical_json(identity_config(config))
 
 
 def config_sha256(config_json: str) -> str:

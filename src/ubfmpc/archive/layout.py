@@ -17,7 +17,7 @@ import numpy as np
 from ubfmpc.loop import TIMING_PARTS, RunResult
 from ubfmpc.plants.base import PlantInfo
 
-from .identity import Provenance, canonical_json, config_sha256, provenance
+from .identity import Provenance, canonical_json, config_sha256, identity_json, provenance
 
 FORMAT = "ubfmpc-results"
 
@@ -264,7 +264,7 @@ def _prepare(result: RunResult, config: Mapping[str, Any], metrics: Mapping[str,
         cfg_json = canonical_json(dict(config))
     except (TypeError, ValueError) as exc:
         raise ValueError(f"config: not representable as canonical JSON ({exc})") from None
-    digest = config_sha256(cfg_json)
+    digest = config_sha256(identity_json(config))  # the run id's digest (identity_config)
     prov = provenance()
 
     t = _float_array("result.t", result.t, (), None)

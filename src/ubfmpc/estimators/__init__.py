@@ -1,4 +1,5 @@
-"""State estimators by name: ``ubf`` (uniform Bayesian filter), ``win`` (moving window), ``kf``.
+"""State estimators by name: ``ubf`` (uniform Bayesian filter), ``win`` (moving window), ``kf``,
+``zono`` (zonotopic set-membership filter).
 
 ``make_estimator(kind, settings, options)`` builds one; every estimator keeps the ``Estimator``
 protocol of ``estimators.base`` (timing convention: ``initial()`` is the prior at k = 0, ``y_0``
@@ -21,12 +22,14 @@ from ubfmpc.estimators.base import (
 from ubfmpc.estimators.kf import KF, KFOptions
 from ubfmpc.estimators.ubf import UBF, UBFOptions
 from ubfmpc.estimators.win import WIN, WINOptions
+from ubfmpc.estimators.zono import ZONO, ZonoOptions
 
 #: Estimator classes by name; each has an ``Options`` class (its own options).
 ESTIMATORS: dict[str, Any] = {
     "ubf": UBF,
     "win": WIN,
     "kf": KF,
+    "zono": ZONO,
 }
 
 
@@ -50,6 +53,7 @@ __all__ = [
     "KF",
     "UBF",
     "WIN",
+    "ZONO",
     "EmptyIntersectionError",
     "Estimate",
     "Estimator",
@@ -57,5 +61,6 @@ __all__ = [
     "KFOptions",
     "UBFOptions",
     "WINOptions",
+    "ZonoOptions",
     "make_estimator",
 ]

@@ -14,7 +14,8 @@ conditioned on whatever was known at k = 0). Each ``step`` then advances k by on
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -96,6 +97,9 @@ class Estimate:
     events : empty-intersection (UBF) or infeasible/failed-LP (WIN) events in this step.
     rho_hat : (n,) WIN only: the estimated bound θρ̄.
     r_hat : (ny,) WIN only: the estimated bound θr̄.
+    extras : name → array, what else an estimator records at each step (the same names and
+        shapes at every step, e.g. the zonotope filter's ``zono_centre``); the loop keeps each
+        as a (T, …) trajectory in ``RunResult.extras`` (docs/archive.md).
     """
 
     x_hat: np.ndarray
@@ -103,6 +107,7 @@ class Estimate:
     events: int
     rho_hat: np.ndarray | None = None
     r_hat: np.ndarray | None = None
+    extras: Mapping[str, np.ndarray] = field(default_factory=dict)
 
     @classmethod
     def point(cls, x: np.ndarray) -> Estimate:

@@ -44,7 +44,7 @@ The point estimate is the centre c, projected onto B⁺ when it lies outside (th
 must hold it; projection onto a box that holds the state never increases a coordinate's error).
 
 Data that contradict the prediction (a strip that misses Z⁻, ``|yᵢ − hᵢᵀc⁻| > ‖G⁻ᵀhᵢ‖₁ + rᵢ``,
-or an empty box) are an event, handled by ``EstimatorSettings.on_empty`` as in the UBF
+or an empty box) are an event, handled by ``ZonoOptions.on_empty`` as in the UBF
 (docs/estimators.md §2.6): ``"raise"``, ``"skip"`` (keep the prediction) or ``"inflate_r"``
 (redo the update with the least common inflation of r that makes both the zonotope and the box
 meet the strips, two small LPs; if the box is still empty it restarts from the zonotope's hull).
@@ -52,7 +52,8 @@ meet the strips, two small LPs; if the box is still empty it restarts from the z
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 from numba import njit
@@ -64,32 +65,39 @@ from ubfmpc.estimators.base import (
     prior_estimate,
 )
 from ubfmpc.estimators.ubf import FEAS_TOL, INFLATE_MARGIN, _close, _time_update, min_inflation
+from ubfmpc.options import check_options
 from ubfmpc.sets import Box, Zonotope
 
 
 @dataclass(frozen=True)
-class ZonoSettings:
-    """The zonotope filter's own settings.
+class ZonoOptions:
+    """The zonotope filter's own options (``estimator.zono`` in a config).
 
-    Attributes
-    ----------
-    order : at most ``order`` generators per state dimension (``order · n`` in all), ≥ 1;
-        ``order = 1`` keeps a box-like zonotope. The default 20 is a measured trade-off: on a
-        lightly damped two-mass system (positions measured, 20 s) the velocities' box over the
-        second half is 0.50, 0.11, 0.06, 0.04, 0.04 of the paper-mode UBF's at orders 1, 5, 10,
-        20, 40 (no gain beyond 20), at ≈ 20 + 0.15·order·n µs a step (n = 6, ny = 3).
-    store_generators : archive the zonotope (centre and generators) at every step.
+    The default order 20 is a measured trade-off: on a lightly damped two-mass system (positions
+    measured, 20 s) the velocities' box over the second half is 0.50, 0.11, 0.06, 0.04, 0.04 of
+    the paper-mode UBF's at orders 1, 5, 10, 20, 40 (no gain beyond 20), at ≈ 20 + 0.15·order·n
+    µs a step (n = 6, ny = 3); docs/estimators.md §5.
     """
 
-    order: int = 20
-    store_generators: bool = False
+    order: int = field(
+        default=20,
+        metadata={"doc": "at most order·n generators (n the state dimension) after the "
+                         "reduction; 1 keeps a box-like zonotope (docs/estimators.md §5)",
+                  "ge": 1},
+    )  # fmt: skip
+    store_generators: bool = field(
+        default=False,
+        metadata={"doc": "archive the zonotope at every step: extras zono_centre (T, n) and "
+                         "zono_generators (T, n, order·n), zero-padded (docs/archive.md)"},
+    )  # fmt: skip
+    on_empty: Literal["inflate_r", "skip", "raise"] = field(
+        default="inflate_r",
+        metadata={"doc": "policy when the data contradict the prediction (as the UBF's, "
+                         "docs/estimators.md §2.6)"},
+    )  # fmt: skip
 
     def __post_init__(self) -> None:
-        if isinstance(self.order, bool) or not isinstance(self.order, int | np.integer):
-            raise ValueError(f"zono.order: expected an integer ≥ 1, got {self.order!r}")
-        if self.order < 1:
-            raise ValueError(f"zono.order: expected an integer ≥ 1, got {self.order}")
-        object.__setattr__(self, "order", int(self.order))
+        check_options(self)
 
 
 # --------------------------------------------------------------------------- the zonotope
@@ -157,7 +165,7 @@ def reduce_girard(G, q_max):
     beside velocities in m/s); the box is the same in either coordinates (D diag(Σ|D⁻¹g|) =
     diag(Σ|g|)), so only which generators go changes.
 
-    Parameters: G (n, q); q_max ≥ n (not checked here: ``ZonoSettings.order ≥ 1``).
+    Parameters: G (n, q); q_max ≥ n (not checked here: ``ZonoOptions.order ≥ 1``).
     Returns a copy of G when q ≤ q_max, else (n, q_max).
     """
     n, q = G.shape
@@ -311,8 +319,9 @@ class ZONO:
 
     Parameters
     ----------
-    settings : ``rho``, ``r``, the prior box, ``C`` and ``on_empty`` are used.
-    own : the filter's :class:`ZonoSettings` (the reduction order).
+    settings : ``rho``, ``r``, the prior box and ``C``.
+    options : the filter's own (:class:`ZonoOptions`: ``order``, ``store_generators``,
+        ``on_empty``).
 
     Attributes
     ----------
@@ -321,10 +330,12 @@ class ZONO:
     last_inflation : the common inflation of r of the latest ``inflate_r`` event (1.0 if none).
     """
 
-    def __init__(self, settings: EstimatorSettings, own: ZonoSettings = ZonoSettings()):
+    Options = ZonoOptions
+
+    def __init__(self, settings: EstimatorSettings, options: ZonoOptions | None = None):
         self.settings = settings
-        self.own = own
-        self.q_max = own.order * settings.n
+        self.options = ZonoOptions() if options is None else options
+        self.q_max = self.options.order * settings.n
         self.initial()
 
     def initial(self) -> Estimate:
@@ -335,7 +346,7 @@ class ZONO:
         box = prior.set.hull()
         z = Zonotope.from_box(box)
         self._c, self._G, self._box = z.c, z.G, (box.lo.copy(), box.hi.copy())
-        return Estimate(prior.x_hat, Zonotope(z.c.copy(), z.G.copy(), box), 0)
+        return self._estimate(prior.x_hat, 0)
 
     def step(self, u_prev: np.ndarray, A: np.ndarray, B: np.ndarray, y: np.ndarray) -> Estimate:
         """One cycle k−1 → k from u_{k−1}, A_{k−1}, B_{k−1} and y_k; see the module docstring."""
@@ -352,17 +363,28 @@ class ZONO:
             self.n_events += 1
             c, G, lo, hi = self._on_empty(A, Bu, y)
         self._c, self._G, self._box = c, G, (lo, hi)
-        x_hat = np.clip(c, lo, hi)  # the centre, projected onto the box
-        return Estimate(x_hat, Zonotope(c.copy(), G.copy(), Box(lo.copy(), hi.copy())), events)
+        return self._estimate(np.clip(c, lo, hi), events)  # the centre, projected onto the box
+
+    def _estimate(self, x_hat: np.ndarray, events: int) -> Estimate:
+        """The estimate of the current zonotope and box; with ``store_generators`` its extras
+        ``zono_centre`` (n,) and ``zono_generators`` (n, order·n), zero-padded."""
+        c, G = self._c.copy(), self._G.copy()
+        extras = {}
+        if self.options.store_generators:
+            padded = np.zeros((G.shape[0], self.q_max))
+            padded[:, : G.shape[1]] = G
+            extras = {"zono_centre": c, "zono_generators": padded}
+        box = Box(self._box[0].copy(), self._box[1].copy())
+        return Estimate(x_hat, Zonotope(c, G, box), events, extras=extras)
 
     def _on_empty(
         self, A: np.ndarray, Bu: np.ndarray, y: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Apply the ``on_empty`` policy (module docstring) to this step's prediction."""
-        s, tol = self.settings, FEAS_TOL
+        s, tol, policy = self.settings, FEAS_TOL, self.options.on_empty
         c, G, lo, hi = predict(self._c, self._G, *self._box, A, Bu, s.rho, tol)
         residual = y - s.C @ c
-        if s.on_empty == "raise":
+        if policy == "raise":
             reach = np.abs(s.C @ G).sum(axis=1) + s.r
             bad = np.flatnonzero(np.abs(residual) > reach * (1.0 + tol))
             which = (
@@ -374,7 +396,7 @@ class ZONO:
                 f"zonotope filter step k={self.k}: the data contradict the prediction: {which} "
                 f"(residual y − C c⁻ = {residual.tolist()}, r = {s.r.tolist()})"
             )
-        if s.on_empty == "skip":
+        if policy == "skip":
             return c, reduce_girard(G, self.q_max), lo, hi
         box_lam = min_inflation(0.5 * (hi - lo), s.C, y - s.C @ (0.5 * (lo + hi)), s.r)
         zono_lam = min_inflation(np.ones(G.shape[1]), s.C @ G, residual, s.r)

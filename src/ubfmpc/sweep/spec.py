@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..archive import canonical_json, run_id
+from ..archive import canonical_json, identity_json, run_id
 from ..budget import MAX_RUNS, Budget, budget_problems
 from ..config import (
     ConfigError,
@@ -308,7 +308,7 @@ def expand(spec: SweepSpec, budget: Budget | None = None) -> list[Task]:
                     over = budget_problems(cfg, info.n, info.nu, info.ny, budget)
                     problems.extend(f"{path} (sweep): {p}" for p in over if p not in problems)
                 resolved = resolved_dict(cfg)
-                rid = run_id(canonical_json(resolved))
+                rid = run_id(identity_json(resolved))
                 extra = " ".join(grid_items)
                 label = f"{cfg.name} {est}&{cost}{' ' + extra if extra else ''} seed {seed}"
                 tasks.setdefault(rid, Task(rid, resolved, label, (str(path.parent.resolve()),)))
