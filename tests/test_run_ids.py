@@ -24,6 +24,7 @@ SWEEPS = {  # file → (number of runs, digest of the sorted run ids of its swee
     "configs/exp1.yaml": (20, "d491bdd011a4af8d"),
     "configs/exp2.yaml": (20, "215b5017c4220d40"),
     "configs/paper.yaml": (80, "5b3dc0f41f207294"),
+    "configs/studies/estimators.yaml": (24, "ef21125e60c91d87"),  # new with the zonotope filter
     "configs/studies/free-choices.yaml": (120, "3aa8f5e494760a38"),
     "configs/studies/horizon.yaml": (100, "8832b0496a30be89"),
     "configs/studies/misspecified.yaml": (40, "b428927da6c6bda8"),

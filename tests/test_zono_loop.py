@@ -204,3 +204,24 @@ def test_the_stored_digest_is_the_run_ids_and_the_stored_config_is_whole(tmp_pat
 def test_a_bad_order_is_refused_at_its_key(value):
     with pytest.raises(ValueError, match=r"estimator\.zono\.order"):
         ubfmpc.config_of("configs/double-integrator.yaml", {"estimator.zono.order": value})
+
+
+def test_the_estimation_band_figure_draws_the_zonotope_filter():
+    """The report's estimation-band figure names every estimator it draws, zono included (it
+    raised ValueError on a kind outside its list)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ubfmpc.paper import combo_label
+    from ubfmpc.report.figures import _band_figure
+
+    short = {"reference.points": [[0, 0, 0], [0.01, 0, 0]], "reference.segment_time": 0.2,
+             "reference.lead_in": 0.02, "reference.tail": 0.02, "reference.dwell": 0.0}  # fmt: skip
+    runs = {combo_label(kind, "incf"): ubfmpc.run("configs/exp1.yaml",
+                                                  set={**short, "estimator.kind": kind}).result
+            for kind in ("ubf", "zono")}  # fmt: skip
+    fig = _band_figure(runs, "incf", 0)
+    assert "zonotope filter's box" in fig.get_suptitle()
+    plt.close(fig)

@@ -76,13 +76,13 @@ class ZonoOptions:
     The default order 20 is a measured trade-off: on a lightly damped two-mass system (positions
     measured, 20 s) the velocities' box over the second half is 0.50, 0.11, 0.06, 0.04, 0.04 of
     the paper-mode UBF's at orders 1, 5, 10, 20, 40 (no gain beyond 20), at ≈ 20 + 0.15·order·n
-    µs a step (n = 6, ny = 3); docs/estimators.md §5.
+    µs a step (n = 6, ny = 3); docs/estimators.md §6.
     """
 
     order: int = field(
         default=20,
         metadata={"doc": "at most order·n generators (n the state dimension) after the "
-                         "reduction; 1 keeps a box-like zonotope (docs/estimators.md §5)",
+                         "reduction; 1 keeps a box-like zonotope (docs/estimators.md §6)",
                   "ge": 1},
     )  # fmt: skip
     store_generators: bool = field(

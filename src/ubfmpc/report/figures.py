@@ -171,8 +171,10 @@ def _band_figure(by_label: Mapping[str, RunResult], cost: str, seed: int) -> Fig
         if i % 3 == 2:
             ax.set_xlabel("time t [s]")
     fig.legend(handles=axes[0].get_lines(), loc="outside lower center", ncols=6, fontsize="small")
-    kinds = {"ubf": "UBF box", "win": "WIN window-end box", "kf": "KF ±3σ"}
-    shown = sorted({r.estimator for r in by_label.values()}, key=list(kinds).index)
+    kinds = {"ubf": "UBF box", "win": "WIN window-end box", "kf": "KF ±3σ",
+             "zono": "zonotope filter's box"}  # fmt: skip
+    order = {k: i for i, k in enumerate(kinds)}
+    shown = sorted({r.estimator for r in by_label.values()}, key=lambda k: (order.get(k, 9), k))
     what = ", ".join(kinds.get(k, k) for k in shown)
     fig.suptitle(
         f"Estimation bands — Exp. I, {COST_NAMES.get(cost, cost)}, seed {seed}: box width "

@@ -14,7 +14,7 @@ from ..paper import combo_label, is_paper_plant
 Experiment = Literal["I", "II"]
 
 
-_ESTIMATOR_ORDER = {"ubf": 0, "ubf-joint": 1, "win": 2, "kf": 3}
+_ESTIMATOR_ORDER = {"ubf": 0, "ubf-joint": 1, "win": 2, "kf": 3, "zono": 4}
 
 
 _COST_ORDER = {"incf": 0, "stcf": 1}
