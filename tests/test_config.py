@@ -85,7 +85,7 @@ def test_overrides_are_typed_by_the_schema() -> None:
         ("estimator.rho=[.inf, 1, 1, 1, 1, 1]", "estimator.rho", "finite"),
         ("controller.horizon=0", "controller.horizon", "greater than or equal to 1"),
         ("plant.integrator.substeps=0", "plant.integrator.substeps", "greater than or equal to 1"),
-        ("estimator.kind=pf", "estimator.kind", "'ubf', 'win' or 'kf'"),
+        ("estimator.kind=pf", "estimator.kind", "'ubf', 'win', 'kf' or 'zono'"),
         ("estimator.rhoo=1", "estimator.rhoo", "unknown key"),
         ("reference.stop_at=6", "reference.stop_at", "expected a turning-point index 1…5, got 6"),
         ("reference.points.3=[0.5, 0.5, 0]", "reference.points[3]", "out of reach of arm"),
