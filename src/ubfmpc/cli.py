@@ -182,6 +182,7 @@ def _summary_table(cfg: Config, result: RunResult, metrics: dict) -> None:
     import numpy as np
     from rich.table import Table
 
+    from .metrics import display_unit
     from .paper import TABLE1, combo_label, is_paper_plant
 
     info = result.plant
@@ -201,7 +202,7 @@ def _summary_table(cfg: Config, result: RunResult, metrics: dict) -> None:
             t.add_row(name, *(fmt.format(v * scale) for v in values))
         return t
 
-    milli = 1e3, "{:.3f}"
+    milli = display_unit("rmse_y")[::2]  # (scale, format)
     outputs = [("rmse_y [10⁻³]  (eq. 31)", metrics["rmse_y"], *milli)]
     if paper is not None:
         outputs.append(("paper Table I, Exp. I [10⁻³]", np.array(paper), *milli))
@@ -212,7 +213,11 @@ def _summary_table(cfg: Config, result: RunResult, metrics: dict) -> None:
     out.print(table(info.output_names, outputs, title))
     states = [
         ("rmse x̂ − x [10⁻³]", metrics["rmse_x_hat"], *milli),
-        ("enclosure in the box [%]", metrics["enclosure_rate"], 100.0, "{:.1f}"),
+        (
+            "enclosure in the box [%]",
+            metrics["enclosure_rate"],
+            *display_unit("enclosure_rate")[::2],
+        ),
     ]
     out.print(table(info.state_names, states))
     if paper is not None:
@@ -228,14 +233,17 @@ def _summary_table(cfg: Config, result: RunResult, metrics: dict) -> None:
             "leaves fewer than 2 samples after the 1 s of settling",
             highlight=False,
         )
-    step = metrics["step_median"]
+
+    def shown(metric: str) -> str:
+        scale, unit, fmt = display_unit(metric)
+        return f"{fmt.format(metrics[metric] * scale)} {unit}"
+
     parts = ", ".join(
-        f"{p} {metrics[f'timing_{p}_median'] * 1e6:.0f} µs"
-        for p in ("model", "controller", "plant", "estimator")
+        f"{p} {shown(f'timing_{p}_median')}" for p in ("model", "controller", "plant", "estimator")
     )
     out.print(
         f"empty-intersection events: {int(metrics['empty_events'])}   "
-        f"median step {step * 1e3:.2f} ms ({parts})   "
+        f"median step {shown('step_median')} ({parts})   "
         f"real-time factor {metrics['real_time_factor']:.1f} "
         f"at Ts = {cfg.sampling_period * 1e3:g} ms"
     )
@@ -721,8 +729,9 @@ def compare(
     ] = None,
 ) -> None:
     """Compare runs: the config keys that differ, side by side, and every figure of merit of
-    each side with its difference to the first; where the sides share seeds, the paired mean
-    difference (other − first) and its 95 % confidence interval.
+    each side (`metric[component]`, in the units `ubfmpc run` prints) with its difference to
+    the first; where the sides share seeds, the paired mean difference (other − first) and its
+    95 % confidence interval (from two pairs on). Figures that apply to no side are left out.
 
     Exits 2 if an archive or a run id cannot be read, if the runs are of different plants, or
     if `--plot` names no image file (checked first); 130 on Ctrl-C, which never leaves a
@@ -736,10 +745,19 @@ def compare(
 
 def _compare(runs: list[str], plot: Path | None) -> None:
     from rich import box
+    from rich.markup import escape
     from rich.table import Table
 
     from .archive import ArchiveError
-    from .compare import CompareError, config_differences, metric_rows, resolve, same_plant
+    from .compare import (
+        CompareError,
+        config_differences,
+        metric_rows,
+        resolve,
+        run_labels,
+        same_plant,
+    )
+    from .metrics import display_unit
 
     if len(runs) < 2:
         _fail(["compare needs at least two archives or runs, e.g. `ubfmpc compare a.h5 b.h5`"])
@@ -764,28 +782,30 @@ def _compare(runs: list[str], plot: Path | None) -> None:
     for key, values in differ.items():
         t.add_row(key, *values)
     out.print(t if differ else "the configs are the same (apart from name)")
-    m = Table(title="figures of merit: mean over each side's runs (SI units)",
-              box=box.SIMPLE_HEAD)  # fmt: skip
+    m = Table(title="figures of merit: mean over each side's runs", box=box.SIMPLE_HEAD)
     m.add_column("metric")
+    m.add_column("unit")
     for head in heads:
         m.add_column(head.split(":")[0], justify="right")
     for i in range(1, len(sides)):
         m.add_column(f"{chr(65 + i)} − A", justify="right")
         m.add_column(f"paired {chr(65 + i)} − A ± ci95 (n)", justify="right")
-    for row in metric_rows(sides):
+    for row in metric_rows(sides):  # in the units `ubfmpc run` prints
         name = row["metric"] + (f"[{row['component']}]" if row["component"] else "")
-        cells = [f"{v:.4g}" for v in row["means"]]
+        scale, unit, _ = display_unit(row["metric"])
+        unit = unit if unit == "%" else f"{unit} {row['unit']}".strip()
+        cells = [f"{v * scale:.4g}" for v in row["means"]]
         for d, p in zip(row["diffs"], row["paired"], strict=True):
-            cells.append(f"{d:+.3g}")
-            cells.append("—" if p is None else f"{p[0]:+.3g} ± {p[1]:.2g} ({p[2]})")
-        m.add_row(name, *cells)
+            cells.append(f"{d * scale:+.3g}")
+            ci = "" if p is None or p[2] < 2 else f" ± {p[1] * scale:.2g}"
+            cells.append("—" if p is None else f"{p[0] * scale:+.3g}{ci} ({p[2]})")
+        m.add_row(escape(name), unit, *cells)
     out.print(m)
     if plot is not None:
         from .plots import plot_overlay
         from .plots.files import save_figure
 
-        labelled = {f"{chr(65 + i)} seed {r.seed}": r.result for i, s in enumerate(sides)
-                    for r in s.runs[:3]}  # fmt: skip
+        labelled = {label: r.result for label, r in run_labels(sides, per_side=3)}
         try:
             save_figure(plot_overlay(labelled), plot)
         except ArchiveError as exc:  # a run's trajectories are read for the figure only

@@ -21,7 +21,7 @@ import numpy as np
 from .api import Run, load
 from .archive import ArchiveError
 from .config import flatten, varying_keys
-from .metrics import component_names
+from .metrics import COMPONENTS, component_names
 from .plants.base import PlantInfo
 from .report.study import ci95
 
@@ -109,6 +109,14 @@ def _values(run: Run, metric: str) -> tuple[np.ndarray, list[str]]:
     return arr, component_names(metric, run.plant, arr.size)
 
 
+def _units(metric: str, plant: PlantInfo, size: int) -> list[str]:
+    """The units of the signals the ``size`` components of ``metric`` belong to, ``""`` each
+    for the metrics that are not per signal."""
+    attr = COMPONENTS.get(metric)
+    units = list(getattr(plant, attr.replace("_names", "_units"))) if attr else []
+    return units if len(units) == size else [""] * size
+
+
 def _mean(values: Sequence[float]) -> float:
     finite = [v for v in values if math.isfinite(v)]
     return float(np.mean(finite)) if finite else math.nan
@@ -116,9 +124,12 @@ def _mean(values: Sequence[float]) -> float:
 
 def metric_rows(sides: Sequence[Side]) -> list[dict[str, Any]]:
     """One row per figure of merit × component shared by every side: ``metric``,
-    ``component``, ``means`` (one per side), ``diffs`` (each side − the first) and ``paired``
-    (per other side: (mean of the per-seed differences, ci95, pairs) or None without shared
-    seeds). :class:`CompareError` if the runs are of different plants (:func:`same_plant`)."""
+    ``component``, ``unit`` (of its signal, SI; ``""`` if not per signal), ``means`` (one per
+    side), ``diffs`` (each side − the first) and ``paired`` (per other side: (mean of the
+    per-seed differences, ci95, pairs) or None without shared seeds); all in SI units. A row
+    that does not apply to any side (NaN in every run: the hold figures of runs that do not
+    hold) is left out. :class:`CompareError` if the runs are of different plants
+    (:func:`same_plant`)."""
     same_plant(sides)
     metrics = [
         m for m in sides[0].runs[0].metrics if all(m in r.metrics for s in sides for r in s.runs)
@@ -128,14 +139,42 @@ def metric_rows(sides: Sequence[Side]) -> list[dict[str, Any]]:
     for metric in metrics:
         arrays = [[_values(r, metric)[0] for r in s.runs] for s in sides]
         names = _values(sides[0].runs[0], metric)[1]
+        units = _units(metric, sides[0].runs[0].plant, len(names))
         for i, component in enumerate(names):
             means = [_mean([a[i] for a in side]) for side in arrays]
+            if not any(math.isfinite(m) for m in means):
+                continue
             paired: list[tuple[float, float, int] | None] = []
             for s in sides[1:]:
                 d = [_values(r, metric)[0][i] - _values(first[r.seed], metric)[0][i]
                      for r in s.runs if r.seed in first]  # fmt: skip
                 d = [x for x in d if math.isfinite(x)]
                 paired.append((float(np.mean(d)), ci95(d), len(d)) if d else None)
-            rows.append({"metric": metric, "component": component, "means": means,
-                         "diffs": [m - means[0] for m in means[1:]], "paired": paired})  # fmt: skip
+            rows.append({"metric": metric, "component": component, "unit": units[i],
+                         "means": means, "diffs": [m - means[0] for m in means[1:]],
+                         "paired": paired})  # fmt: skip
     return rows
+
+
+def run_labels(sides: Sequence[Side], per_side: int) -> list[tuple[str, Run]]:
+    """The first ``per_side`` runs of every side, each with a label that says which run it is:
+    the side's letter and file (and run id, if given), the values of the config keys that
+    differ between the sides (:func:`config_differences`) and, where a side has several runs,
+    the seed — e.g. ``A: a.h5, controller.horizon=3``."""
+    keys = list(config_differences(sides))
+    out = []
+    for i, side in enumerate(sides):
+        for run in side.runs[:per_side]:
+            flat = flatten(run.config)
+            parts = [f"{chr(65 + i)}: {Path(side.label).name}"]
+            parts += [f"{k}={_text(flat.get(k))}" for k in keys if k != "seed"]
+            if len(side.runs) > 1 or "seed" in keys:
+                parts.append(f"seed {run.seed}")
+            out.append((", ".join(parts), run))
+    return out
+
+
+def _text(value: Any) -> str:
+    import json
+
+    return value if isinstance(value, str) else json.dumps(value)

@@ -43,6 +43,21 @@ def component_names(metric: str, plant: PlantInfo, size: int) -> list[str]:
     return [str(i) for i in range(size)] if size > 1 else [""]
 
 
+def display_unit(metric: str) -> tuple[float, str, str]:
+    """How ``ubfmpc run`` and ``ubfmpc compare`` print ``metric``: (scale, unit, format) —
+    the value times ``scale`` is in ``unit`` (10⁻³ of the signal's unit, %, ms, µs or, ``""``,
+    as stored), written with ``format``."""
+    if metric in ("rmse_y", "rmse_y_true", "hold_p2p", "hold_std", "rmse_x_hat"):
+        return 1e3, "10⁻³", "{:.3f}"
+    if metric == "enclosure_rate":
+        return 100.0, "%", "{:.1f}"
+    if metric.startswith("step_"):
+        return 1e3, "ms", "{:.2f}"
+    if metric.startswith("timing_"):
+        return 1e6, "µs", "{:.0f}"
+    return 1.0, "", "{:.1f}" if metric == "real_time_factor" else "{:g}"
+
+
 #: Seconds of settling after the hold starts before Experiment II's hold statistics.
 HOLD_SETTLING = 1.0
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -128,14 +129,26 @@ def plot_comparison_outputs(
     return fig
 
 
+#: Width of one column of :func:`plot_overlay` [in], and the least width of the figure (that of
+#: matplotlib's default figure), which its title and legend need when the plant has one output
+#: and one input.
+OVERLAY_COLUMN, OVERLAY_MIN_WIDTH = 3.6, 6.4
+#: Characters per inch of the suptitle (default size) and of the legend (``small``): what wraps
+#: the one and sets the columns of the other to the figure's width.
+_TITLE_CHARS, _LEGEND_CHARS = 9.0, 11.0
+
+
 def plot_overlay(results_by_label: Mapping[str, RunResult]) -> Figure:
     """Several runs overlaid (``ubfmpc compare --plot``): their true outputs against the
     reference (top row), their tracking errors ``C x − w`` (middle) and their inputs (bottom),
-    one column per output or input, in the display units of the first run's plant."""
+    one column per output or input, in the display units of the first run's plant. The width
+    follows the plant (a column per output or input, at least :data:`OVERLAY_MIN_WIDTH`); the
+    title wraps and the legend (the labels, one per run) takes as many columns as fit."""
     runs = list(results_by_label.items())
     info = runs[0][1].plant
     cols = max(info.ny, info.nu)
-    fig = _figure(3.6 * cols, 8.2)
+    width = max(OVERLAY_COLUMN * cols, OVERLAY_MIN_WIDTH)
+    fig = _figure(width, 8.2)
     axes = fig.subplots(3, cols, squeeze=False, sharex=True)
     for j, (label, res) in enumerate(runs):
         colour = _run_colour(label, j)
@@ -163,7 +176,10 @@ def plot_overlay(results_by_label: Mapping[str, RunResult]) -> Figure:
             ax.grid(True, alpha=0.3)
             if row == 2:
                 ax.set_xlabel(TIME_LABEL)
-    fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside lower center",
-               ncols=min(5, len(runs) + 1), fontsize="small")  # fmt: skip
-    fig.suptitle("Runs compared: outputs (top), tracking errors C x − w (middle), inputs (bottom)")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fit = int(width * _LEGEND_CHARS) // (max(map(len, labels)) + 4)  # + the line's sample
+    fig.legend(handles, labels, loc="outside lower center", ncols=max(1, min(fit, len(labels))),
+               fontsize="small")  # fmt: skip
+    title = "Runs compared: outputs (top), tracking errors C x − w (middle), inputs (bottom)"
+    fig.suptitle("\n".join(textwrap.wrap(title, int(width * _TITLE_CHARS))))
     return fig
