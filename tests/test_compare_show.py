@@ -145,3 +145,35 @@ def test_compare_legend_of_robot_runs_names_the_differing_cost(robot_pair) -> No
         f"A: {robot_pair[0].name}, controller.cost=incf",
         f"B: {robot_pair[1].name}, controller.cost=stcf",
     ]
+
+
+@pytest.fixture(scope="module")
+def horizon_sweep(tmp_path_factory) -> Path:
+    archive = tmp_path_factory.mktemp("sweep") / "s.h5"
+    res = CliRunner().invoke(app, ["sweep", str(DI), "--grid", "controller.horizon=3,5",
+                                   "--seeds", "0:2", "--out", str(archive)])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    return archive
+
+
+def test_show_of_a_sweep_sorts_runs_by_the_swept_keys_and_shows_them(horizon_sweep) -> None:
+    from ubfmpc.archive import list_runs
+
+    res = CliRunner().invoke(app, ["show", str(horizon_sweep)])
+    assert res.exit_code == 0, res.output
+    lines = res.stdout.splitlines()
+    (head,) = [ln for ln in lines if ln.split()[:1] == ["run_id"]]
+    assert "controller.horizon" in head.split()
+    col = head.split().index("controller.horizon")
+    by_id = {r.run_id: r for r in list_runs(horizon_sweep)}
+    rows = [ln.split() for ln in lines if ln.split()[:1] and ln.split()[0] in by_id]
+    assert len(rows) == len(by_id) == 16
+    shown = [int(row[col]) for row in rows]
+    runs = [by_id[row[0]] for row in rows]
+    assert shown == [r.config["controller"]["horizon"] for r in runs]  # the column is right
+    order = [(r.config["controller"]["horizon"], r.estimator, r.cost) for r in runs]
+    for combo in {o[1:] for o in order}:  # sorted by the swept key within the other axes
+        horizons = [o[0] for o in order if o[1:] == combo]
+        assert horizons == sorted(horizons) == [3, 3, 5, 5]
+    for i in range(0, 16, 2):  # replicates adjacent, by seed
+        assert order[i] == order[i + 1] and (runs[i].seed, runs[i + 1].seed) == (0, 1)

@@ -357,7 +357,9 @@ def show(
 ) -> None:
     """Print what an archive holds: its runs, their status, config summary and metrics.
 
-    Damaged runs are listed as such (a resumed `ubfmpc sweep` recomputes them).
+    A sweep's runs are sorted by its swept keys (those whose values differ between the runs,
+    the seed aside), each shown in a column of its own, then by seed. Damaged runs are listed
+    as such (a resumed `ubfmpc sweep` recomputes them).
     """
     import numpy as np
     from rich import box
@@ -365,15 +367,21 @@ def show(
 
     from .archive import ArchiveError, list_runs
     from .archive.store import REDO_DAMAGED
-    from .config import varying_keys
+    from .config import flatten, varying_keys
+    from .report.study import axis_text, find_study
 
     try:
         runs = list_runs(archive, verify=verify)
     except ArchiveError as exc:
         _fail([str(exc)])
+    study = find_study([r for r in runs if r.config])  # a damaged run may have lost its config
+    runs = [r for g in study.groups.values() for r in g] + [r for r in runs if not r.config]
+    swept = [k for k in study.axes if k not in ("estimator.kind", "controller.cost")]
     t = Table(title=f"{archive}: {len(runs)} run(s)", box=box.SIMPLE_HEAD)
     t.add_column("run_id", no_wrap=True)
     t.add_column("name")
+    for key in swept:
+        t.add_column(key, justify="right")
     t.add_column("estimator & cost", no_wrap=True)
     t.add_column("seed", justify="right")
     t.add_column("steps", justify="right")
@@ -385,9 +393,10 @@ def show(
         status = "complete" if r.status == "complete" else f"[red]{r.status}[/]: {r.error}"
         if r.warnings:
             status += f" [yellow]({len(r.warnings)} warning{'s' if len(r.warnings) > 1 else ''})[/]"
-        t.add_row(
-            r.run_id, r.name, f"{r.estimator} & {r.cost}", str(r.seed), str(r.steps), rmse_s, status
-        )
+        flat = flatten(r.config)
+        axes = [axis_text(flat.get(k)) if r.config else "—" for k in swept]
+        t.add_row(r.run_id, r.name, *axes, f"{r.estimator} & {r.cost}", str(r.seed),
+                  str(r.steps), rmse_s, status)  # fmt: skip
     out.print(t)
     differ = varying_keys([r.config for r in runs], ignore=("seed", "name"))
     if differ:
