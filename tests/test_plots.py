@@ -1,4 +1,4 @@
-"""Figures checked by their axes and lines (STYLE habit 10), never by pixels.
+"""Figures checked by their axes and lines, never by pixels.
 
 One short real closed-loop run (Exp. II shortened to ≈1.2 s) is shared by the module; the
 comparison plots get copies of it under the paper's labels.

@@ -1,6 +1,6 @@
 """Figures of one run and of the paper's comparisons (paper Fig. 2–4), from results only.
 
-Every function takes :class:`~ubfmpc.loop.RunResult` values (habit 10: a plot never
+Every function takes :class:`~ubfmpc.loop.RunResult` values (a plot never
 re-simulates) and returns a :class:`matplotlib.figure.Figure` built without pyplot, so no global
 figure registry or interactive backend is involved; ``Figure.savefig`` renders PNGs with Agg.
 
