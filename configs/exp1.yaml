@@ -7,7 +7,7 @@ name: exp1
 seed: 0
 sampling_period: 0.01                 # Ts [s]
 plant:
-  model: pkm4rrr                      # the paper's 4-RRR robot (docs/robot.md)
+  model: pkm4rrr                      # our 4-RRR; the paper's is a planar PKM, 4 in, 3 out (docs/robot.md §1)
   params: {b: 0.30, r_p: 0.10, l1: 0.25, l2: 0.25, m1: 0.5, m2: 0.4, mp: 2.0,
            J_m: 1.0e-5, N_g: 10.0, b_v: 0.0}
   x0: [0, 0, 0, 0, 0, 0]

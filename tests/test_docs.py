@@ -258,3 +258,26 @@ def test_the_reference_check_flags_dead_references_and_not_prose() -> None:
         assert _dead_in(_Text("t", text, ROOT / "docs"), set(), {"pendulum.py"}), text
     for text in alive:
         assert not _dead_in(_Text("t", text, ROOT / "docs"), set(), {"pendulum.py"}), text
+
+
+def test_the_4rrr_is_ours_not_the_papers() -> None:
+    """The paper names a planar parallel robot with four inputs and three outputs, no mechanism:
+    nothing calls the 4-RRR the paper's, and reproduction.md lists it among ours."""
+    texts = [
+        "README.md",
+        "docs/reproduction.md",
+        *(str(p) for p in Path("configs").rglob("*.yaml")),
+    ]
+    for name in texts:
+        assert not re.search(r"paper's[^.\n]{0,30}4-RRR", Path(name).read_text()), name
+    repro = Path("docs/reproduction.md").read_text()
+    papers, ours = repro.split("**Ours**", 1)
+    assert "4-RRR" not in papers and "4-RRR" in ours.split("##", 1)[0]
+
+
+def test_claim_e_is_read_as_the_data_show() -> None:
+    """Claim (e): InCF/StCF du_rms is 0.93 with UBF, 1.01 with WIN; the docs do not read it as
+    "the penalty makes the control smoother"."""
+    repro = Path("docs/reproduction.md").read_text()
+    assert "makes the control smoother" not in repro
+    assert "1.01 with WIN" in repro
