@@ -73,15 +73,6 @@ def test_run_without_plots_and_table_one_beside_experiment_one(tmp_path: Path) -
     assert not list(tmp_path.glob("*.png"))
 
 
-def test_run_refuses_a_missing_output_directory_and_writes_nothing(tmp_path: Path) -> None:
-    result = runner.invoke(
-        app, ["run", "configs/exp2.yaml", "--out", str(tmp_path / "nope"), *SHORT]
-    )
-    assert result.exit_code == 2
-    assert "does not exist" in result.output
-    assert not (tmp_path / "nope").exists()
-
-
 def test_failed_run_exits_one_and_is_archived_as_failed(tmp_path: Path) -> None:
     bad = ["--set", "estimator.r=[1e-9, 1e-9, 1e-9]", "--set", "estimator.ubf.on_empty=raise"]
     result = runner.invoke(

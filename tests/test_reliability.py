@@ -802,8 +802,9 @@ def _run_args(out: Path) -> list[str]:
     return ["run", str(EXP2), "--out", str(out), *sets(SHORT)]
 
 
-def test_run_into_a_read_only_directory_is_refused(read_only_dir: Path) -> None:
-    result = runner.invoke(app, _run_args(read_only_dir))
+@pytest.mark.parametrize("sub", ["", "new/dir"])
+def test_run_into_a_read_only_directory_is_refused(read_only_dir: Path, sub: str) -> None:
+    result = runner.invoke(app, _run_args(read_only_dir / sub))  # `new/dir`: cannot be created
     assert result.exit_code == 2 and "is not writable" in result.stderr, result.output
     assert list(read_only_dir.iterdir()) == []
 
@@ -823,7 +824,7 @@ def test_sweep_into_a_read_only_directory_is_refused(read_only_dir: Path) -> Non
             *sets(SHORT),
         ],
     )
-    assert result.exit_code == 2 and "cannot create the lock file" in result.stderr, result.output
+    assert result.exit_code == 2 and "is not writable" in result.stderr, result.output
     assert result.exception is None or isinstance(result.exception, SystemExit)
     assert list(read_only_dir.iterdir()) == []
 

@@ -112,22 +112,6 @@ def config_of(config: ConfigLike, set: Mapping[str, Any] | None = None) -> Confi
     return validate_config(apply_overrides(data, overrides), source, where)
 
 
-class OutputError(ValueError):
-    """Results cannot be written where asked (a missing or unwritable directory)."""
-
-
-def require_output_dir(out_dir: str | os.PathLike[str]) -> Path:
-    """``out_dir`` as a Path, or :class:`OutputError` naming what is wrong and the way out."""
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"--out {out} is a file, not a directory; pass a directory")
-    if not out.is_dir():
-        raise OutputError(f"output directory {out} does not exist; create it or pass --out DIR")
-    if not os.access(out, os.W_OK | os.X_OK):
-        raise OutputError(f"output directory {out} is not writable; pass --out DIR")
-    return out
-
-
 def archive_path(out_dir: str | os.PathLike[str], cfg: Config, *, with_id: bool = False) -> Path:
     """Where `ubfmpc run` writes a run: ``OUT/<name>-<estimator>-<cost>-s<seed>.h5``; with
     ``with_id`` (a run with ``--set`` overrides) also the first 8 hex digits of its run id,

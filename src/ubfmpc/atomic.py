@@ -52,6 +52,39 @@ def write_text(path: Path, text: str) -> Path:
     return path
 
 
+class OutputDirError(ValueError):
+    """Results cannot be written where asked: the path is a file, or the directory cannot be
+    created or written."""
+
+
+def make_output_dir(path: str | os.PathLike[str]) -> Path:
+    """The one rule of every command that writes results (``run``, ``sweep``, ``report``):
+    ``path`` is created if missing, with its parents, and proved writable by creating and
+    removing a probe file in it (permissions, ACLs or a read-only mount: whatever the system
+    says); else :class:`OutputDirError`, one line naming what is wrong and the way out."""
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise OutputDirError(
+            f"output directory {out} is a file, not a directory; choose another (--out)"
+        )
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = temporary_for(out / ".ubfmpc-write-probe")
+        os.close(os.open(probe, os.O_CREAT | os.O_WRONLY | os.O_TRUNC, 0o600))
+        probe.unlink()
+    except NotADirectoryError:  # a file where one of its parents should be
+        raise OutputDirError(
+            f"output directory {out} cannot be created: a file is in its path; choose another "
+            "(--out)"
+        ) from None
+    except OSError as exc:
+        raise OutputDirError(
+            f"output directory {out} is not writable ({exc.strerror or exc}); choose a writable "
+            "one (--out)"
+        ) from None
+    return out
+
+
 def remove_stale_temporaries(path: Path) -> list[Path]:
     """Remove the temporaries of ``path`` (``.<name>.tmp-<pid>``) whose writer process is gone
     (killed while it wrote); returns what was removed."""

@@ -288,8 +288,9 @@ def run(
     on bad input or when the output cannot be written, 130 on Ctrl-C and 143 on SIGTERM
     (nothing written).
     """
-    from .api import OutputError, archive_path, check_replace, require_output_dir
+    from .api import archive_path, check_replace
     from .archive import ArchiveError
+    from .atomic import OutputDirError, make_output_dir
     from .budget import Budget, budget_problems
     from .config import build_plant
 
@@ -302,10 +303,10 @@ def run(
         _fail([f"{config}: {p}" for p in over])
     path = archive_path(out_dir, cfg, with_id=bool(set_))
     try:
-        require_output_dir(out_dir)
+        make_output_dir(out_dir)
         if not force:
             check_replace(path, cfg)  # before simulating; the publish checks again
-    except (OutputError, ArchiveError) as exc:
+    except (OutputDirError, ArchiveError) as exc:
         _fail([str(exc)])
     try:  # the archive is written to a temporary file published in one step: all or nothing
         done = _simulate(cfg)

@@ -32,7 +32,6 @@ import contextlib
 import dataclasses
 import json
 import os
-import uuid
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -40,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from ..archive import Archive, StoredRun
-from ..atomic import write_text
+from ..atomic import OutputDirError, make_output_dir, write_text
 from ..config import flatten
 from ..paper import PAPER_PLANT, is_paper_plant
 from ..version import __version__
@@ -67,22 +66,6 @@ from .tables import (
     table1_rows,
 )
 from .trends import heatmap_figure, numeric_axes, trend_figure
-
-
-def _check_out_dir(out_dir: Path) -> None:
-    """Create ``out_dir`` if needed and prove it writable, or raise :class:`ReportError`."""
-    if out_dir.exists() and not out_dir.is_dir():
-        raise ReportError(f"{out_dir}: exists and is not a directory; pass another output dir")
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        probe = out_dir / f".ubfmpc-report-probe-{uuid.uuid4().hex[:8]}"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as exc:
-        raise ReportError(
-            f"{out_dir}: cannot write the report there ({exc.strerror or exc}); pass a writable "
-            "output directory"
-        ) from None
 
 
 def _load_all(archive: Archive) -> tuple[list[StoredRun], list[StoredRun]]:
@@ -211,7 +194,10 @@ def _report(
                 "writable, or report without them (`ubfmpc report --no-archive-tables`; "
                 "table_in_archive=False from Python)"
             )
-        _check_out_dir(out)
+        try:
+            make_output_dir(out)
+        except OutputDirError as exc:
+            raise ReportError(str(exc)) from None
         study = find_study(entries)
         paper_runs = [e for e in entries if is_paper_setting(e, paper_configs)]
         groups = group_metrics(paper_runs)

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from ..archive import Archive, ArchiveError, completed_ids, require_free_space
+from ..atomic import OutputDirError, make_output_dir
 from .executors import RunOutcome, execute
 from .spec import SweepError, Task
 
@@ -214,10 +215,12 @@ def run_sweep(
     I/O error; checked with :func:`require_free_space` before each run) stops the sweep with a
     :class:`SweepError`. A rerun computes only what is missing.
     """
-    if not out.parent.is_dir():
-        raise SweepError(f"output directory {out.parent} does not exist; create it or pass --out")
     if out.is_dir():
         raise SweepError(f"{out} is a directory; --out expects the path of an .h5 archive")
+    try:
+        make_output_dir(out.parent)
+    except OutputDirError as exc:
+        raise SweepError(str(exc)) from None
     interrupted: KeyboardInterrupt | None = None
     write_error: str | None = None
     with archive_lock(out):
