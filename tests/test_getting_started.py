@@ -9,6 +9,7 @@ import pytest
 from typer.testing import CliRunner
 
 from helpers import EXP2, SHORT, sets
+from ubfmpc.api import Run
 from ubfmpc.cli import app
 
 runner = CliRunner()
@@ -47,3 +48,43 @@ def test_a_file_where_the_output_directory_goes_is_one_line_exit_2(
     assert str(target) in lines[0] and "--out" in lines[0]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["blocker"]
     assert (tmp_path / "blocker").read_text() == "a user's file"
+
+
+# ============================================================ 10: the lazy API names
+def test_dir_of_the_package_lists_the_lazy_api_names() -> None:
+    import ubfmpc
+
+    names = dir(ubfmpc)
+    for name in ("Run", "config_of", "load", "metrics_table", "run", "__version__"):
+        assert name in names
+        assert getattr(ubfmpc, name) is not None
+
+
+# ============================================================ 11: Run.figures names
+@pytest.fixture(scope="module")
+def short_run() -> Run:
+    import ubfmpc
+
+    return ubfmpc.run(EXP2, set={"reference.hold": 0.3, "reference.segment_time": 1.0}, seed=3)
+
+
+def test_run_figures_are_named_as_the_cli_names_them(short_run: Run, tmp_path: Path) -> None:
+    cli = tmp_path / "cli"
+    args = ["run", str(EXP2), "--out", str(cli), "--seed", "3", *sets(SHORT)]
+    assert runner.invoke(app, args).exit_code == 0
+    cli_pngs = sorted(p.name for p in cli.glob("*.png"))
+    paths = short_run.figures(tmp_path / "api")
+    assert [p.parent for p in paths] == [tmp_path / "api"] * len(paths)
+    names = sorted(p.name for p in paths)
+    stem = "exp2-ubf-incf-s3"
+    assert names and all(n.startswith(f"{stem}-") and n.endswith(".png") for n in names)
+    assert {n.removeprefix(f"{stem}-") for n in names} == {
+        n.split("-")[-1] for n in cli_pngs
+    }  # the same kinds as `ubfmpc run` writes
+    assert {n.removeprefix(f"{stem}-") for n in names} >= {"outputs.png", "estimate.png"}
+
+
+def test_run_figures_take_the_stem_given(short_run: Run, tmp_path: Path) -> None:
+    names = sorted(p.name for p in short_run.figures(tmp_path, stem="mine"))
+    assert names and all(n.startswith("mine-") for n in names)
+    assert sorted(p.name for p in tmp_path.iterdir()) == names
