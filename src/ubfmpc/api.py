@@ -231,12 +231,18 @@ class Run:
         return target
 
     def figures(self, out_dir: str | os.PathLike[str], stem: str | None = None) -> list[Path]:
-        """The one-run PNG figures `ubfmpc run` writes, into ``out_dir``; returns their paths."""
+        """The one-run PNG figures `ubfmpc run` writes, into ``out_dir``; returns their paths.
+
+        Named as `ubfmpc run` names them, ``<name>-<estimator>-<cost>-s<seed>-<kind>.png``
+        (:func:`archive_path`), or ``<stem>-<kind>.png``; pass ``stem`` to keep the figures of
+        runs of one config with other settings apart.
+        """
         from .config import build_plant
         from .plots import save_run_figures
 
-        plant = build_plant(validate_config(self.config, f"run {self.run_id}"))[0]
-        return save_run_figures(self.result, plant, Path(out_dir), stem or self.run_id)
+        cfg = validate_config(self.config, f"run {self.run_id}")
+        stem = stem or archive_path(out_dir, cfg).stem
+        return save_run_figures(self.result, build_plant(cfg)[0], Path(out_dir), stem)
 
     def to_xarray(self) -> xarray.Dataset:
         """The trajectories as an ``xarray.Dataset`` with coordinates ``time`` [s] and the
