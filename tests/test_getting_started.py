@@ -3,7 +3,9 @@ written, `--help` reads at 80 columns, the API lists its names, figures are name
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
+from typing import Any
 
 import pytest
 from typer.testing import CliRunner
@@ -88,3 +90,46 @@ def test_run_figures_take_the_stem_given(short_run: Run, tmp_path: Path) -> None
     names = sorted(p.name for p in short_run.figures(tmp_path, stem="mine"))
     assert names and all(n.startswith("mine-") for n in names)
     assert sorted(p.name for p in tmp_path.iterdir()) == names
+
+
+# ============================================================ 7: --help at 80 columns
+def _commands() -> dict[str, Any]:
+    import typer.main
+
+    return dict(typer.main.get_command(app).commands)  # type: ignore[attr-defined]
+
+
+def _examples(text: str) -> list[str]:
+    """The commands and `key=value` examples a help text shows: its inline code and the lines
+    of its code blocks."""
+    blocks = re.findall(r"```\n(.*?)```", text, flags=re.S)
+    inline = re.findall(r"`([^`\n]+)`", re.sub(r"```\n.*?```", "", text, flags=re.S))
+    lines = [line.strip() for block in blocks for line in block.splitlines() if line.strip()]
+    return [e for e in [*inline, *lines] if e.startswith("ubfmpc ") or "=" in e or " --" in e]
+
+
+@pytest.mark.parametrize("command", sorted(_commands()))
+def test_help_reads_at_80_columns(command: str) -> None:
+    cmd = _commands()[command]
+    result = runner.invoke(app, [command, "--help"], env={"COLUMNS": "80"}, terminal_width=80)
+    assert result.exit_code == 0, result.output
+    shown = result.stdout.splitlines()
+    assert max(len(line) for line in shown) <= 80
+    texts = [cmd.help or "", cmd.epilog or "", *(p.help or "" for p in cmd.params)]
+    examples = [e for text in texts for e in _examples(text)]
+    if command in ("run", "sweep", "report"):
+        assert sum(e.startswith("ubfmpc ") for e in examples) >= 3  # its examples, in the help
+    for example in examples:
+        assert any(example in line for line in shown), f"{example!r} cut in {command} --help"
+    for param in cmd.params:
+        for name in (*param.opts, *param.secondary_opts):
+            if name.startswith("-"):
+                pattern = rf"(?<![\w-]){re.escape(name)}(?![\w…-])"
+                assert re.search(pattern, result.stdout), f"{name} cut in {command} --help"
+    assert not re.search(r"--[\w-]*…", result.stdout)  # no option name cut
+    assert "<bool>" not in result.stdout
+
+
+def test_run_help_says_figures_are_the_default() -> None:
+    result = runner.invoke(app, ["run", "--help"], env={"COLUMNS": "80"}, terminal_width=80)
+    assert "with --plot" not in result.stdout and "--no-plot" in result.stdout

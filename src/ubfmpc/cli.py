@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Annotated, Any, NoReturn
 
 import typer
 from rich.console import Console
+from typer.core import TyperCommand
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -38,6 +39,50 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     rich_markup_mode="markdown",
 )
+
+
+# Examples go in the epilog, one a line, where 80 columns show them whole (an option's help
+# column is too narrow for them).
+RUN_EXAMPLES = """**Examples**
+
+- `ubfmpc run configs/exp1.yaml` — Experiment I, into results/
+- `ubfmpc run configs/exp2.yaml --out results/exp2 --seed 3`
+- `ubfmpc run configs/exp1.yaml --set controller.horizon=20`
+- `ubfmpc run configs/exp1.yaml --set model.discretization=euler --no-plot`
+"""
+SWEEP_EXAMPLES = """**Examples**
+
+- `ubfmpc sweep` — the paper's sweep, configs/paper.yaml
+- `ubfmpc sweep configs/exp2.yaml --seeds 0:3 --jobs 2 --out results/h.h5`
+- `ubfmpc sweep configs/exp2.yaml --grid controller.horizon=5,10,20`
+
+A noise study, the sensor's bound and the estimator's r advancing together:
+
+```
+ubfmpc sweep configs/exp2.yaml --estimators ubf --costs incf \\
+  --zip sensor.noise_bound=[1e-3,1e-3,1e-3],[2e-3,2e-3,2e-3] \\
+  --zip estimator.r=[1e-3,1e-3,1e-3],[2e-3,2e-3,2e-3]
+```
+"""
+REPORT_EXAMPLES = """**Examples**
+
+- `ubfmpc report results/paper/sweep.h5` — the report beside the archive
+- `ubfmpc report results/h.h5 --out results/h-report --format md`
+- `ubfmpc report results/h.h5 --no-archive-tables` — a read-only archive
+"""
+
+
+class HelpCommand(TyperCommand):
+    """A command whose ``--help`` reads at 80 columns: a flag (``--plot/--no-plot``, ``--help``)
+    shows no ``<bool>`` type, which only narrowed the description column."""
+
+    def format_help(self, ctx: Any, formatter: Any) -> None:
+        for param in self.get_params(ctx):
+            if getattr(param, "is_flag", False):
+                param.metavar = ""
+        super().format_help(ctx, formatter)
+
+
 # Full-width tables when the output goes to a file or a pipe, not rich's 80-column default.
 err = Console(stderr=True, width=None if sys.stderr.isatty() else 160)
 out = Console(width=None if sys.stdout.isatty() else 160)
@@ -50,7 +95,8 @@ MaxSamplesOpt = Annotated[
     typer.Option(
         "--max-samples",
         min=1,
-        help="Refuse a run of more samples than this (its duration / Ts). [default: 10⁷]",
+        metavar="N",
+        help="Refuse a run of more samples than this (duration / Ts). [default: 10⁷]",
         show_default=False,
     ),
 ]
@@ -59,8 +105,8 @@ MaxMemoryOpt = Annotated[
     typer.Option(
         "--max-memory",
         min=0.0,
-        help="Refuse a run that needs more memory than this [GiB]; 0: half the RAM, shared by "
-        "the parallel workers.",
+        metavar="GiB",
+        help="Refuse a run that needs more memory; 0: half the RAM, shared by the workers.",
     ),
 ]
 SetOpt = Annotated[
@@ -68,8 +114,8 @@ SetOpt = Annotated[
     typer.Option(
         "--set",
         "-s",
-        help="Override a config key, `key.path=value` (YAML value), repeatable; e.g. "
-        "`--set controller.horizon=20 --set model.discretization=euler`.",
+        metavar="KEY=VALUE",
+        help="Override a config key (a YAML value); repeatable.",
         show_default=False,
     ),
 ]
@@ -122,7 +168,7 @@ def _load(config: Path, overrides: list[str]) -> Config:
         _fail(exc.problems)
 
 
-@app.command()
+@app.command(cls=HelpCommand)
 def validate(config: ConfigArg, set_: SetOpt = None) -> None:
     """Check a config and print it fully resolved (every key, defaults filled in).
 
@@ -259,20 +305,21 @@ def _run_figures(result: RunResult, plant: Any, out_dir: Path, stem: str) -> lis
     return figures
 
 
-@app.command()
+@app.command(cls=HelpCommand, epilog=RUN_EXAMPLES)
 def run(
     config: ConfigArg,
     out_dir: Annotated[
-        Path, typer.Option("--out", "-o", help="Directory for the archive and the figures.")
+        Path,
+        typer.Option("--out", "-o", metavar="DIR", help="Directory for the archive and figures."),
     ] = Path("results"),
     set_: SetOpt = None,
     seed: Annotated[
-        int | None, typer.Option(help="Seed of the run (overrides the config's `seed`).")
+        int | None, typer.Option(metavar="N", help="Seed of the run (overrides the config's).")
     ] = None,
     plot: Annotated[bool, typer.Option(help="Write PNG figures beside the archive.")] = True,
     force: Annotated[
         bool,
-        typer.Option(help="Replace an archive of the same name that holds a different run."),
+        typer.Option("--force", help="Replace an archive of this name holding another run."),
     ] = False,
     max_samples: MaxSamplesOpt = None,
     max_memory: MaxMemoryOpt = 0.0,
@@ -281,8 +328,9 @@ def run(
 
     Writes `OUT/<name>-<estimator>-<cost>-s<seed>.h5` — with `--set`, the name also carries the
     first 8 hex digits of the run id (`…-s0-1a2b3c4d.h5`), so runs with other settings never
-    collide — and, with `--plot`, PNG figures beside it (outputs vs reference, tracking error,
-    inputs, estimate with its box, and the plant's drawing: the robot's XY path), then prints
+    collide — and, unless `--no-plot`, PNG figures beside it (outputs vs reference, tracking
+    error, inputs, estimate with its box, and the plant's drawing: the robot's XY path); OUT
+    is created if missing. Then prints
     the figures of merit (beside the paper's Table I for the robot) and any warnings. Exits 1
     if the run failed numerically (the failed run is archived with the step and the reason), 2
     on bad input or when the output cannot be written, 130 on Ctrl-C and 143 on SIGTERM
@@ -336,7 +384,7 @@ def run(
         _fail([f"the run failed at {result.error}"], code=1)
 
 
-@app.command()
+@app.command(cls=HelpCommand)
 def show(
     archive: Annotated[Path, typer.Argument(help="An HDF5 archive written by ubfmpc.")],
     verify: Annotated[
@@ -402,7 +450,7 @@ def _csv(text: str | None) -> list[str] | None:
     return None if text is None else [v.strip() for v in text.split(",") if v.strip()]
 
 
-@app.command()
+@app.command(cls=HelpCommand, epilog=SWEEP_EXAMPLES)
 def sweep(
     configs: Annotated[
         list[Path] | None,
@@ -413,20 +461,22 @@ def sweep(
         ),
     ] = None,
     estimators: Annotated[
-        str | None, typer.Option(help="Comma-separated estimators. [default: ubf,win]")
+        str | None,
+        typer.Option(metavar="LIST", help="Comma-separated estimators. [default: ubf,win]"),
     ] = None,
     costs: Annotated[
-        str | None, typer.Option(help="Comma-separated costs. [default: stcf,incf]")
+        str | None, typer.Option(metavar="LIST", help="Comma-separated costs. [default: stcf,incf]")
     ] = None,
     seeds: Annotated[
-        str | None, typer.Option(help="Seeds: `a:b` (b exclusive), `a,b,c` or one. [default: 0:5]")
+        str | None,
+        typer.Option(metavar="SEEDS", help="`a:b` (b excluded), `a,b,c` or one. [default: 0:5]"),
     ] = None,
     set_: SetOpt = None,
     grid: Annotated[
         list[str] | None,
         typer.Option(
-            help="Another grid axis, `key.path=v1,v2,…`, repeatable; e.g. "
-            "`--grid controller.horizon=5,10,20`.",
+            metavar="KEY=V1,V2",
+            help="A grid axis (every combination with the others); repeatable.",
             show_default=False,
         ),
     ] = None,
@@ -434,20 +484,20 @@ def sweep(
         list[str] | None,
         typer.Option(
             "--zip",
-            help="Axes that advance together, `key.path=v1,v2,…`, repeatable; every --zip axis "
-            "needs the same number of values, e.g. `--zip sensor.noise_bound=[1e-3,1e-3,1e-3],"
-            "[2e-3,2e-3,2e-3] --zip estimator.r=[1e-3,1e-3,1e-3],[2e-3,2e-3,2e-3]`.",
+            metavar="KEY=V1,V2",
+            help="Axes that advance together (as many values each); repeatable.",
             show_default=False,
         ),
     ] = None,
     jobs: Annotated[
-        int, typer.Option("--jobs", "-j", min=1, help="Parallel worker processes.")
+        int, typer.Option("--jobs", "-j", min=1, metavar="N", help="Parallel worker processes.")
     ] = 1,
     dask: Annotated[
         str | None,
         typer.Option(
-            help="Run on a Dask cluster: a scheduler address `tcp://host:port`, or `local` for a "
-            "LocalCluster of --jobs workers on 127.0.0.1 (needs `pip install 'ubfmpc[dask]'`).",
+            metavar="ADDRESS",
+            help="Run on a Dask cluster: `tcp://host:port`, or `local` (--jobs workers here); "
+            "needs `pip install 'ubfmpc[dask]'`.",
             show_default=False,
         ),
     ] = None,
@@ -456,12 +506,16 @@ def sweep(
         typer.Option(
             "--out",
             "-o",
-            help="The archive. [default: a sweep file's `out`, else results/sweep.h5]",
+            metavar="FILE",
+            help="The archive (its directory is created if missing). [default: a sweep file's "
+            "`out`, else results/sweep.h5]",
         ),
     ] = None,
-    fail_fast: Annotated[bool, typer.Option(help="Stop at the first failed run.")] = False,
+    fail_fast: Annotated[
+        bool, typer.Option("--fail-fast", help="Stop at the first failed run.")
+    ] = False,
     retry_failed: Annotated[
-        bool, typer.Option(help="Recompute runs the archive holds as failed.")
+        bool, typer.Option("--retry-failed", help="Recompute runs archived as failed.")
     ] = False,
     max_samples: MaxSamplesOpt = None,
     max_memory: MaxMemoryOpt = 0.0,
@@ -600,29 +654,33 @@ def _run_sweep_with_progress(
         bar.stop()
 
 
-@app.command()
+@app.command(cls=HelpCommand, epilog=REPORT_EXAMPLES)
 def report(
     archive: Annotated[Path, typer.Argument(help="An HDF5 archive of ubfmpc runs (a sweep).")],
     out_dir: Annotated[
         Path | None,
-        typer.Option("--out", "-o", help="Directory for the report. [default: beside the archive]"),
+        typer.Option(
+            "--out",
+            "-o",
+            metavar="DIR",
+            help="Directory for the report. [default: beside the archive]",
+        ),
     ] = None,
     formats: Annotated[
-        str, typer.Option("--format", "-f", help="Comma-separated table formats: md, csv, tex.")
+        str,
+        typer.Option("--format", "-f", metavar="LIST", help="Comma-separated table formats."),
     ] = "md,csv,tex",
     archive_tables: Annotated[
         bool,
-        typer.Option(
-            help="Write /tables/study and /tables/table1 into the archive (off: leave it "
-            "untouched, e.g. a read-only archive)."
-        ),
+        typer.Option(help="Write the tables into the archive too (off: leave it untouched)."),
     ] = True,
     paper_config: Annotated[
         list[Path] | None,
         typer.Option(
             "--paper-config",
-            help="A config that defines the paper's settings (repeatable; e.g. your own variant "
-            "of configs/exp1.yaml). [default: configs/exp1.yaml and configs/exp2.yaml]",
+            metavar="YAML",
+            help="A config of the paper's settings; repeatable. [default: configs/exp1.yaml, "
+            "configs/exp2.yaml]",
             show_default=False,
         ),
     ] = None,
@@ -702,7 +760,7 @@ def report(
     err.print(f"[green]report:[/] {target / 'report.md'} ({len(rep.files)} files)")
 
 
-@app.command()
+@app.command(cls=HelpCommand)
 def compare(
     runs: Annotated[
         list[str],
