@@ -241,3 +241,23 @@ def test_a_malformed_dask_address_is_one_line_and_writes_nothing(tmp_path: Path,
     assert res.exit_code == 2 and res.stderr.count("error:") == 1
     assert "scheduler address like tcp://host:8786" in res.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_an_interrupt_inside_a_kernel_while_the_config_is_checked_is_no_failed_run(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A kill of the sweep reaches a worker as the CLI's SIGTERM interrupt, which numba wraps in
+    a SystemError when it lands inside a compiled kernel (the robot's kinematics check the config
+    too): the worker must stop, not archive the run as failed (it was a flaky 'worker error')."""
+    from ubfmpc.sweep import executors
+
+    def interrupted(*args: object, **kwargs: object) -> None:
+        try:
+            raise KeyboardInterrupt("SIGTERM")
+        except KeyboardInterrupt as exc:
+            raise SystemError("CPUDispatcher returned a result with an exception set") from exc
+
+    monkeypatch.setattr(executors, "validate_config", interrupted)
+    task = executors.Task(run_id="0" * 16, config={}, label="t")
+    with pytest.raises(KeyboardInterrupt, match="SIGTERM"):
+        executors.run_task(task)

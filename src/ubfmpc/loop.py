@@ -218,6 +218,15 @@ class LoopSetup:
     u_prev: np.ndarray | None = None
 
 
+def raise_interrupt(exc: BaseException) -> None:
+    """Re-raise the interrupt behind ``exc`` if it is one: a signal handler that raises inside a
+    numba kernel (Ctrl-C, or the CLI's SIGTERM subclass of KeyboardInterrupt) surfaces as a
+    ``SystemError`` whose cause is the interrupt; otherwise return."""
+    interrupt = exc.__cause__ or exc.__context__
+    if isinstance(exc, SystemError) and isinstance(interrupt, KeyboardInterrupt):
+        raise interrupt from None
+
+
 def simulate(
     setup: LoopSetup,
     rng: np.random.Generator,
@@ -362,9 +371,7 @@ def simulate(
                     caller_error = exc
                     break
     except SystemError as exc:  # a signal handler raised inside a numba kernel: an interrupt
-        interrupt = exc.__cause__ or exc.__context__
-        if isinstance(interrupt, KeyboardInterrupt):  # Ctrl-C, or the CLI's SIGTERM subclass
-            raise interrupt from None
+        raise_interrupt(exc)
         raise
     except _RUN_FAULTS as exc:
         status = "failed"

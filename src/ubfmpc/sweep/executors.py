@@ -22,7 +22,7 @@ from ..config import (
     to_yaml,
     validate_config,
 )
-from ..loop import TIMING_PARTS, RunResult
+from ..loop import TIMING_PARTS, RunResult, raise_interrupt
 from .spec import SweepError, Task
 
 
@@ -66,7 +66,9 @@ def run_task(task: Task) -> RunOutcome:
     try:
         result, metrics = measured_run(validate_config(task.config, task.label, task.search_path))
     except (Exception, SystemExit) as exc:  # a bug, a resource problem, a plant's sys.exit:
-        # archive it as a failed run (Ctrl-C is the driver's, never a run's failure)
+        # archive it as a failed run (Ctrl-C is the driver's, never a run's failure, also when
+        # it arrives inside a compiled kernel while the config is checked)
+        raise_interrupt(exc)
         detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
         return RunOutcome(task, failed_result(task, f"worker error: {detail}"), {})
     return RunOutcome(task, result, metrics)
