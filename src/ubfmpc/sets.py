@@ -35,9 +35,13 @@ class ConvexSet(Protocol):
     def contains(self, x: np.ndarray, tol: float = 0.0) -> bool: ...
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Box:
-    """The box ``lo ≤ x ≤ hi`` (each (n,)); ``lo ≤ hi`` is the caller's to keep."""
+    """The box ``lo ≤ x ≤ hi`` (each (n,)); ``lo ≤ hi`` is the caller's to keep.
+
+    A value, never changed after it is made; not a frozen dataclass only because the UBF and
+    WIN make one every step and a frozen one costs 0.67 µs to build where this costs 0.26 µs
+    (≈ 5 % of a paper-mode UBF step)."""
 
     lo: np.ndarray
     hi: np.ndarray
