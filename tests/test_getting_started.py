@@ -133,3 +133,19 @@ def test_help_reads_at_80_columns(command: str) -> None:
 def test_run_help_says_figures_are_the_default() -> None:
     result = runner.invoke(app, ["run", "--help"], env={"COLUMNS": "80"}, terminal_width=80)
     assert "with --plot" not in result.stdout and "--no-plot" in result.stdout
+
+
+def test_a_set_that_restates_a_default_keeps_the_files_name(tmp_path: Path) -> None:
+    """Issue 23 item 5: `--set controller.cost=incf` (the file's own value) is the same run, so it
+    is written under the plain name, not a second file with the run id; a real change is not."""
+    base = ["run", "configs/double-integrator.yaml", "--out", str(tmp_path), "--no-plot"]
+    first = CliRunner().invoke(app, base)
+    assert first.exit_code == 0, first.output
+    again = CliRunner().invoke(app, [*base, "--set", "controller.cost=incf"])
+    assert again.exit_code == 0, again.output
+    other = CliRunner().invoke(app, [*base, "--set", "controller.cost=stcf"])
+    assert other.exit_code == 0, other.output
+    names = sorted(p.name for p in tmp_path.glob("*.h5"))
+    plain = "double-integrator-ubf-incf-s0.h5"
+    assert len(names) == 2 and plain in names, names
+    assert any(n.startswith("double-integrator-ubf-stcf-s0-") for n in names), names

@@ -334,21 +334,21 @@ def run(
 ) -> None:
     """Run one closed-loop experiment: simulate, archive (HDF5) and plot.
 
-    Writes `OUT/<name>-<estimator>-<cost>-s<seed>.h5` — with `--set`, the name also carries the
-    first 8 hex digits of the run id (`…-s0-1a2b3c4d.h5`), so runs with other settings never
-    collide — and, unless `--no-plot`, PNG figures beside it (outputs vs reference, tracking
-    error, inputs, estimate with its box, and the plant's drawing: the robot's XY path); OUT
-    is created if missing. Then prints
-    the figures of merit (beside the paper's Table I for the robot) and any warnings. Exits 1
-    if the run failed numerically (the failed run is archived with the step and the reason), 2
-    on bad input or when the output cannot be written, 130 on Ctrl-C and 143 on SIGTERM
-    (nothing written).
+    Writes `OUT/<name>-<estimator>-<cost>-s<seed>.h5` — with a `--set` that changes the
+    resolved config, the name also carries the first 8 hex digits of the run id
+    (`…-s0-1a2b3c4d.h5`), so runs with other settings never collide — and, unless
+    `--no-plot`, PNG figures beside it (outputs vs reference, tracking error, inputs, estimate
+    with its box, and the plant's drawing: the robot's XY path); OUT is created if missing.
+    Then prints the figures of merit (beside the paper's Table I for the robot) and any
+    warnings. Exits 1 if the run failed numerically (the failed run is archived with the step
+    and the reason), 2 on bad input or when the output cannot be written, 130 on Ctrl-C and 143
+    on SIGTERM (nothing written).
     """
     from .api import archive_path, check_replace
     from .archive import ArchiveError
     from .atomic import OutputDirError, make_output_dir
     from .budget import Budget, budget_problems
-    from .config import build_plant
+    from .config import build_plant, resolved_dict
 
     overrides = list(set_ or []) + ([f"seed={seed}"] if seed is not None else [])
     cfg = _load(config, overrides)
@@ -357,7 +357,11 @@ def run(
     over = budget_problems(cfg, info.n, info.nu, info.ny, budget)
     if over:
         _fail([f"{config}: {p}" for p in over])
-    path = archive_path(out_dir, cfg, with_id=bool(set_))
+    # a --set that leaves the resolved config as the file has it (a default restated) is no
+    # other setting: the run keeps the file's name
+    seeded = [f"seed={seed}"] if seed is not None else []
+    changed = bool(set_) and resolved_dict(cfg) != resolved_dict(_load(config, seeded))
+    path = archive_path(out_dir, cfg, with_id=changed)
     try:
         make_output_dir(out_dir)
         if not force:
