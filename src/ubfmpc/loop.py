@@ -308,7 +308,8 @@ def simulate(
         bound, bound_of = _divergence_bound(setup)
         for k in range(T):
             stage, plant_code = "the estimator", False
-            x_hat[k], x_lo[k], x_hi[k] = est.x_hat, est.x_lo, est.x_hi
+            box = est.set.hull()  # once a step: a zonotope's or an ellipsoid's hull is work
+            x_hat[k], x_lo[k], x_hi[k] = est.x_hat, box.lo, box.hi
             if est.rho_hat is not None and est.r_hat is not None:
                 rho_hat[k], r_hat[k] = est.rho_hat, est.r_hat
                 has_bounds = True
@@ -317,8 +318,8 @@ def simulate(
                     recorded[name] = np.full((T, *np.shape(value)), nan)
                 recorded[name][k] = value
             _bounded("the state estimate", est.x_hat, k, bound, info, bound_of)
-            _finite("the estimate's box x_lo", est.x_lo, k)
-            _finite("the estimate's box x_hi", est.x_hi, k)
+            _finite("the estimate's box x_lo", box.lo, k)
+            _finite("the estimate's box x_hi", box.hi, k)
 
             seen = Estimate.point(x_k) if state_feedback else est
             x_ctrl = seen.x_hat
