@@ -10,7 +10,7 @@ horizon, ŷ_{k+j} = C x_{k+j} predicted from x_k = x̂_k by x_{k+j+1} = A x_{k+j
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -68,12 +68,25 @@ class MPCSolution:
     U : ndarray, shape (N nu,)
         Whole input sequence (u_k, …, u_{k+N−1}) (eq. 15).
     J : float
-        Optimal cost J = ‖c_z‖² (eq. 28); with bounds, the cost (eq. 13) at the bounded optimum.
+        Optimal cost J = ‖c_z‖² (eq. 28); with constraints, the cost (eq. 13, plus the soft
+        penalties) at the constrained optimum.
+    infeasible : bool
+        The hard problem of this step had no solution; this is the fallback's (its hard rows
+        other than input boxes made soft, :meth:`~ubfmpc.mpc.constraints.StageRows.fallback`).
+    active : ndarray of bool, shape (number of constraints,)
+        Constraint c of ``settings.constraints`` holds with equality (or is exceeded, when
+        soft) on some row of some stage of the plan U; empty without constraints.
+    iterations : int
+        Iterations of the constrained solver (active-set changes or interior-point steps);
+        0 when the unconstrained solution was taken.
     """
 
     u: np.ndarray
     U: np.ndarray
     J: float
+    infeasible: bool = False
+    active: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    iterations: int = 0
 
 
 class MPCSolver(Protocol):
