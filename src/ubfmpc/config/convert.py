@@ -58,7 +58,7 @@ def mpc_settings(cfg: Config, ny: int | None = None, nu: int | None = None) -> M
         q_yw=_diag(c.q_yw, ny),
         q_dy=q_dy,
         q_u=_diag(c.q_u, nu),
-        constraints=c.constraints(),
+        constraints=c.constraint_values(),
         solver=c.solver,
     )
 
@@ -71,7 +71,7 @@ def resolved_yaml(cfg: Config) -> str:
 def loop_setup(cfg: Config) -> LoopSetup:
     """The config as the numeric objects of the closed loop (the one place this happens)."""
     plant, info = build_plant(cfg)
-    p = cfg.plant
+    p, u_prev = cfg.plant, cfg.controller.u_prev
     return LoopSetup(
         plant=plant,
         info=info,
@@ -93,4 +93,5 @@ def loop_setup(cfg: Config) -> LoopSetup:
         seed=cfg.seed,
         config_yaml=resolved_yaml(cfg),
         config=resolved_dict(cfg),
+        u_prev=None if u_prev is None else np.asarray(u_prev, dtype=float),
     )

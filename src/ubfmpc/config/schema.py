@@ -21,7 +21,7 @@ import dataclasses
 import functools
 import math
 from collections.abc import Callable, Mapping, Sequence
-from typing import TYPE_CHECKING, Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal, cast
 
 import numpy as np
 from pydantic import (
@@ -42,6 +42,7 @@ from pydantic import (
 from ..estimators import ESTIMATORS
 from ..mpc import Constraint, InputBox, support_problem
 from ..mpc.base import SOLVER_NAMES
+from ..mpc.constraints import CONSTRAINT_TYPES, Soft, input_bounds
 from ..options import option_types
 from ..plants import (
     LTI,
@@ -311,6 +312,108 @@ else:  # the common keys and one section per estimator with options, from the re
     )
 
 
+def _open_side(value: Any, key: str, sign: int) -> float | list[float | None] | None:
+    """A side of a constraint as the resolved config stores it: a number or a non-empty list of
+    numbers, ``null`` where it is open. ``sign`` is the side's open end: −1 for a lower side
+    (``-.inf`` or null open it), +1 for an upper side or ``max`` (``.inf`` or null)."""
+    end = "-.inf" if sign < 0 else ".inf"
+
+    def one(x: Any) -> float | None:
+        if x is None:
+            return None
+        if isinstance(x, bool) or not isinstance(x, int | float) or math.isnan(x):
+            shown = f"{x!r:.40}" if isinstance(x, str) else repr(x)
+            raise ValueError(f"{key}: expected a number, {end} or null, got {shown}")
+        if math.isinf(x):
+            if x * sign > 0:
+                return None
+            raise ValueError(f"{key}: {x:g} bounds nothing; leave the side open with {end} or null")
+        return float(x)
+
+    if isinstance(value, list | tuple):
+        if not value:
+            raise ValueError(f"{key}: expected a number or a list of numbers, got []")
+        return [one(x) for x in value]
+    return one(value)
+
+
+def _negated(side: float | list[float | None] | None) -> float | list[float | None] | None:
+    """−side, an open side (null) staying open."""
+    if isinstance(side, list):
+        return [None if x is None else -x for x in side]
+    return None if side is None else -side
+
+
+Side = float | list[float | None] | None
+
+
+class SoftSpec(_Model):
+    weight: PosFloat = Field(
+        description="ℓ1 weight of the slack s ≥ 0 of each row, added to the cost as weight·s"
+    )
+    quadratic: NonNegFloat = Field(0.0, description="weight of s² added to the cost (default 0)")
+
+
+class ConstraintSpec(_Model):
+    """One item of ``controller.constraints`` (docs/constraints.md)."""
+
+    kind: Literal[tuple(CONSTRAINT_TYPES)] = Field(  # type: ignore[valid-type]
+        description=f"what is bounded: {', '.join(CONSTRAINT_TYPES)}"
+    )
+    lower: Side = Field(None, description="lower side: a number or a list, null / -.inf: open")
+    upper: Side = Field(None, description="upper side: a number or a list, null / .inf: open")
+    max: Side = Field(
+        None,
+        exclude=True,
+        description="symmetric bound, lower = -max and upper = max (stored as those)",
+    )
+    relative: StrictBool = Field(False, description="output only: bound C x - w (a corridor)")
+    soft: SoftSpec | None = Field(None, description="hard when null; else its slack penalty")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _sides(cls, data: Any) -> Any:
+        """``max`` resolved into ``lower`` and ``upper``; ``±.inf`` stored as null (open)."""
+        if not isinstance(data, dict):
+            return data
+        data = dict(data)
+        if "max" in data:
+            if "lower" in data or "upper" in data:
+                raise ValueError("max: give max (symmetric) or lower and upper, not both")
+            side = data["max"] = _open_side(data["max"], "max", +1)
+            if any(x is not None and x < 0 for x in (side if isinstance(side, list) else [side])):
+                raise ValueError(f"max: expected numbers ≥ 0, got {side}")
+            data["lower"], data["upper"] = _negated(side), side
+        elif "lower" not in data and "upper" not in data:
+            raise ValueError("expected a bound: lower, upper, or max (lower = -max, upper = max)")
+        else:
+            data["lower"] = _open_side(data.get("lower"), "lower", -1)
+            data["upper"] = _open_side(data.get("upper"), "upper", +1)
+        return data
+
+    @model_validator(mode="after")
+    def _relative_outputs_only(self) -> ConstraintSpec:
+        if self.relative and self.kind != "output":
+            raise ValueError(f"relative: only an output bound can be relative, not {self.kind}")
+        return self
+
+    def value(self) -> Constraint:
+        """The constraint value (:mod:`ubfmpc.mpc.constraints`), open sides as ∓inf."""
+
+        def side(v: Side, open_at: float) -> np.ndarray:
+            items = v if isinstance(v, list) else [v]
+            return np.array([open_at if x is None else x for x in items], dtype=float)
+
+        soft = None if self.soft is None else Soft(self.soft.weight, self.soft.quadratic)
+        extra = {"relative": self.relative} if self.kind == "output" else {}
+        lower, upper = side(self.lower, -np.inf), side(self.upper, np.inf)
+        return cast(Constraint, CONSTRAINT_TYPES[self.kind](lower, upper, soft, **extra))
+
+
+#: The plant size each constraint kind's sides have.
+CONSTRAINT_SIZES = {"input": "nu", "input_rate": "nu", "output": "ny", "state": "n"}
+
+
 class Controller(_Model):
     horizon: StrictInt = Field(10, ge=1, description="N, prediction = control horizon [steps]")
     cost: Literal["stcf", "incf"] = Field(
@@ -324,6 +427,19 @@ class Controller(_Model):
     u_max: PosWeight | None = Field(
         None, description="optional input bound |u| <= u_max, scalar or nu values"
     )
+    # the empty list and null are left out of the resolved config: existing run ids stay
+    constraints: list[ConstraintSpec] = Field(
+        default_factory=list,
+        exclude_if=lambda v: not v,
+        description="constraints on every step of the horizon: input, input_rate, output or "
+        "state, hard or soft (docs/constraints.md); empty: none",
+    )
+    u_prev: Vec | None = Field(
+        None,
+        exclude_if=lambda v: v is None,
+        description="u_{-1}, the input taken as applied before the first step (nu values; "
+        "null: zero), the first input_rate row's reference",
+    )
     solver: Literal[SOLVER_NAMES] = Field(  # type: ignore[valid-type]
         "auto",
         description="qr: the paper's condensed QR (eq. 24-28); riccati: square-root Riccati, "
@@ -331,13 +447,15 @@ class Controller(_Model):
         "constraint, else qr",
     )
 
-    def constraints(self) -> tuple[Constraint, ...]:
-        """The constraint values of this section (``u_max``: a symmetric input box)."""
-        return () if self.u_max is None else (InputBox.symmetric(self.u_max),)
+    def constraint_values(self) -> tuple[Constraint, ...]:
+        """The constraint values of this section (:mod:`ubfmpc.mpc.constraints`): those of
+        ``constraints`` in their order, then ``u_max`` (a symmetric hard input box)."""
+        boxed = () if self.u_max is None else (InputBox.symmetric(self.u_max),)
+        return (*(c.value() for c in self.constraints), *boxed)
 
     @model_validator(mode="after")
     def _solver_supports_constraints(self) -> Controller:
-        problem = support_problem(self.solver, self.constraints())
+        problem = support_problem(self.solver, self.constraint_values())
         if problem is not None:
             raise ValueError(f"solver: {problem}")
         return self
@@ -458,11 +576,35 @@ class Config(_Model):
         need("controller.q_dy", c.q_dy, "ny", scalar=True)
         need("controller.q_u", c.q_u, "nu", scalar=True)
         need("controller.u_max", c.u_max, "nu", scalar=True)
+        need("controller.u_prev", c.u_prev, "nu")
+        for i, spec in enumerate(c.constraints):
+            for side in ("lower", "upper") if spec.max is None else ("max",):
+                key = f"controller.constraints[{i}].{side}"
+                need(key, getattr(spec, side), CONSTRAINT_SIZES[spec.kind], scalar=True)
+        if not problems:
+            problems = _constraint_problems(c, info.n, info.nu, info.ny)
         if not problems:
             problems = _domain_problems(plant, self)
         if problems:
             raise ValueError("\n".join(problems))
         return self
+
+
+def _constraint_problems(c: Controller, n: int, nu: int, ny: int) -> list[str]:
+    """Each constraint's sides, which must not cross, and the hard input boxes (the list's and
+    ``u_max``), which must overlap."""
+    problems = []
+    for i, spec in enumerate(c.constraints):
+        try:
+            spec.value().sized(n, nu, ny)
+        except ValueError as exc:
+            problems.append(f"controller.constraints[{i}]: {exc}")
+    if not problems:
+        try:
+            input_bounds(c.constraint_values(), nu)
+        except ValueError as exc:
+            problems.append(f"controller.constraints: {exc} (with u_max, if set)")
+    return problems
 
 
 def _domain_problems(plant: Any, cfg: Config) -> list[str]:

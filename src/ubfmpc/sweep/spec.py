@@ -18,6 +18,7 @@ from ..config import (
     YAMLError,
     apply_overrides,
     build_plant,
+    override_item,
     parse_override,
     parse_yaml,
     read_yaml,
@@ -137,7 +138,18 @@ def parse_grid(items: Sequence[str], option: str = "--grid") -> dict[str, list[A
 
 
 def _yaml_value(value: Any) -> str:
-    return canonical_json(value)  # JSON is YAML: an unambiguous override value
+    """An axis value as override text: its canonical JSON (JSON is YAML, unambiguous), or
+    where JSON has no word for it (``.inf`` of an open constraint side) its YAML."""
+    if isinstance(value, float | list | dict) and _non_finite(value):
+        return override_item("", value).removeprefix("=")
+    return canonical_json(value)
+
+
+def _non_finite(value: Any) -> bool:
+    if isinstance(value, float):
+        return not math.isfinite(value)
+    items = value.values() if isinstance(value, dict) else value if isinstance(value, list) else ()
+    return any(_non_finite(v) for v in items)
 
 
 def _str_list(path: Path, key: str, value: Any) -> list[str]:
