@@ -280,6 +280,9 @@ def _summary_table(cfg: Config, result: RunResult, metrics: dict) -> None:
             highlight=False,
         )
 
+    if "constraint_violated_steps" in metrics:
+        out.print(_constraints_table(result, metrics))
+
     def shown(metric: str) -> str:
         scale, unit, fmt = display_unit(metric)
         return f"{fmt.format(metrics[metric] * scale)} {unit}"
@@ -293,6 +296,26 @@ def _summary_table(cfg: Config, result: RunResult, metrics: dict) -> None:
         f"real-time factor {metrics['real_time_factor']:.1f} "
         f"at Ts = {cfg.sampling_period * 1e3:g} ms"
     )
+
+
+def _constraints_table(result: RunResult, metrics: dict) -> Any:
+    """The figures of merit of each constraint (docs/constraints.md), and the fallbacks."""
+    from rich.table import Table
+
+    from .metrics import constraint_label
+
+    steps = max(result.steps - 1, 0)
+    t = Table(title=f"constraints: {int(metrics['infeasible_steps'])} of {result.steps} MPC steps "
+                    "fell back (hard problem infeasible)")  # fmt: skip
+    t.add_column("constraint")
+    t.add_column("active in the plan (steps)", justify="right")
+    t.add_column(f"violated by the true plant (of {steps} steps)", justify="right")
+    t.add_column("largest violation", justify="right")
+    for i, c in enumerate(result.constraints):
+        t.add_row(constraint_label(i, c), str(int(metrics["constraint_active_steps"][i])),
+                  str(int(metrics["constraint_violated_steps"][i])),
+                  f"{metrics['constraint_max_violation'][i]:.3g}")  # fmt: skip
+    return t
 
 
 def _run_figures(result: RunResult, plant: Any, out_dir: Path, stem: str) -> list[Path]:
@@ -439,17 +462,26 @@ def show(
     t.add_column("seed", justify="right")
     t.add_column("steps", justify="right")
     t.add_column("rmse_y [10⁻³]", justify="right", no_wrap=True)
+    constrained = any("infeasible_steps" in r.metrics for r in runs)
+    if constrained:  # the constraints' figures (docs/constraints.md)
+        t.add_column("fell back (steps)", justify="right")
+        t.add_column("violated (steps, per constraint)", justify="right")
     t.add_column("status")
     for r in runs:
         rmse = r.metrics.get("rmse_y")
         rmse_s = "—" if rmse is None else " ".join(f"{v * 1e3:.3f}" for v in np.ravel(rmse))
+        limits = []
+        if constrained:
+            violated = r.metrics.get("constraint_violated_steps")
+            per = "—" if violated is None else " ".join(map(str, np.ravel(violated)))
+            limits = [str(r.metrics.get("infeasible_steps", "—")), per]
         status = "complete" if r.status == "complete" else f"[red]{r.status}[/]: {r.error}"
         if r.warnings:
             status += f" [yellow]({len(r.warnings)} warning{'s' if len(r.warnings) > 1 else ''})[/]"
         flat = flatten(r.config)
         axes = [axis_text(flat.get(k)) if r.config else "—" for k in swept]
         t.add_row(r.run_id, r.name, *axes, f"{r.estimator} & {r.cost}", str(r.seed),
-                  str(r.steps), rmse_s, status)  # fmt: skip
+                  str(r.steps), rmse_s, *limits, status)  # fmt: skip
     out.print(t)
     differ = varying_keys([r.config for r in runs], ignore=("seed", "name"))
     if differ:

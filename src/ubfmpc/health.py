@@ -1,7 +1,7 @@
 """Health of a run: warnings when the data contradict the assumptions of the estimator.
 
 A function of the config and the data only — never of the machine (no real-time warnings) — so a
-run warns the same on every machine and executor. Three rules:
+run warns the same on every machine and executor. Four rules:
 
 * **empty intersections** above :data:`EMPTY_EVENTS_LIMIT` (1 %) of the steps: the data do not fit
   the estimator's bounds ρ, r (the UBF had to inflate r or keep its prediction; WIN's LP failed);
@@ -11,7 +11,10 @@ run warns the same on every machine and executor. Three rules:
   docs/estimators.md §2.7 — while a run whose true noise is twice ``r`` falls to about 10 %);
 * a **declared mismatch**: ``estimator.r`` below the simulated ``sensor.noise_bound`` in some
   component — the estimator is told the noise is smaller than it is (also reported by
-  ``ubfmpc validate`` before anything runs).
+  ``ubfmpc validate`` before anything runs);
+* **infeasible hard constraints** at any step: the MPC fell back to the soft problem there
+  (``events/infeasible``), so the plan of that step violates a hard constraint. The run goes
+  on and completes (exit status 0): the warning, not a failure, is how it is told.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from .loop import RunResult
+from .mpc.constraints import FALLBACK
 
 #: Largest fraction of steps with empty-intersection events that passes without a warning.
 EMPTY_EVENTS_LIMIT = 0.01
@@ -60,6 +64,14 @@ def run_warnings(result: RunResult, config: Mapping[str, Any]) -> list[str]:
             f"{events} empty-intersection events in {steps} steps ({100 * events / steps:.1f} % "
             f"> {100 * EMPTY_EVENTS_LIMIT:g} %): the data contradict the estimator's bounds "
             "(estimator.rho, estimator.r)"
+        )
+    infeasible = 0 if result.events_infeasible is None else int(result.events_infeasible[:n].sum())
+    if infeasible:
+        out.append(
+            f"the hard constraints were infeasible at {infeasible} of {n} MPC steps "
+            f"(events/infeasible): those steps fell back to the soft problem, the hard rows "
+            f"other than input boxes softened with weight {FALLBACK.weight:g}, so their plans "
+            "violate a hard constraint (docs/constraints.md)"
         )
     x, lo, hi = result.x[:n], result.x_lo[:n], result.x_hi[:n]
     inside = ((lo <= x) & (x <= hi)).mean(axis=0)

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from .estimators import EmptyIntersectionError, Estimate, Estimator
-from .mpc import MPCSolver
+from .mpc import Constraint, MPCSolver
 from .plants import PLANT_ERRORS, PlantInfo, default_state_bound, describe, state_bound, stepper
 from .plants.base import DEFAULT_BOUND_FACTOR
 from .reference import Reference
@@ -52,6 +52,15 @@ class RunResult:
     cost_J : (T,) J_k = ‖c_z‖² (archived as the dataset ``cost``)
     timing : dict part → (T,) s, parts ``TIMING_PARTS``
     events_empty : (T,) int, UBF empty intersections or WIN infeasible LPs at step k
+    events_infeasible : (T,) int, 1 where step k's hard constraints were infeasible and the MPC
+        fell back to the soft problem (:meth:`~ubfmpc.mpc.constraints.StageRows.fallback`);
+        None for a run archived before it was recorded (read as none).
+    constraints : the MPC's constraints (``settings.constraints``, :mod:`ubfmpc.mpc.constraints`)
+        in their order; empty without. ``u_prev`` (nu,): the input taken as applied before the
+        first step, u_{−1} (None: zero).
+    active : (T, len(constraints)) bool, constraint c active on some row and stage of step k's
+        plan; iterations : (T,) int, the constrained solver's iterations at step k. Both None
+        without constraints.
     extras : dict name → array, optional additional trajectories (e.g. WIN ``rho_hat`` (T, n),
         ``r_hat`` (T, ny)); archived under the run group beside the required datasets.
     status : ``"complete"`` or ``"failed"``; ``error`` says why a failed run stopped, starting
@@ -84,6 +93,11 @@ class RunResult:
     timing: dict[str, np.ndarray]
     events_empty: np.ndarray
     extras: dict[str, np.ndarray] = field(default_factory=dict)
+    events_infeasible: np.ndarray | None = None
+    constraints: tuple[Constraint, ...] = ()
+    u_prev: np.ndarray | None = None
+    active: np.ndarray | None = None
+    iterations: np.ndarray | None = None
     status: str = "complete"
     error: str = ""
     steps: int = 0
@@ -288,6 +302,10 @@ def simulate(
     cost = np.full(T, nan)
     timing = {part: np.zeros(T) for part in TIMING_PARTS}
     events = np.zeros(T, dtype=np.int64)
+    infeasible = np.zeros(T, dtype=np.int64)
+    constraints = tuple(mpc.settings.constraints)
+    active = np.zeros((T, len(constraints)), dtype=bool)
+    iterations = np.zeros(T, dtype=np.int64)
     rho_hat = np.full((T, n), nan)
     r_hat = np.full((T, ny), nan)
     has_bounds = False
@@ -335,6 +353,9 @@ def simulate(
             sol = mpc.solve(A_k, B_k, seen, ref.preview(k, N), u_prev)  # step 3, eq. 24–28
             t2 = clock()
             A_rec[k], B_rec[k], u[k], cost[k] = A_k, B_k, sol.u, sol.J
+            infeasible[k], iterations[k] = sol.infeasible, sol.iterations
+            if sol.active.size:  # (none from a solver that does not report it)
+                active[k] = sol.active
             timing["model"][k], timing["controller"][k] = t1 - t0, t2 - t1
             _finite("the control input", sol.u, k)
             _finite("the MPC cost J", sol.J, k)
@@ -410,6 +431,11 @@ def simulate(
         timing=timing,
         events_empty=events,
         extras=extras,
+        events_infeasible=infeasible,
+        constraints=constraints,
+        u_prev=None if setup.u_prev is None else np.array(setup.u_prev, dtype=float),
+        active=active if constraints else None,
+        iterations=iterations if constraints else None,
         status=status,
         error=error,
         steps=steps,

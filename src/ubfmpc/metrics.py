@@ -7,9 +7,12 @@ rad/s], inputs in [N·m]); times in [s].
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .loop import TIMING_PARTS, RunResult
+from .mpc.constraints import Constraint, OutputBound, StageRows, stage_rows
 from .plants.base import PlantInfo
 
 #: The vector figures of merit and the plant signals their components belong to (the
@@ -25,22 +28,33 @@ COMPONENTS: dict[str, str] = {
 }
 
 
+#: The figures of merit with one value per constraint of the run (in the order of
+#: ``controller.constraints``, then ``u_max``), labelled by that index.
+PER_CONSTRAINT = (
+    "constraint_violated_steps",
+    "constraint_max_violation",
+    "constraint_active_steps",
+)
+
+
 def is_scalar(metric: str) -> bool:
     """True for the figures of merit that are one number (events, step times, real-time
     factor)."""
-    return metric in ("empty_events", "step_median", "step_p99", "real_time_factor") or (
+    scalars = ("empty_events", "infeasible_steps", "step_median", "step_p99", "real_time_factor")
+    return metric in scalars or (
         metric.startswith("timing_") and metric.endswith(("_median", "_p99"))
     )
 
 
 def component_names(metric: str, plant: PlantInfo, size: int) -> list[str]:
     """Labels of the ``size`` components of ``metric``: the plant's signal names for the
-    metrics of :data:`COMPONENTS`, else indices; ``[""]`` for one number."""
+    metrics of :data:`COMPONENTS`, else indices (always for :data:`PER_CONSTRAINT`: the
+    constraint's index); ``[""]`` for one number."""
     attr = COMPONENTS.get(metric)
     names = list(getattr(plant, attr)) if attr else []
     if len(names) == size:
         return names
-    return [str(i) for i in range(size)] if size > 1 else [""]
+    return [str(i) for i in range(size)] if size > 1 or metric in PER_CONSTRAINT else [""]
 
 
 def display_unit(metric: str) -> tuple[float, str, str]:
@@ -51,6 +65,8 @@ def display_unit(metric: str) -> tuple[float, str, str]:
         return 1e3, "10⁻³", "{:.3f}"
     if metric == "enclosure_rate":
         return 100.0, "%", "{:.1f}"
+    if metric == "constraint_max_violation":
+        return 1.0, "", "{:.3g}"
     if metric.startswith("step_"):
         return 1e3, "ms", "{:.2f}"
     if metric.startswith("timing_"):
@@ -69,6 +85,98 @@ def rmse(e: np.ndarray) -> np.ndarray:
     return np.sqrt(np.mean(e**2, axis=0))
 
 
+#: A row value outside its bound by at most this, relative to max(1, |bound|), is rounding
+#: (a plan on its bound, applied), not a violation.
+VIOLATION_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class TrueRows:
+    """The constraints' rows (:class:`~ubfmpc.mpc.constraints.StageRows`) evaluated on what the
+    true plant did: at step k = 0 … K−1 (K = steps − 1, the moves applied) on the applied input
+    u_k, the one before it u_{k−1} (u_{−1} = the run's ``u_prev``, zero when None) and the true
+    state x_{k+1} it led to (output rows on the noise-free C x_{k+1}), against the bounds of that
+    stage (a corridor shifted by w_{k+1}).
+
+    Attributes
+    ----------
+    rows : StageRows (m rows)
+    component : ndarray of int, shape (m,)
+        The index of each row's signal: the input, output or state its constraint bounds.
+    values, lo, hi : ndarray, shape (K, m)
+    violation : ndarray, shape (K, m)
+        How far each value lies outside [lo, hi], ≥ 0; rounding (:data:`VIOLATION_TOL`) as 0.
+    """
+
+    rows: StageRows
+    component: np.ndarray
+    values: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    violation: np.ndarray
+
+
+def true_rows(result: RunResult) -> TrueRows | None:
+    """The run's constraints on the true plant (:class:`TrueRows`), or None without any."""
+    if not result.constraints:
+        return None
+    info = result.plant
+    rows = stage_rows(result.constraints, info.C, info.nu)
+    n = max(int(result.steps), 1)
+    u_first = np.zeros(info.nu) if result.u_prev is None else result.u_prev
+    u = result.u[: n - 1]
+    u_before = np.vstack([u_first, result.u[: n - 2]])[: n - 1]
+    values = rows.values(u, u_before, result.x[1:n])
+    lo, hi = rows.bounds(result.w[1:n])
+    bound = np.maximum(np.abs(np.where(np.isfinite(lo), lo, 0.0)),
+                       np.abs(np.where(np.isfinite(hi), hi, 0.0)))  # fmt: skip
+    violation = rows.violation(values, lo, hi)
+    violation[violation <= VIOLATION_TOL * np.maximum(bound, 1.0)] = 0.0
+    sizes = {"input": info.nu, "input_rate": info.nu, "output": info.ny, "state": info.n}
+    component = np.concatenate(
+        [np.arange(sizes[c.kind])[np.isfinite(s.lower) | np.isfinite(s.upper)]
+         for c in result.constraints
+         for s in [c.sized(info.n, info.nu, info.ny)]] or [np.zeros(0, dtype=int)]
+    )  # fmt: skip
+    return TrueRows(rows, component.astype(int), values, lo, hi, violation)
+
+
+def constraint_label(index: int, c: Constraint) -> str:
+    """How figures and tables name constraint ``index`` of a run: its index, kind, and whether
+    it is soft — ``"1: output corridor (soft, weight 1e+04)"``, ``"0: input (hard)"``."""
+    kind = "output corridor" if isinstance(c, OutputBound) and c.relative else c.kind
+    how = "hard" if c.soft is None else f"soft, weight {c.soft.weight:g}"
+    return f"{index}: {kind} ({how})"
+
+
+def constraint_metrics(result: RunResult) -> dict[str, np.ndarray | int]:
+    """The figures of merit of the run's constraints (none without constraints), one value per
+    constraint c:
+
+    constraint_violated_steps   steps k at which the true plant violated c (:func:`true_rows`)
+    constraint_max_violation    the largest violation of c (in its rows' units; 0: none)
+    constraint_active_steps     MPC steps whose plan had c active (:attr:`RunResult.active`)
+    infeasible_steps (one)      MPC steps that fell back to the soft problem (events/infeasible)
+    """
+    checked = true_rows(result)
+    if checked is None:
+        return {}
+    n = max(int(result.steps), 1)
+    count = len(result.constraints)
+    of = checked.rows.source[None, :] == np.arange(count)[:, None]  # (count, m)
+    violated = checked.violation > 0.0
+    active = np.zeros((n, count), dtype=bool) if result.active is None else result.active[:n]
+    infeasible = result.events_infeasible
+    return {
+        "constraint_violated_steps": np.array([violated[:, r].any(axis=1).sum() for r in of]),
+        "constraint_max_violation": np.array(
+            [checked.violation[:, r].max(initial=0.0) for r in of]
+        ),
+        "constraint_active_steps": active.sum(axis=0).astype(np.int64),
+        "infeasible_steps": 0 if infeasible is None else int(infeasible[:n].sum()),
+    }
+
+
 def compute_metrics(
     result: RunResult, Ts: float, hold_start: float | None = None
 ) -> dict[str, np.ndarray | float | int]:
@@ -84,6 +192,7 @@ def compute_metrics(
     enclosure_rate (n)  fraction of steps with x_lo ≤ x ≤ x_hi;  empty_events (total)
     timing_<part>_median / _p99 for each part, step_median, step_p99 [s], and
     real_time_factor = Ts / median step time.
+    With constraints, also those of :func:`constraint_metrics`.
     """
     C = result.plant.C
     ny = C.shape[0]
@@ -115,4 +224,5 @@ def compute_metrics(
     out["step_median"] = float(np.median(steps))
     out["step_p99"] = float(np.percentile(steps, 99))
     out["real_time_factor"] = Ts / out["step_median"] if out["step_median"] > 0 else np.inf
+    out.update(constraint_metrics(result))
     return out

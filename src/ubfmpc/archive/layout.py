@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from ubfmpc.loop import TIMING_PARTS, RunResult
+from ubfmpc.mpc.constraints import CONSTRAINT_TYPES, Constraint, OutputBound, Soft
 from ubfmpc.plants.base import PlantInfo
 
 from .identity import Provenance, canonical_json, config_sha256, identity_json, provenance
@@ -81,6 +82,37 @@ def _plant_attrs(info: PlantInfo) -> dict[str, Any]:
         raise ValueError(f"result.plant.C: expected shape ({info.ny}, {info.n}), got {C.shape}")
     attrs["C"] = C
     return attrs
+
+
+def constraints_json(constraints: tuple[Constraint, ...]) -> str:
+    """The run attribute ``constraints``: a JSON list, one mapping per constraint with ``kind``,
+    ``lower`` and ``upper`` (lists, null where a side is open), ``relative`` (outputs) and
+    ``soft`` (``{weight, quadratic}`` or null) — the resolved config's form."""
+
+    def side(v: np.ndarray) -> list[float | None]:
+        return [float(x) if np.isfinite(x) else None for x in np.atleast_1d(v)]
+
+    items = []
+    for c in constraints:
+        item: dict[str, Any] = {"kind": c.kind, "lower": side(c.lower), "upper": side(c.upper)}
+        if isinstance(c, OutputBound):
+            item["relative"] = c.relative
+        item["soft"] = None if c.soft is None else {"weight": c.soft.weight,
+                                                     "quadratic": c.soft.quadratic}  # fmt: skip
+        items.append(item)
+    return json.dumps(items)
+
+
+def constraints_of(text: str) -> tuple[Constraint, ...]:
+    """The constraint values of a run attribute ``constraints`` (:func:`constraints_json`)."""
+    out = []
+    for item in json.loads(text):
+        lower = np.array([-np.inf if x is None else x for x in item["lower"]], dtype=float)
+        upper = np.array([np.inf if x is None else x for x in item["upper"]], dtype=float)
+        soft = None if item["soft"] is None else Soft(**item["soft"])
+        extra = {"relative": bool(item["relative"])} if "relative" in item else {}
+        out.append(CONSTRAINT_TYPES[item["kind"]](lower, upper, soft, **extra))
+    return tuple(out)  # type: ignore[arg-type]
 
 
 def _read_plant(a: Any) -> PlantInfo:
@@ -233,6 +265,16 @@ def _float_array(what: str, value: object, trailing: tuple[int, ...], T: int | N
     return arr
 
 
+def _per_step(what: str, value: object, shape: tuple[int, ...]) -> np.ndarray:
+    """Integer (or boolean) values of the given shape, as int64."""
+    arr = np.asarray(value)
+    if arr.dtype.kind not in "iub" or arr.shape != shape:
+        raise ValueError(
+            f"{what}: expected an integer array of shape {shape}, got {arr.dtype} {arr.shape}"
+        )
+    return arr.astype(np.int64)
+
+
 def _numeric(what: str, value: object) -> np.ndarray:
     arr = np.asarray(value)
     if arr.dtype.kind not in "fiubc":
@@ -284,13 +326,16 @@ def _prepare(result: RunResult, config: Mapping[str, Any], metrics: Mapping[str,
     for part, value in result.timing.items():
         _check_name("result.timing key", part)
         arrays[f"timing/{part}"] = _float_array(f"result.timing[{part!r}]", value, (), T)
-    events = np.asarray(result.events_empty)
-    if events.dtype.kind not in "iub" or events.shape != (T,):
-        raise ValueError(
-            f"result.events_empty: expected an integer array of shape ({T},), "
-            f"got {events.dtype} {events.shape}"
+    arrays["events/empty"] = _per_step("result.events_empty", result.events_empty, (T,))
+    if result.events_infeasible is not None:
+        arrays["events/infeasible"] = _per_step(
+            "result.events_infeasible", result.events_infeasible, (T,)
         )
-    arrays["events/empty"] = events.astype(np.int64)
+    if result.active is not None:  # uint8, not HDF5's enum of numpy's bool: for other tools
+        per_step = _per_step("result.active", result.active, (T, len(result.constraints)))
+        arrays["constraints/active"] = per_step.astype(np.uint8)
+    if result.iterations is not None:
+        arrays["constraints/iterations"] = _per_step("result.iterations", result.iterations, (T,))
     if not isinstance(result.extras, Mapping):
         raise TypeError("result.extras: expected a dict name → array")
     for name, value in result.extras.items():
@@ -324,6 +369,10 @@ def _prepare(result: RunResult, config: Mapping[str, Any], metrics: Mapping[str,
         "warnings": json.dumps([_check_text("result.warnings", w) for w in result.warnings]),
         **_plant_attrs(info),
     }
+    if result.constraints:
+        attrs["constraints"] = constraints_json(result.constraints)
+    if result.u_prev is not None:
+        attrs["u_prev"] = _float_array("result.u_prev", result.u_prev, (), None)
     return _Payload(digest[:16], result.status, attrs, arrays, stored_metrics)
 
 

@@ -43,6 +43,7 @@ from .layout import (
     _read_plant,
     _str,
     _trailing,
+    constraints_of,
 )
 
 
@@ -288,6 +289,9 @@ def _read_group_arrays(group: Any, sub: str) -> dict[str, np.ndarray]:
 
 #: Every dataset a finished run holds (beside its metrics and extras).
 RUN_DATASETS = (*TRAJECTORIES, *(f"timing/{part}" for part in TIMING_PARTS), "events/empty")
+#: The datasets of runs written since they were added (issue 19's constraints): events/infeasible
+#: in every run, constraints/* in runs with constraints.
+OPTIONAL_DATASETS = ("events/infeasible", "constraints/active", "constraints/iterations")
 
 
 def _read_result(g: Any) -> RunResult:
@@ -303,8 +307,17 @@ def _read_result(g: Any) -> RunResult:
     _check_shapes({name: arr.shape for name, arr in arrays.items()}, plant)
     timing = _read_group_arrays(g, "timing")
     events = _read(g["events/empty"])
+    T = arrays["t"].shape[0]
     _check_per_step({**{f"timing/{p}": timing[p] for p in TIMING_PARTS},
-                     "events/empty": events}, arrays["t"].shape[0])  # fmt: skip
+                     "events/empty": events}, T)  # fmt: skip
+    optional = {name: _read(g[name]) for name in OPTIONAL_DATASETS if name in g}
+    constraints = constraints_of(_str(a["constraints"])) if "constraints" in a else ()
+    _check_per_step({k: v for k, v in optional.items() if k != "constraints/active"}, T)
+    active = optional.get("constraints/active")
+    if active is not None and active.shape != (T, len(constraints)):
+        raise ValueError(
+            f"constraints/active has shape {active.shape}, not {(T, len(constraints))}"
+        )
     result = RunResult(
         name=_str(a["name"]),
         estimator=_str(a["estimator"]),
@@ -316,6 +329,11 @@ def _read_result(g: Any) -> RunResult:
         timing=timing,
         events_empty=events,
         extras=_read_group_arrays(g, "extras"),
+        events_infeasible=optional.get("events/infeasible"),
+        constraints=constraints,
+        u_prev=np.asarray(a["u_prev"], dtype=float) if "u_prev" in a else None,
+        active=None if active is None else active.astype(bool),
+        iterations=optional.get("constraints/iterations"),
         status=_str(a["status"]),
         error=_str(a["error"]),
         steps=int(a.get("steps", 0)),
@@ -802,7 +820,9 @@ def require_space(directory: Path, nbytes: int, what: str) -> None:
 def _raw_bytes(result: RunResult) -> int:
     arrays = [result.t, result.w, result.x, result.y, result.x_hat, result.x_lo, result.x_hi,
               result.u, result.A, result.B, result.cost_J, result.events_empty,
-              *result.timing.values(), *result.extras.values()]  # fmt: skip
+              *result.timing.values(), *result.extras.values(),
+              *(a for a in (result.events_infeasible, result.active, result.iterations)
+                if a is not None)]  # fmt: skip
     return sum(np.asarray(a).nbytes for a in arrays) + len(result.config_yaml.encode())
 
 

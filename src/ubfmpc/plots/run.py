@@ -4,14 +4,18 @@ the estimate with its box.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Sequence
 
 import numpy as np
+from matplotlib.artist import Artist
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from ..loop import RunResult
-from ..metrics import rmse
+from ..metrics import TrueRows, constraint_label, rmse, true_rows
+from ..mpc.constraints import OutputBound
 from .layout import (
     _EDGE,
     _LEGEND_ROW,
@@ -33,12 +37,59 @@ from .layout import (
     pretty,
 )
 
+#: How a bound is drawn, hard (solid red) or soft (dashed purple; orange is the noise band's):
+#: (colour, line style).
+_BOUND_STYLE = {True: ("tab:red", "-"), False: ("tab:purple", "--")}
+
+
+def _mark_constraints(
+    ax: Axes, result: RunResult, checked: TrueRows, kinds: tuple[str, ...], i: int,
+    t: np.ndarray, signal: np.ndarray, s: float,
+) -> None:  # fmt: skip
+    """On the axes of signal ``i``: the bounds of its rows of constraints of ``kinds`` (their
+    kinds, ``"corridor"`` for a relative output bound; an
+    input_rate's are on Δu, not drawn; a corridor's follow w) and, as red crosses on
+    the plotted ``signal`` (K,) at the rows' times ``t`` (K,), the steps at which the true plant
+    violated them. Artists carry gids ``bound<c>`` and ``violated<c>``, c the constraint's
+    index."""
+    rows = checked.rows
+    for r in np.flatnonzero(checked.component == i):
+        c = int(rows.source[r])
+        constraint = result.constraints[c]
+        corridor = isinstance(constraint, OutputBound) and constraint.relative
+        if ("corridor" if corridor else rows.kinds[c]) not in kinds:
+            continue
+        colour, ls = _BOUND_STYLE[constraint.soft is None]
+        name = constraint_label(c, constraint)
+        lo, hi = checked.lo[:, r], checked.hi[:, r]
+        if rows.kinds[c] != "input_rate":
+            label = f"bound {name}"
+            for side in (lo, hi):
+                if np.all(np.isfinite(side)):
+                    ax.plot(t, s * side, color=colour, ls=ls, lw=1.0, label=label, gid=f"bound{c}")
+                    label = "_" + label  # one legend entry per constraint
+        bad = checked.violation[:, r] > 0.0
+        ax.plot(t[bad], s * signal[bad], ls="none", marker="x", ms=4, mew=1.0, color="tab:red",
+                label=f"true plant outside {name}", gid=f"violated{c}")  # fmt: skip
+
+
+def _legend_of_all(axes: Sequence[Axes]) -> None:
+    """One legend on the first axes with every label of all of them (each once)."""
+    seen: dict[str, Artist] = {}
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            seen.setdefault(label, handle)
+    axes[0].legend(list(seen.values()), list(seen), loc="best", fontsize="small", ncols=3)
+
 
 def plot_outputs(result: RunResult) -> Figure:
     """The outputs vs time: measured ``y`` (thin, light), true ``C x`` (solid) and the
-    reference ``w`` (magenta, dashed as in paper Fig. 4); lengths in mm, angles in mrad.
+    reference ``w`` (magenta, dashed as in paper Fig. 4); lengths in mm, angles in mrad. With
+    output constraints, their bounds (hard solid red, soft dashed purple; a corridor follows w)
+    and red crosses where the true output C x violated them.
 
-    Lines carry gids ``measured``, ``true`` and ``reference``.
+    Lines carry gids ``measured``, ``true`` and ``reference`` (and ``bound<c>``,
+    ``violated<c>``).
     """
     info = result.plant
     fig = _fixed_figure(9.0, 1.0 + 2.0 * info.ny)
@@ -46,6 +97,7 @@ def plot_outputs(result: RunResult) -> Figure:
     t = result.t
     y_true = result.x @ info.C.T
     scale = _scales(info.output_units)
+    checked, n = true_rows(result), _done(result)
     for i, ax in enumerate(axes):
         s = scale[i]
         ax.plot(t, s * result.y[:, i], color="0.6", lw=0.6, label="measured y", gid="measured")
@@ -59,9 +111,12 @@ def plot_outputs(result: RunResult) -> Figure:
             label="reference w",
             gid="reference",
         )
+        if checked is not None:  # row k: C x_{k+1} at t_{k+1}
+            kinds = ("output", "corridor")
+            _mark_constraints(ax, result, checked, kinds, i, t[1:n], y_true[1:n, i], s)
         ax.set_ylabel(_axis_label(info.output_names[i], info.output_units[i]))
         ax.grid(True, alpha=0.3)
-    axes[0].legend(loc="best", fontsize="small", ncols=3)
+    _legend_of_all(axes)
     axes[-1].set_xlabel(TIME_LABEL)
     fig.suptitle(_title(result, "Outputs"))
     _fit_margins(fig, [list(axes)], top=_TITLE, bottom=_XLABEL)
@@ -73,7 +128,10 @@ def plot_tracking_error(result: RunResult) -> Figure:
     mm / mrad, with the measurement-noise band ±r shaded; the legend gives the RMSE of both,
     the measured one being the paper's eq. (31) (k = 1 … T−1).
 
-    Lines carry gids ``error_true`` and ``error_measured``.
+    A corridor (a relative output bound) is drawn as its bounds on the error, with red
+    crosses where the true error left it.
+
+    Lines carry gids ``error_true`` and ``error_measured`` (and ``bound<c>``, ``violated<c>``).
     """
     info = result.plant
     fig = _fixed_figure(9.0, 1.0 + 2.0 * info.ny)
@@ -86,6 +144,12 @@ def plot_tracking_error(result: RunResult) -> Figure:
     rmse_true = rmse(e_true[sl]) if n > 1 else np.full(info.ny, np.nan)
     rmse_meas = rmse(e_meas[sl]) if n > 1 else np.full(info.ny, np.nan)
     r = _noise_bound(result)
+    checked = true_rows(result)
+    errors = None  # the rows less w: a corridor's bounds on the error C x − w
+    if checked is not None:
+        shift = result.w[1:n] @ checked.rows.E_w.T
+        values, lo, hi = checked.values - shift, checked.lo - shift, checked.hi - shift
+        errors = dataclasses.replace(checked, values=values, lo=lo, hi=hi)
     for i, ax in enumerate(axes):
         unit, s = display(info.output_units[i])
         ax.axhspan(
@@ -113,6 +177,8 @@ def plot_tracking_error(result: RunResult) -> Figure:
             gid="error_true",
         )
         ax.axhline(0.0, color="k", lw=0.5, alpha=0.5)
+        if errors is not None:  # row k: C x_{k+1} − w_{k+1} at t_{k+1}
+            _mark_constraints(ax, result, errors, ("corridor",), i, t[1:n], e_true[1:n, i], s)
         ax.set_ylabel(f"{pretty(info.output_names[i])} error" + (f" [{unit}]" if unit else ""))
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize="x-small")
@@ -125,17 +191,24 @@ def plot_tracking_error(result: RunResult) -> Figure:
 def plot_inputs(result: RunResult, window: tuple[float, float] | None = None) -> Figure:
     """The inputs vs time (the robot: drive torques u_1 … u_4 [N·m]), stacked on a shared time
     axis (as the paper's Fig. 3, which zooms on u_2 and u_4); ``window = (t0, t1)`` zooms on a
-    time span."""
+    time span. With input constraints, the input boxes' bounds and red crosses where an applied
+    input violated a box or a rate bound (lines ``bound<c>``, ``violated<c>``)."""
     info = result.plant
     fig = _fixed_figure(9.0, 1.5 + 1.5 * info.nu)
     axes = _stacked(fig, info.nu)
     mask = _window_mask(result.t, window)
     t = result.t[mask]
     scale = _scales(info.input_units)
+    checked, n = true_rows(result), _done(result)
     for j, ax in enumerate(axes):
         ax.plot(t, scale[j] * result.u[mask, j], color="tab:blue", lw=0.9, gid=f"u{j + 1}")
+        if checked is not None:  # row k: the applied u_k at t_k
+            u_j, kinds = result.u[: n - 1, j], ("input", "input_rate")
+            _mark_constraints(ax, result, checked, kinds, j, result.t[: n - 1], u_j, scale[j])
         ax.set_ylabel(_axis_label(info.input_names[j], info.input_units[j]))
         ax.grid(True, alpha=0.3)
+    if checked is not None:
+        _legend_of_all(axes)
     axes[-1].set_xlabel(TIME_LABEL)
     if window is not None:
         axes[-1].set_xlim(*window)

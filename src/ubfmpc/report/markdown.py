@@ -165,8 +165,9 @@ def _swept(report: Report) -> list[str]:
     ]
     warned = [r for r in report.runs if r.warnings]
     if warned:
-        lines += [f"**{len(warned)} run(s) with warnings** (the data contradict the estimator's "
-                  "assumptions; listed under *Warnings*).", ""]  # fmt: skip
+        lines += [f"**{len(warned)} run(s) with warnings** (the data contradict the run's "
+                  "assumptions — the estimator's bounds, or hard constraints that could not be "
+                  "met; listed under *Warnings*).", ""]  # fmt: skip
     return lines
 
 
