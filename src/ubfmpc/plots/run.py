@@ -68,9 +68,11 @@ def _mark_constraints(
                 if np.all(np.isfinite(side)):
                     ax.plot(t, s * side, color=colour, ls=ls, lw=1.0, label=label, gid=f"bound{c}")
                     label = "_" + label  # one legend entry per constraint
+            ax.margins(y=0.12)  # a bound off the frame, the signal on it visible
         bad = checked.violation[:, r] > 0.0
+        label = f"{'' if bad.any() else '_'}true plant outside {name}"  # in the legend if any
         ax.plot(t[bad], s * signal[bad], ls="none", marker="x", ms=4, mew=1.0, color="tab:red",
-                label=f"true plant outside {name}", gid=f"violated{c}")  # fmt: skip
+                label=label, gid=f"violated{c}")  # fmt: skip
 
 
 def _legend_of_all(axes: Sequence[Axes]) -> None:

@@ -1,0 +1,49 @@
+# Experiment I with a tool-point corridor (ours, an extension beyond the paper): the predicted
+# tool point C x (x_TCP and y_TCP) kept within 1.5 mm of the reference w on every step of the
+# horizon, soft (an exact l1 penalty of weight 1e4 per metre of slack, far above the multipliers
+# of the hard problem, so it acts as hard wherever that is feasible and never makes a step
+# infeasible: the estimate jitters by about the corridor's width under 1 mm of sensor noise).
+# Unconstrained, the true tool point leaves the corridor at 23 % of the steps, on the fast
+# segments. docs/constraints.md.
+#   ubfmpc run configs/exp1-corridor.yaml
+name: exp1-corridor
+seed: 0
+sampling_period: 0.01                 # Ts [s]
+plant:
+  model: pkm4rrr                      # our 4-RRR; the paper's is a planar PKM, 4 in, 3 out (docs/robot.md §1)
+  params: {b: 0.30, r_p: 0.10, l1: 0.25, l2: 0.25, m1: 0.5, m2: 0.4, mp: 2.0,
+           J_m: 1.0e-5, N_g: 10.0, b_v: 0.0}
+  x0: [0, 0, 0, 0, 0, 0]
+  integrator: {method: rk4, substeps: 10}
+  process_noise: null
+sensor:
+  noise_bound: [1.0e-3, 1.0e-3, 1.0e-3]
+reference:
+  points: [[0, 0, 0], [0.08, 0.05, 0.10], [0.08, -0.06, -0.10],
+           [-0.06, -0.06, 0.05], [-0.07, 0.06, -0.05], [0, 0, 0]]
+  segment_time: 2.0
+  dwell: 0.2
+  lead_in: 0.5
+  tail: 0.5
+  stop_at: null
+  hold: 4.0
+model:
+  discretization: zoh
+estimator:
+  kind: ubf
+  rho: [1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6]
+  r: [1.0e-3, 1.0e-3, 1.0e-3]
+  prior_center: null                  # null: the prior box is centred on the true x0 (ours)
+  prior_halfwidth: [1.0e-3, 1.0e-3, 1.0e-3, 1.0e-6, 1.0e-6, 1.0e-6]
+  ubf: {update: paper, on_empty: inflate_r}
+  win: {window: 20}
+controller:
+  horizon: 10
+  cost: incf
+  q_yw: 1.0
+  q_dy: 3.0
+  q_u: 1.0e-2
+  u_max: null
+  constraints:               # |C x_k+j - w_k+j| <= 1.5 mm on x_TCP, y_TCP; psi free
+    - {kind: output, relative: true, max: [1.5e-3, 1.5e-3, .inf], soft: {weight: 1.0e4}}
+  solver: auto                        # qr (the paper's eq. 24-28) up to N = 10, riccati above
