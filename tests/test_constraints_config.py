@@ -149,3 +149,19 @@ def test_validate_refuses_a_bad_constraint_with_exit_2_and_no_traceback() -> Non
     assert "controller.constraints[0].max: expected one number or 3 values, got 1" in result.output
     assert "lower" not in result.output  # the key the user wrote, once
     assert "Traceback" not in result.output
+
+
+def test_the_budget_counts_the_constrained_qp_before_running() -> None:
+    """Per stage: 4 input rows, 2 corridor rows (ψ open), 6 state rows = 12, over N = 10;
+    variables: 40 inputs and a slack per stage for the 2 soft rows and the 6 hard state rows
+    (the fallback softens those; input boxes stay hard); the condensed path's QP adds memory
+    and work, none without constraints."""
+    from ubfmpc.budget import estimate
+
+    plain = estimate(load_config(EXP1), 6, 4, 3)
+    assert (plain.qp_variables, plain.qp_rows) == (0, 0)
+    sets = ["controller.constraints=[{kind: input, max: 1}, {kind: output, relative: true, "
+            "max: [1e-3, 1e-3, .inf], soft: {weight: 1}}, {kind: state, upper: 1}]"]  # fmt: skip
+    constrained = estimate(load_config(EXP1, sets), 6, 4, 3)
+    assert (constrained.qp_variables, constrained.qp_rows) == (10 * (4 + 8), 10 * 12)
+    assert constrained.memory > plain.memory and constrained.mpc_flops > plain.mpc_flops

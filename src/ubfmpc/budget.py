@@ -13,7 +13,10 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
+import numpy as np
+
 from .config import Config
+from .mpc.constraints import Constraint, stage_rows
 
 #: Default limit of samples T of one run (10⁷: ≈ 28 hours of the paper's robot at Ts = 10 ms).
 MAX_SAMPLES = 10_000_000
@@ -49,13 +52,31 @@ class Budget:
 
 @dataclass(frozen=True)
 class Estimate:
-    """What one run will take: samples T, bytes of memory, RK4 sub-steps, and the floating-point
-    work of the condensed QR (0 when the Riccati solver runs)."""
+    """What one run will take: samples T, bytes of memory, RK4 sub-steps, the floating-point
+    work of the condensed QR (0 when the Riccati solver runs), and the size of each step's
+    constrained QP: its variables (inputs and slacks) and constraint rows (0 without
+    constraints)."""
 
     samples: int
     memory: int
     substeps: int
     mpc_flops: float
+    qp_variables: int = 0
+    qp_rows: int = 0
+
+
+def qp_size(
+    constraints: tuple[Constraint, ...], N: int, n: int, nu: int, ny: int
+) -> tuple[int, int]:
+    """(variables, rows) of the largest constrained QP a step may solve over the horizon N: the
+    N·nu inputs and a slack per stage for every row that is soft or that the fallback softens
+    (every hard row but an input box's), and N·m two-sided rows; (0, 0) without constraints."""
+    if not constraints:
+        return 0, 0
+    rows = stage_rows(constraints, np.zeros((ny, n)), nu)
+    kinds = np.array([rows.kinds[s] for s in rows.source], dtype=object)
+    slacks = int(np.count_nonzero(~rows.hard | (kinds != "input")))
+    return N * (nu + slacks), N * rows.m
 
 
 def duration(cfg: Config) -> float:
@@ -75,6 +96,11 @@ def estimate(cfg: Config, n: int, nu: int, ny: int) -> Estimate:
     A (n²), B (n·nu), the cost, four timings and the events (6) — in float64, twice (the run's
     and the archive writer's copies), plus the MPC's stacked system when the condensed QR runs,
     N(2ny + nu) × (N nu + 1) float64 (the Riccati solver's is linear in N, negligible).
+
+    Constraints (:func:`qp_size`): on the condensed path the QP's rows over the inputs,
+    N m × N nu, and its Hessian, (N nu)², in float64, and per step at least the work of building
+    the rows (2 N m · N nu · n) and one factorisation of the Hessian ((N nu)³ / 3); the
+    structured path's is linear in N and counted as none.
     """
     from .config import mpc_settings
     from .mpc import solver_for
@@ -82,12 +108,17 @@ def estimate(cfg: Config, n: int, nu: int, ny: int) -> Estimate:
     samples = int(duration(cfg) / cfg.sampling_period) + 1
     per_sample = 8 * (5 * n + 3 * ny + nu + n * n + n * nu + 6)
     N = cfg.controller.horizon
-    qr = solver_for(mpc_settings(cfg, ny, nu)) == "qr"
+    settings = mpc_settings(cfg, ny, nu)
+    qr = solver_for(settings) == "qr"
     rows, cols = N * (2 * ny + nu), N * nu + 1
     mpc = 8 * rows * cols if qr else 0
     flops = 2.0 * rows * cols**2 * samples if qr else 0.0  # Householder QR, each step
+    variables, qp_rows = qp_size(settings.constraints, N, n, nu, ny)
+    if qr and qp_rows:
+        mpc += 8 * (qp_rows * N * nu + (N * nu) ** 2)
+        flops += samples * (2.0 * qp_rows * N * nu * n + (N * nu) ** 3 / 3.0)
     substeps = samples * cfg.plant.integrator.substeps
-    return Estimate(samples, 2 * samples * per_sample + mpc, substeps, flops)
+    return Estimate(samples, 2 * samples * per_sample + mpc, substeps, flops, variables, qp_rows)
 
 
 def _si(x: float) -> str:
