@@ -59,7 +59,8 @@ def identity_config(config: Mapping[str, Any]) -> dict[str, Any]:
     - ``estimator.<kind>`` of an estimator the run does not use (``kind ≠ estimator.kind``) when
       the section is at its defaults — for every kind except those of :data:`HASHED_SECTIONS`.
 
-    (``plant.params.state_bound: null`` is left out of the resolved config itself, by its schema.)
+    (``plant.params.state_bound: null``, ``controller.constraints: []`` and
+    ``controller.u_prev: null`` are left out of the resolved config itself, by its schema.)
     """
     est = config.get("estimator")
     if not isinstance(est, Mapping):
