@@ -19,6 +19,7 @@ import pytest
 from typer.testing import CliRunner
 
 from helpers import EXP2, SHORT
+from ubfmpc import load, metrics_table
 from ubfmpc.archive import load_result, write_single_run
 from ubfmpc.cli import app
 from ubfmpc.config import load_config, loop_setup
@@ -212,14 +213,17 @@ def test_a_constrained_run_archives_its_records_and_figures(tmp_path: Path) -> N
         assert np.max(np.abs(g["u"][()])) <= 0.15 + 1e-12
         assert np.max(np.abs(g["u"][()])) > 0.15 - 1e-9  # it binds
     assert "constraints" in result.output  # the summary's table of the constraints
+    (row,) = metrics_table(load(path)).to_dict("records")
+    assert row["constraint_violated_steps[0]"] == 0 and row["infeasible_steps"] == 0
 
 
 @needs_qp
 def test_a_config_whose_hard_constraints_cannot_be_met_runs_to_the_end(tmp_path: Path) -> None:
-    """A hard upper bound on x_TCP below the reference's first turning point: infeasible steps
-    are counted, the run warns, exits 0, never a traceback; torques stay in their box."""
+    """A hard lower bound x_TCP ≥ 10 mm while the robot starts at rest at 0 (one step of torque
+    moves it by about 10⁻⁵ m): the first steps are infeasible for certain; they are counted,
+    the run warns, exits 0, never a traceback; the torques stay in their box."""
     sets = [*SHORT, "controller.u_max=2.0",
-            "controller.constraints=[{kind: output, upper: [0.06, .inf, .inf]}]"]  # fmt: skip
+            "controller.constraints=[{kind: output, lower: [0.01, -.inf, -.inf]}]"]  # fmt: skip
     args = ["run", str(EXP2), "--out", str(tmp_path), "--no-plot"]
     result = CliRunner().invoke(app, [*args, *(a for s in sets for a in ("--set", s))])
     assert result.exit_code == 0, result.output

@@ -363,9 +363,10 @@ def run(
     `--no-plot`, PNG figures beside it (outputs vs reference, tracking error, inputs, estimate
     with its box, and the plant's drawing: the robot's XY path); OUT is created if missing.
     Then prints the figures of merit (beside the paper's Table I for the robot) and any
-    warnings. Exits 1 if the run failed numerically (the failed run is archived with the step
-    and the reason), 2 on bad input or when the output cannot be written, 130 on Ctrl-C and 143
-    on SIGTERM (nothing written).
+    warnings (a run whose hard constraints were infeasible at some steps fell back to the soft
+    problem there: it completes with a warning, exit 0). Exits 1 if the run failed numerically
+    (the failed run is archived with the step and the reason), 2 on bad input or when the
+    output cannot be written, 130 on Ctrl-C and 143 on SIGTERM (nothing written).
     """
     from .api import archive_path, check_replace
     from .archive import ArchiveError
