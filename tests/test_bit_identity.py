@@ -21,7 +21,9 @@ The digests were recorded by running the code of commit f5ab940 (the last before
 its plant through the contract; every case below existed there, WIN with HiGHS, its only solver
 then) under ``PINNED`` with numpy 2.4.6, scipy 1.17.1 (scipy-openblas 0.3.31) and numba 0.68.1 on
 an AMD EPYC (Zen 3); the current code gives the same digests there, and both give the same other
-digests under the Sandybridge kernels.
+digests under the Sandybridge kernels. The three ``discrete`` digests were re-recorded once, on
+purpose, when the discrete plant began to step the model of step 2 itself (A_k, B_k at the
+estimate, no mismatch) instead of the model at the true state (CHANGELOG).
 """
 
 from __future__ import annotations
@@ -43,11 +45,11 @@ DISCRETE = [
 RECORDED = {
     ("ubf", "paper"): "9e1ecd4565e8f1ddb023b3ad1cf8c062a866323b7191d41f83966abbce75cfe3",
     ("ubf", "joint"): "14e08b805719f7349ec2445614c8fea32f3ad062117f571101959984e7ac697a",
-    ("ubf", "discrete"): "fe01fa2fe72ac14b055c353353edfdda9315dfdcd4bf21647bce959b12f8d16d",
+    ("ubf", "discrete"): "9a72c12481ee22b029928ecb24175c62f3da5f56fdb313ea803bca99630ec377",
     ("win", "paper"): "329bb78d9c767876abbe4985f579e311b5299de1d00951618e0c8c48c669c06e",
-    ("win", "discrete"): "05e602c38e0d9835e9f9f76de1597ad1b8a78dab731a8cf32e79ac705b7c73ab",
+    ("win", "discrete"): "97e2ecbbcdccc7210316bb7d5c37e14cc46c0a18cbf253bb9b1e8a2f3217c356",
     ("kf", "paper"): "00cae3d7bcc1d94269f5c7a7062d191ffa73840c9ba5fc9d135d6cf56c2a0b93",
-    ("kf", "discrete"): "c95c8e72b0247a9e24c02e12629f5d2e634c6dc5dabbbc9699b58c8923e972af",
+    ("kf", "discrete"): "20322f3a5dfdd2318e236e65b065208ecf54c27dca44f93b134163844659a9fd",
 }
 VARIANTS = {"paper": [], "joint": ["estimator.ubf.update=joint"], "discrete": DISCRETE}
 HIGHS = ["estimator.win.solver=highs"]

@@ -225,3 +225,23 @@ def test_the_estimation_band_figure_draws_the_zonotope_filter():
     fig = _band_figure(runs, "incf", 0)
     assert "zonotope filter's box" in fig.get_suptitle()
     plt.close(fig)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["zono", "ubf"])
+def test_the_robot_on_the_discrete_plant_is_enclosed_at_every_step(kind):
+    """The robot (short Exp. II runs) on the ``discrete`` plant, which steps the very A_k, B_k
+    the estimator is handed, with process noise within the estimator's ρ: the box holds the true
+    state at every step of every seed, ψ̇ included (it did not while the plant stepped the model
+    at the true state: a mismatch of ≈ 7e-5 rad/s no set estimator is told about)."""
+    base = {
+        "plant": {"integrator": {"method": "discrete"}, "process_noise": [1.0e-6] * 6},
+        "estimator": {"kind": kind},
+        "reference": {"hold": 0.2, "segment_time": 0.6, "lead_in": 0.1},
+    }
+    for seed in range(8):
+        run = ubfmpc.run("configs/exp2.yaml", set=base, seed=seed)
+        assert run.status == "complete", run.error
+        x, lo, hi = run.result.x, run.result.x_lo, run.result.x_hi
+        inside = (lo - TOL <= x) & (x <= hi + TOL)
+        assert inside.all(), (seed, np.argwhere(~inside)[:3])

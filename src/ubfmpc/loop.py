@@ -190,8 +190,10 @@ class LoopSetup:
     x0 : (n,) the true initial state.
     noise_bound : (ny,) r of the simulated measurement noise ``n ~ U(−r, r)`` (0: none).
     process_noise : (n,) bound of uniform noise added to the true state each step, or None.
-    integrator : ``"rk4"`` (the plant's nonlinear model, eq. 29) or ``"discrete"`` (its own
-        discretised linear-like model at the true state: no model mismatch).
+    integrator : ``"rk4"`` (the plant's nonlinear model, eq. 29) or ``"discrete"``
+        (x_{k+1} = A_k x_k + B_k u_k with the A_k, B_k the MPC and the estimator get at step k:
+        the model is the plant, no mismatch at all — the mode in which the set estimators'
+        enclosure is a guarantee).
     substeps : RK4 sub-steps per sampling period.
     name, estimator_kind, cost, seed, config_yaml, config : what the run record says of itself
         (``config`` the resolved config as data, ``config_yaml`` its text).
@@ -242,8 +244,9 @@ def simulate(
     2. model update: ``A_k, B_k`` = discretised ``A_c(x̂_k), B_c(x̂_k)`` (eq. 30);
     3. control: ``u_k`` by the MPC from the estimate at k (x̂_k and its set) and u_{k−1}, with
        ``A_k, B_k`` frozen, preview ``w_{k+1…k+N}``;
-    4. plant: ``x_{k+1}`` from ``x_k`` with ``u_k`` held (RK4 of eq. 29, or the linear-like
-       discrete model at the true state), plus optional bounded process noise;
+    4. plant: ``x_{k+1}`` from ``x_k`` with ``u_k`` held (RK4 of eq. 29, or
+       ``A_k x_k + B_k u_k`` with the very ``A_k, B_k`` of step 2), plus optional bounded
+       process noise;
     5. measure: ``y_{k+1} = C x_{k+1} + n_{k+1}``, ``n ~ U(−r_true, r_true)``;
     6. estimate: ``x̂_{k+1}`` from ``u_k``, ``A_k, B_k`` and ``y_{k+1}``.
 
@@ -342,13 +345,8 @@ def simulate(
                 break
 
             stage, plant_code = "the plant", True
-            if linear_plant:  # step 4: the model itself at the true state (no mismatch)
-                # under state feedback step 2 already evaluated the model at x_k
-                A_true, B_true = (A_k, B_k)
-                if not state_feedback:
-                    A_c, B_c = _model_form(plant, x_k, n, nu)
-                    A_true, B_true = disc(A_c, B_c, Ts)
-                x_next = A_true @ x_k + B_true @ sol.u
+            if linear_plant:  # step 4: the very model the MPC and the estimator use (no mismatch)
+                x_next = A_k @ x_k + B_k @ sol.u
             else:
                 x_next = _next_state(integrate(x_k, sol.u, Ts, substeps), n)
             if w_bound is not None:

@@ -196,8 +196,8 @@ SIZED_KEYS: dict[str, str] = {
 class Integrator(_Model):
     method: Literal["rk4", "discrete"] = Field(
         "rk4",
-        description="rk4: RK4 of the nonlinear model (eq. 29); discrete: the model's own "
-        "discretised linear-like model at the true state (no model mismatch)",
+        description="rk4: RK4 of the nonlinear model (eq. 29); discrete: x' = A_k x + B_k u "
+        "with the very A_k, B_k the MPC and the estimator use (no model mismatch)",
     )
     substeps: StrictInt = Field(10, ge=1, description="RK4 sub-steps per sampling period [-]")
 
