@@ -1,0 +1,98 @@
+"""Robust constraint tightening from the estimate's set (an extension beyond the paper).
+
+The MPC predicts from the centre x̂_k with the frozen model, x_{j+1} = A x_j + B u_j. The true
+state differs by the error e_j = x_{k+j} − x_j, which starts in the estimate's set minus its
+centre, e_0 ∈ E_k = X_k − x̂_k, and, with the plan's inputs applied open loop (no feedback on
+the error), grows as
+
+    e_{j+1} = A e_j + ν_j = A^{j+1} e_0 + Σ_{i=0}^{j} A^{j−i} ν_i,     ν_i ∈ [−ρ, ρ]       (eq. 1)
+
+A row ``lo_j ≤ E_u u_j + E_p u_{j−1} + E_x x_{j+1} ≤ hi_j`` of stage j (the rows of
+:class:`~ubfmpc.mpc.constraints.StageRows`, a ∈ ℝⁿ the row of E_x) holds for every such error when
+the nominal plan keeps the tightened row
+
+    lo_j + μ⁻_j ≤ row ≤ hi_j − μ⁺_j,
+    μ^±_j = h_{E_k}(±(A^{j+1})ᵀ a) + Σ_{i=0}^{j} h_{[−ρ,ρ]}(±(A^{i})ᵀ a),
+
+h_S(v) = max_{s∈S} vᵀs the support function (for the box [−ρ, ρ]: |v|ᵀρ). Two modes
+(``controller.robust``):
+
+- ``"estimate"`` — the first term only: the estimation error, not the disturbances to come;
+- ``"tube"`` — both terms: the disturbance tube of Chisci, Rossiter & Zappa (2001, Automatica
+  37(7), "Systems with persistent disturbances: predictive control with restricted
+  constraints"), with the feedback gain of their scheme set to zero (the error is not fed back;
+  the tube of a marginally stable A then grows linearly in j, an unstable one geometrically).
+
+Rows without a state part (input and input-rate rows: a = 0) are not tightened. For the Kalman
+filter's ellipsoid the scale is ``sigma`` (``controller.kf_sigma``) times its covariance's
+square root, whatever scale the estimate carries.
+
+What it guarantees: if x_k ∈ X_k and the plant is the model with a disturbance in [−ρ, ρ], a
+plan that keeps the tightened rows of stage 0 keeps the rows on the true x_{k+1} (and on the
+applied u_k). Cost: N products (m, n)·(n, n) and 2N support evaluations of m directions.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ubfmpc.mpc.constraints import StageRows
+from ubfmpc.sets import ConvexSet, Ellipsoid
+
+#: The values of ``controller.robust``.
+ROBUST_MODES = ("none", "estimate", "tube")
+
+
+def margins(
+    rows: StageRows,
+    A: np.ndarray,
+    x_hat: np.ndarray,
+    error_set: ConvexSet,
+    rho: np.ndarray | None,
+    N: int,
+    mode: str,
+    sigma: float = 3.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The tightenings ``(μ⁻, μ⁺)``, each (N, m) ≥ 0 (module docstring), to add to ``lo`` and
+    subtract from ``hi`` of :meth:`StageRows.bounds`.
+
+    Parameters
+    ----------
+    rows : StageRows
+    A : ndarray, shape (n, n)
+        The frozen model of the horizon.
+    x_hat : ndarray, shape (n,)
+        The centre the prediction starts from.
+    error_set : ConvexSet
+        The estimate's set X_k (its ``support``); E_k = X_k − x̂_k.
+    rho : ndarray, shape (n,), or None
+        The disturbance bound of eq. 1 (``"tube"`` needs it).
+    N : int
+        Horizon.
+    mode : str
+        ``"estimate"`` or ``"tube"`` (``"none"``: zeros).
+    sigma : float
+        The scale of an :class:`~ubfmpc.sets.Ellipsoid` set (the Kalman filter's σ-multiple).
+    """
+    m = rows.m
+    lo_margin, hi_margin = np.zeros((N, m)), np.zeros((N, m))
+    if mode == "none" or m == 0:
+        return lo_margin, hi_margin
+    if mode not in ROBUST_MODES:
+        raise ValueError(f"robust must be one of {', '.join(ROBUST_MODES)}, got {mode!r}")
+    if mode == "tube" and rho is None:
+        raise ValueError("robust 'tube' needs the disturbance bound rho")
+    if isinstance(error_set, Ellipsoid):
+        error_set = dataclasses.replace(error_set, kappa=sigma)
+    V = rows.E_x.T.copy()  # (n, m): (A^i)ᵀ aᵀ, i = 0 first
+    tube = np.zeros(m)  # Σ_{i≤j} |(A^i)ᵀ a|ᵀ ρ (symmetric)
+    for j in range(N):
+        if mode == "tube":
+            tube = tube + np.abs(V).T @ rho
+        V = A.T @ V  # (A^{j+1})ᵀ aᵀ
+        centre = V.T @ x_hat
+        hi_margin[j] = np.asarray(error_set.support(V)) - centre + tube
+        lo_margin[j] = np.asarray(error_set.support(-V)) + centre + tube
+    return np.maximum(lo_margin, 0.0), np.maximum(hi_margin, 0.0)
