@@ -312,12 +312,15 @@ def test_claim_a_smoother_control():
     assert rp.claim_smoother_control({}).verdict == "cannot be checked"
 
 
-def _rmse_groups(ubf: list[float], win: list[float], exp: str = "I") -> dict:
+def _rmse_groups(
+    ubf: list[float], win: list[float], exp: str = "I", ubf_true: list[float] | None = None
+) -> dict:
+    """Both costs with the same numbers; the noise-free RMSE equal to the measured one unless
+    ``ubf_true`` says otherwise for UBF."""
+    ubf_m = _m(rmse_y=ubf, rmse_y_true=ubf if ubf_true is None else ubf_true)
     return _groups(
-        {
-            (exp, "ubf", c): {0: _m(rmse_y=ubf)} for c in ("incf", "stcf")
-        }  # same numbers for both costs
-        | {(exp, "win", c): {0: _m(rmse_y=win)} for c in ("incf", "stcf")}
+        {(exp, "ubf", c): {0: ubf_m} for c in ("incf", "stcf")}
+        | {(exp, "win", c): {0: _m(rmse_y=win, rmse_y_true=win)} for c in ("incf", "stcf")}
     )
 
 
@@ -329,11 +332,24 @@ def test_claim_b_comparable_rmse_uses_the_stated_tolerance():
     # the bounds belong to the interval: 0.8 and 1.25 are still comparable
     edge = rp.claim_comparable_rmse(_rmse_groups([0.8, 1.25, 1.0], [1.0, 1.0, 1.0]))
     assert edge.verdict == "holds"
-    # one output out of tolerance (ψ 30 % larger) breaks the claim
+    # one output out of tolerance (ψ 30 % larger) breaks the claim, measured and noise-free
     out = rp.claim_comparable_rmse(_rmse_groups([1.0, 1.0, 1.3], [1.0, 1.0, 1.0]))
     assert out.verdict == "does not hold"
-    assert [c.holds for c in out.comparisons] == [True, True, False] * 2
-    assert len(out.comparisons) == 6
+    assert [c.holds for c in out.comparisons] == [True, True, False] * 4
+    assert len(out.comparisons) == 12
+
+
+def test_claim_b_is_judged_on_the_noise_free_output_too():
+    """Comparable measured RMSE (the noise floor in every cell) but UBF's noise-free ψ RMSE half
+    of WIN's: the claim does not hold, and the failing comparisons are the noise-free ones."""
+    b = rp.claim_comparable_rmse(
+        _rmse_groups([1.0, 1.0, 1.0], [1.0, 1.0, 1.0], ubf_true=[1.0, 1.0, 0.5])
+    )
+    assert b.verdict == "does not hold"
+    failed = [c for c in b.comparisons if not c.holds]
+    assert failed and all(c.metric.startswith("rmse_y_true") for c in failed)
+    assert all("noise-free" in c.what for c in failed)
+    assert "noise-free output C x" in b.rule and "eq. 31" in b.rule
 
 
 def test_claim_c_incf_larger_on_outputs_1_and_2_only():

@@ -16,7 +16,8 @@ A claim *holds* iff each of its deciding comparisons holds, *does not hold* if a
 that can be made while others cannot are decided, and the missing ones are named in the claim.
 
 (a) smoother control: for each cost, ``mean(du_rms)`` over the 4 inputs, UBF < WIN (Exp. I).
-(b) comparable RMSE: for each cost and each output i, ``rmse_y[i]`` UBF ≈ WIN (Exp. I).
+(b) comparable RMSE: for each cost and each output i, ``rmse_y[i]`` UBF ≈ WIN and
+    ``rmse_y_true[i]`` UBF ≈ WIN (Exp. I; eq. 31 is on the measured y, the second on C x).
 (c) InCF larger RMSE: for each estimator (UBF, WIN) and outputs 1–2, ``rmse_y[i]`` InCF > StCF
     (Exp. I).
 (d) better stabilisation: for each cost and outputs 1–2, ``hold_std[i]`` UBF < WIN (Exp. II);
@@ -154,18 +155,21 @@ def claim_smoother_control(groups: GroupedMetrics) -> Claim:
 
 
 def claim_comparable_rmse(groups: GroupedMetrics) -> Claim:
-    """(b) UBF and WIN give comparable RMSE: rmse_y[i] UBF/WIN within :data:`TOLERANCE`, for
-    each cost and output, Experiment I."""
+    """(b) UBF and WIN give comparable RMSE: for each cost and output, the ratio UBF/WIN within
+    :data:`TOLERANCE`, on the measured output (``rmse_y``, eq. 31 as the paper's Table I) and on
+    the noise-free output C x (``rmse_y_true``), Experiment I. Both decide: the measured RMSE
+    carries the noise floor r/√3 in every cell, which pulls every ratio towards 1."""
     comparisons = [
         _per_output(
             groups,
-            (COST_NAMES[c], "UBF vs WIN"),
-            "rmse_y",
+            (f"{COST_NAMES[c]}, {what}", "UBF vs WIN"),
+            metric,
             i,
             "≈",
             GroupKey("I", "ubf", c),
             GroupKey("I", "win", c),
         )
+        for metric, what in (("rmse_y", "measured"), ("rmse_y_true", "noise-free"))
         for c in ("incf", "stcf")
         for i in range(3)
     ]
@@ -174,7 +178,9 @@ def claim_comparable_rmse(groups: GroupedMetrics) -> Claim:
         "b",
         "UBF and WIN give comparable RMSE (paper Table I)",
         f"for each cost and each output i = 1, 2, 3 on Exp. I: the ratio of the mean RMSE_i "
-        f"(eq. 31) UBF / WIN lies within [{lo:g}, {hi:g}]",
+        f"UBF / WIN lies within [{lo:g}, {hi:g}], both on the measured output y (eq. 31, what "
+        f"the paper's Table I reports) and on the noise-free output C x (the measured one "
+        f"carries the noise floor r/√3 in every cell, which pulls every ratio towards 1)",
         comparisons,
     )
 
