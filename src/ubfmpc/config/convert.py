@@ -60,6 +60,9 @@ def mpc_settings(cfg: Config, ny: int | None = None, nu: int | None = None) -> M
         q_u=_diag(c.q_u, nu),
         constraints=c.constraint_values(),
         solver=c.solver,
+        robust=c.robust,
+        rho=None if c.robust == "none" else np.asarray(cfg.estimator.rho, dtype=float),
+        kf_sigma=c.kf_sigma,
     )
 
 

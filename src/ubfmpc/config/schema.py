@@ -43,6 +43,7 @@ from ..estimators import ESTIMATORS
 from ..mpc import Constraint, InputBox, support_problem
 from ..mpc.base import SOLVER_NAMES
 from ..mpc.constraints import CONSTRAINT_TYPES, Soft, input_bounds
+from ..mpc.tightening import ROBUST_MODES
 from ..options import option_types
 from ..plants import (
     LTI,
@@ -440,6 +441,19 @@ class Controller(_Model):
         description="u_{-1}, the input taken as applied before the first step (nu values; "
         "null: zero), the first input_rate row's reference",
     )
+    robust: Literal[ROBUST_MODES] = Field(  # type: ignore[valid-type]
+        "none",
+        exclude_if=lambda v: v == "none",
+        description="tightening of output and state constraints by the estimate's set: none; "
+        "estimate (its error set); tube (and the disturbances to come, rho) "
+        "(docs/constraints.md)",
+    )
+    kf_sigma: PosFloat = Field(
+        3.0,
+        exclude_if=lambda v: v == 3.0,
+        description="the Kalman filter's set for the tightening: kf_sigma times the square "
+        "root of its covariance [-]",
+    )
     solver: Literal[SOLVER_NAMES] = Field(  # type: ignore[valid-type]
         "auto",
         description="qr: the paper's condensed QR (eq. 24-28); riccati: square-root Riccati, "
@@ -458,6 +472,12 @@ class Controller(_Model):
         problem = support_problem(self.solver, self.constraint_values())
         if problem is not None:
             raise ValueError(f"solver: {problem}")
+        tightened = any(c.kind in ("output", "state") for c in self.constraints)
+        if self.robust != "none" and not tightened:
+            raise ValueError(
+                f"robust: {self.robust} tightens output and state constraints, and there is "
+                "none; add one to controller.constraints, or set robust: none"
+            )
         return self
 
 

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..estimators.base import Estimate
 from .constraints import Constraint, input_bounds, unsupported
+from .tightening import ROBUST_MODES
 
 SOLVER_NAMES = ("auto", "qr", "riccati")  # "auto" and the keys of ubfmpc.mpc.SOLVERS
 
@@ -40,6 +41,13 @@ class MPCSettings:
     solver : str
         ``"qr"`` (condensed QR, eq. 24–28), ``"riccati"`` (square-root Riccati recursion, linear
         in N) or ``"auto"`` (chosen by :func:`ubfmpc.mpc.make_mpc` from N and the constraints).
+    robust : str
+        Tightening of the rows with a state part by the estimate's set
+        (:mod:`ubfmpc.mpc.tightening`): ``"none"``, ``"estimate"`` or ``"tube"``.
+    rho : ndarray, shape (n,), or None
+        The disturbance bound ρ of eq. 1 the ``"tube"`` assumes (the estimator's).
+    kf_sigma : float
+        The σ-multiple of a Kalman filter's covariance that its set stands for when tightening.
     """
 
     horizon: int
@@ -48,12 +56,21 @@ class MPCSettings:
     q_u: np.ndarray
     constraints: tuple[Constraint, ...] = ()
     solver: str = "auto"
+    robust: str = "none"
+    rho: np.ndarray | None = None
+    kf_sigma: float = 3.0
 
     def __post_init__(self) -> None:
         if self.solver not in SOLVER_NAMES:
             raise ValueError(
                 f"solver must be one of {', '.join(SOLVER_NAMES)}, got {self.solver!r}"
             )
+        if self.robust not in ROBUST_MODES:
+            raise ValueError(
+                f"robust must be one of {', '.join(ROBUST_MODES)}, got {self.robust!r}"
+            )
+        if self.robust == "tube" and self.rho is None:
+            raise ValueError("robust 'tube' needs rho, the disturbance bound of eq. 1")
         object.__setattr__(self, "constraints", tuple(self.constraints))
 
 
