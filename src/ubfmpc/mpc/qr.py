@@ -40,7 +40,16 @@ from scipy.linalg import lapack
 
 from ubfmpc.estimators.base import Estimate
 from ubfmpc.mpc.base import MPCSettings, MPCSolution, check_settings
-from ubfmpc.mpc.constraints import InputBox
+from ubfmpc.mpc.condensed_qp import CondensedQP
+from ubfmpc.mpc.condensing import output_powers, toeplitz_index
+from ubfmpc.mpc.constraints import (
+    InputBox,
+    InputRate,
+    OutputBound,
+    StageRows,
+    StateBound,
+    stage_rows,
+)
 
 __all__ = [
     "MPC",
@@ -64,40 +73,6 @@ class PredictionMatrices:
     G_d: np.ndarray
 
 
-def _output_powers(A: np.ndarray, C: np.ndarray, N: int, out: np.ndarray) -> np.ndarray:
-    """Fill ``out`` (shape ((N+1) ny, n)) with the stacked blocks C A^j, j = 0 … N.
-
-    By doubling: with blocks 0 … f−1 known, blocks f … 2f−1 are ``[C; …; C A^{f−1}] A^f``, and
-    A^f comes from repeated squaring, so N = 10 takes 4 stacked products and 3 squarings.
-    """
-    ny = C.shape[0]
-    out[:ny] = C
-    Ap = A  # A^f
-    f = 1  # blocks known
-    while f < N + 1:
-        k = min(f, N + 1 - f)
-        np.dot(out[: k * ny], Ap, out=out[f * ny : (f + k) * ny])
-        f += k
-        if f < N + 1:
-            Ap = np.dot(Ap, Ap)
-    return out
-
-
-def _toeplitz_index(N: int, ny: int, nu: int, base: int) -> np.ndarray:
-    """Index into a flat source vector that gathers a block-Toeplitz, block-lower-triangular matrix.
-
-    The source holds 0 at index 0 and the blocks H_0, …, H_{N−1} (each ny × nu, row-major) from
-    index ``base`` on. Block (i, j) of the gathered (N ny, N nu) matrix is H_{i−j} for i ≥ j and
-    zero above the diagonal.
-    """
-    i = np.arange(N)[:, None, None, None]
-    r = np.arange(ny)[None, :, None, None]
-    j = np.arange(N)[None, None, :, None]
-    c = np.arange(nu)[None, None, None, :]
-    flat = base + ((i - j) * ny + r) * nu + c  # element (i ny + r, j nu + c) ← H_{i−j}[r, c]
-    return np.where(i >= j, flat, 0).reshape(N * ny, N * nu)
-
-
 def prediction_matrices(A: np.ndarray, B: np.ndarray, C: np.ndarray, N: int) -> PredictionMatrices:
     """Prediction matrices F, G (eq. 16) and F_Δ, G_Δ (eq. 18) for the frozen model (A, B, C).
 
@@ -118,11 +93,11 @@ def prediction_matrices(A: np.ndarray, B: np.ndarray, C: np.ndarray, N: int) -> 
     """
     ny, n = C.shape
     nu = B.shape[1]
-    P = _output_powers(A, C, N, np.empty(((N + 1) * ny, n)))
+    P = output_powers(A, C, N, np.empty(((N + 1) * ny, n)))
     H = P[:-ny] @ B  # C A^j B, j = 0 … N−1
     Hd = H.copy()  # C B, then C A^j B − C A^{j−1} B
     Hd[ny:] -= H[:-ny]
-    idx = _toeplitz_index(N, ny, nu, base=1)
+    idx = toeplitz_index(N, ny, nu, base=1)
     return PredictionMatrices(
         F=P[ny:],
         G=np.concatenate([[0.0], H.ravel()])[idx],
@@ -192,16 +167,20 @@ class MPC:
     """
 
     solver_name = "qr"
-    SUPPORTS: frozenset[type] = frozenset({InputBox})
+    SUPPORTS: frozenset[type] = frozenset({InputBox, InputRate, OutputBound, StateBound})
 
     def __init__(self, settings: MPCSettings, C: np.ndarray, nu: int) -> None:
         C = np.array(C, dtype=float)
         ny, n = C.shape
         chk = check_settings(settings, ny, nu, self.solver_name, self.SUPPORTS)
         N, q_yw, q_dy, q_u = chk.N, chk.q_yw, chk.q_dy, chk.q_u
-        self._U_bounds = None  # (U_lo, U_hi) (N nu,) each on U = (u_k, …, u_{k+N−1}), or None
+        rows = stage_rows(settings.constraints, C, nu)
+        # the constrained QP (None: no constraint row, eq. 24–28 alone)
+        self._qp = CondensedQP(rows, N, n, nu) if rows.m else None
+        self._rows: StageRows = rows
+        self._U_box = None  # the hard input boxes on U = (u_k, …, u_{k+N−1}), (N nu,) each
         if chk.u_bounds is not None:
-            self._U_bounds = (np.tile(chk.u_bounds[0], N), np.tile(chk.u_bounds[1], N))
+            self._U_box = (np.tile(chk.u_bounds[0], N), np.tile(chk.u_bounds[1], N))
         self.settings = settings
         self.C = C
         self.N, self.n, self.ny, self.nu = N, n, ny, nu
@@ -230,10 +209,10 @@ class MPC:
         # index array: [𝒜 | b][r, c] = s[idx[r, c]]
         m = nY + n_dy + nU
         idx = np.zeros((m, nU + 1), dtype=np.intp)
-        idx[:nY, :nU] = _toeplitz_index(N, ny, nu, base=o_yw)
+        idx[:nY, :nU] = toeplitz_index(N, ny, nu, base=o_yw)
         idx[:nY, nU] = o_byw + np.arange(nY)
         if self.incremental:
-            idx[nY : 2 * nY, :nU] = _toeplitz_index(N, ny, nu, base=o_dy)
+            idx[nY : 2 * nY, :nU] = toeplitz_index(N, ny, nu, base=o_dy)
             idx[nY : 2 * nY, nU] = o_bdy + np.arange(nY)
         idx[nY + n_dy + np.arange(nU), np.arange(nU)] = o_u + np.arange(nU)
         self._idx_T = np.ascontiguousarray(idx.T)  # gathers into the C-ordered view aug.T
@@ -250,7 +229,7 @@ class MPC:
         """Write ``[𝒜 | b]`` (eq. 25) into the work buffer (without the Q_ΔY rows for StCF)."""
         ny = self.ny
         P, H, Px = self._P, self._H, self._Px
-        _output_powers(A, self.C, self.N, P)  # C A^j (rows of F, eq. 16)
+        output_powers(A, self.C, self.N, P)  # C A^j (rows of F, eq. 16)
         np.dot(P[:-ny], B, out=H)  # Markov parameters C A^j B (blocks of G, eq. 16)
         np.dot(P, x_hat, out=Px)  # C A^j x̂
         np.multiply(H, self._q_yw_col, out=self._s_yw)  # blocks of Q_YW G
@@ -280,12 +259,13 @@ class MPC:
         W : ndarray, shape (N, ny)
             Reference preview (w_{k+1}, …, w_{k+N}).
         u_prev : ndarray, shape (nu,), optional
-            u_{k−1} (no constraint type of this solver reads it yet).
+            u_{k−1}, the input applied at the previous step (None: zero); input-rate rows read it.
 
         Returns
         -------
         MPCSolution
-            First move u_k [N·m], the sequence U and the cost J = ‖c_z‖².
+            First move u_k [N·m], the sequence U and the cost J = ‖c_z‖²; with constraints, the
+            constrained plan (:mod:`ubfmpc.mpc.condensed_qp`).
         """
         nU = self.N * self.nu
         self._fill(A, B, estimate.x_hat, W)
@@ -299,30 +279,29 @@ class MPC:
         if info != 0:
             raise np.linalg.LinAlgError(f"R₁ is singular (dtrtrs info = {info})")
         J = float(qr[nU, nU] ** 2)  # J = ‖c_z‖² (eq. 28)
-        bounds = self._U_bounds
-        if bounds is not None and not np.all((bounds[0] <= U) & (bounds[1] >= U)):
-            U, J = _bounded_solve(np.triu(qr[:nU, :nU]), c1, bounds, J)
-        return MPCSolution(u=U[: self.nu].copy(), U=U, J=J)
+        if self._qp is None:
+            return MPCSolution(u=U[: self.nu].copy(), U=U, J=J)
+        lo, hi = self._rows.bounds(W)
+        u_prev = np.zeros(self.nu) if u_prev is None else np.asarray(u_prev, dtype=float)
+        return self._solve_constrained(A, B, estimate.x_hat, u_prev, lo, hi, qr, U, J)
 
-
-def _bounded_solve(
-    R1: np.ndarray, c1: np.ndarray, bounds: tuple[np.ndarray, np.ndarray], J_z: float
-) -> tuple[np.ndarray, float]:
-    """Bounded least squares ``min ‖R₁U − c₁‖² + ‖c_z‖²`` s.t. ``U_lo ≤ U ≤ U_hi`` (extension),
-    ``bounds = (U_lo, U_hi)`` (N nu,) each.
-
-    ``‖𝒜U − b‖² = ‖R₁U − c₁‖² + ‖c_z‖²`` holds for every U (Q is orthogonal), so the bounded
-    problem on 𝒜 equals this small triangular one. Solved by BVLS (Stark & Parker).
-
-    Returns
-    -------
-    U : ndarray, shape (N nu,)
-    J : float
-        Cost of eq. 13 at the bounded optimum.
-    """
-    from scipy.optimize import lsq_linear  # only with active bounds: kept off the start-up path
-
-    res = lsq_linear(R1, c1, bounds=bounds, method="bvls", tol=1e-12)
-    U = np.clip(res.x, *bounds)
-    r = R1 @ U - c1
-    return U, float(r @ r + J_z)
+    def _solve_constrained(self, A: np.ndarray, B: np.ndarray, x_hat: np.ndarray,
+                           u_prev: np.ndarray, lo: np.ndarray, hi: np.ndarray, qr: np.ndarray,
+                           U: np.ndarray, J: float) -> MPCSolution:  # fmt: skip
+        """The constrained plan for the stage bounds ``lo, hi`` (N, m) from the factor ``qr``
+        (R₁, c₁ as :meth:`solve` leaves them) and its unconstrained plan U, cost J."""
+        assert self._qp is not None
+        nU = self.N * self.nu
+        G, g = self._qp.rows_of(A, B, x_hat, u_prev)
+        sol = self._qp.solve(qr[:, :nU], qr[:nU, nU], U, J, G, g, lo, hi)
+        U = sol.U if self._U_box is None else np.clip(sol.U, *self._U_box)  # by ≤ PRIMAL_TOL
+        n_c = len(self.settings.constraints)
+        active = np.bincount(self._rows.source, weights=sol.active.any(axis=0), minlength=n_c) > 0
+        return MPCSolution(
+            u=U[: self.nu].copy(),
+            U=U,
+            J=sol.J,
+            infeasible=sol.infeasible,
+            active=active,
+            iterations=sol.iterations,
+        )
