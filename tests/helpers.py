@@ -69,3 +69,23 @@ def only_archive(directory: Path) -> Path:
     suffix when the run had ``--set`` overrides)."""
     (path,) = [p for p in directory.glob("*.h5") if not p.name.startswith(".")]
     return path
+
+
+def robot_models(steps: list[int], method: str = "zoh") -> list[tuple]:
+    """The robot's frozen models along the path of ``configs/exp1.yaml``: for each step k, the
+    discretised ``linear_like`` model (A_k, B_k) at the reference state x_k = [w_k; ẇ_k], and
+    x_k (what the MPC sees when it tracks the path exactly)."""
+    import numpy as np
+
+    from ubfmpc.config import load_config, reference_of
+    from ubfmpc.discretize import discretizer
+    from ubfmpc.plants.pkm4rrr import PKM, PKMParams
+
+    cfg = load_config("configs/exp1.yaml")
+    ref, robot = reference_of(cfg), PKM(PKMParams(**cfg.plant.params))
+    disc = discretizer(method)
+    out = []
+    for k in steps:
+        x = np.r_[ref.w[k], ref.w_dot[k]]
+        out.append((*disc(*robot.linear_like(x), cfg.sampling_period), x))
+    return out

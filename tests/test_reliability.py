@@ -493,13 +493,19 @@ def test_a_non_finite_mpc_solution_fails_the_run(monkeypatch: pytest.MonkeyPatch
 
 
 def test_a_failing_bounded_solver_fails_the_run(monkeypatch: pytest.MonkeyPatch) -> None:
-    import scipy.optimize
+    from ubfmpc.mpc import condensed_qp
 
-    class Broken:
-        x = np.full(40, np.nan)
+    class Broken:  # a DAQP whose plans are not finite
+        def setup(self, H, f, A, *args):
+            self.n, self.m, self.settings = H.shape[0], A.shape[0], {}
 
-    # mpc imports lsq_linear when the bounds are first active, from scipy.optimize
-    monkeypatch.setattr(scipy.optimize, "lsq_linear", lambda *a, **k: Broken())
+        def update(self, **kwargs):
+            pass
+
+        def solve(self):
+            return np.full(self.n, np.nan), 0.0, 1, {"iterations": 1, "lam": np.zeros(self.m)}
+
+    monkeypatch.setattr(condensed_qp.daqp, "Model", Broken)
     result = _run("controller.u_max=1e-3")  # the bound is active: the bounded solver runs
     _assert_failed(result, "the MPC", "non-finite")
 

@@ -36,11 +36,18 @@ binding, against Clarabel at 1e-12):
   violated row is exactly ``weight + 2·quadratic·s``: ``w' = weight + s (2 quadratic − 1/ρ)``,
   re-solved warm (one DAQP iteration each; the error shrinks ≈ 1/κ per correction, two or three
   suffice). The fixed point is the KKT point of the exact problem.
+- **Input boxes alone** (``controller.u_max``) used to be solved by BVLS on R₁ U ≈ c₁
+  (``scipy.optimize.lsq_linear``): the QP keeps them as exactly (KKT to rounding; the plan is
+  clipped to the box by at most the primal tolerance) and was faster at every horizon measured
+  (N = 10: ≈ 0.3 ms for the whole step against ≈ 0.7 ms for BVLS alone; N = 40: 6 vs 25 ms).
 - **Infeasible hard rows** (DAQP exit flag −1): the step solves ``rows.fallback()`` (every hard
   row but the input boxes made soft) on the same rows and reports it.
-- **Warm start across steps**: the previous step's working set, shifted by one stage (what was
-  active at stage j + 1 is marked active at stage j; the last stage keeps its own), is passed in
-  DAQP's ``sense`` flags (see :data:`WARM_START` for what it saved).
+- **Warm start across steps**: the previous step's working set on the hard rows, shifted by one
+  stage (what was active at stage j + 1 is marked active at stage j, on the same side; the last
+  stage keeps its own), is passed in DAQP's ``sense`` flags. Measured along the robot's path
+  (torque limits binding on ≈ 30 % of the rows): 30–60 % fewer iterations at N = 10–40 and up
+  to 40 % less time at N = 40. With soft rows it cost iterations (+15–25 % at N = 10, 20; the
+  weight corrections move the set), so problems with soft rows start cold.
 """
 
 from __future__ import annotations
@@ -61,12 +68,12 @@ __all__ = ["CondensedQP", "QPSolution", "condensed_rows"]
 PRIMAL_TOL = 1e-12
 #: Stiffness of the quadratic part DAQP needs on an ℓ1 soft row, relative to the row's own
 #: curvature ‖M_i‖² (the weight correction removes its effect; ≥ 1e8 made DAQP fail).
-KAPPA = 1e6
+KAPPA = 1e4
 #: Weight corrections at most per solve (each shrinks the error of an ℓ1 row by ≈ 1/KAPPA).
-MAX_CORRECTIONS = 6
+MAX_CORRECTIONS = 10
 #: DAQP's sense flags.
 _ACTIVE, _LOWER, _SOFT = 1, 2, 8
-#: Warm start from the previous step's shifted working set (measured: see the module docstring).
+#: Warm start problems without soft rows from the previous step's shifted working set.
 WARM_START = True
 
 
@@ -148,6 +155,7 @@ class CondensedQP:
         self._problem = _Penalties.of(rows, N)
         self._fallback = _Penalties.of(rows.fallback(), N)
         self._warm = np.zeros(N * m, dtype=np.int32)  # active/lower flags of the last plan
+        self._hard = np.tile(rows.hard, N)
         self._model = daqp.Model()
         self._keep: list[np.ndarray] = []  # the arrays DAQP holds (empty: not set up yet)
 
@@ -216,7 +224,7 @@ class CondensedQP:
     ) -> tuple[np.ndarray, np.ndarray, int, int]:
         """Solve with DAQP, correcting the soft rows' linear weights (module docstring):
         (x, λ, exit flag, iterations)."""
-        sense = pen.sense | self._warm if WARM_START else pen.sense
+        sense = pen.sense | self._warm if WARM_START and not pen.any_soft else pen.sense
         model = self._model
         if self._keep:
             model.update(A=M, bupper=b_hi, blower=b_lo, sense=sense)
@@ -245,8 +253,10 @@ class CondensedQP:
         return x, info["lam"], flag, its
 
     def _remember(self, active: np.ndarray, lower: np.ndarray) -> None:
-        """Keep this plan's working set, shifted one stage on, for the next step's start."""
+        """Keep this plan's working set on the hard rows, shifted one stage on, for the next
+        step's start."""
         m = self.rows.m
+        active = active & self._hard
         flags = (active * _ACTIVE | (active & lower) * _LOWER).astype(np.int32)
         self._warm[:-m] = flags[m:]
         self._warm[-m:] = flags[-m:]
@@ -274,15 +284,15 @@ class _Penalties:
 
     def rho(self, M: np.ndarray) -> np.ndarray:
         """DAQP's ρ per row: 1/(2 quadratic), at most KAPPA ‖M_i‖² (1 on hard rows)."""
-        curv = np.einsum("ij,ij->i", M, M)
-        curv = np.maximum(curv, 1e-16 * curv.max(initial=0.0)) if curv.size else curv
-        with np.errstate(divide="ignore"):
-            exact = np.where(
-                self.quadratic > 0.0,
-                0.5 / np.where(self.quadratic > 0.0, self.quadratic, 1.0),
-                np.inf,
-            )
-        return np.where(self.soft, np.minimum(exact, KAPPA * curv), 1.0)
+        rho = np.ones(self.soft.size)
+        if self.any_soft:
+            curv = np.einsum("ij,ij->i", M[self.soft], M[self.soft])
+            curv = np.maximum(curv, 1e-16 * curv.max())  # rows that U does not move
+            q = self.quadratic[self.soft]
+            with np.errstate(divide="ignore"):
+                exact = np.where(q > 0.0, 0.5 / q, np.inf)
+            rho[self.soft] = np.minimum(exact, KAPPA * curv)
+        return rho
 
     def corrected(self, s_hi: np.ndarray, s_lo: np.ndarray, rho: np.ndarray):
         """Linear weights under which DAQP's multiplier of a violated row is the exact one."""

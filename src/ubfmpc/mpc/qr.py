@@ -19,11 +19,14 @@ found by one Householder QR of the augmented matrix ``[𝒜 | b]`` (eq. 25, 27�
 factor holds ``R₁`` and ``c₁`` (``R₁ U = c₁``) and, in its last diagonal entry, ``±‖c_z‖`` with
 ``J = ‖c_z‖²``. The move applied is ``u_k = M U``, the first ``n_u`` entries of U.
 
-Extension beyond the paper: optional input bounds ``lower ≤ u_{k+j} ≤ upper`` on every step
-of the horizon. The problem becomes a bounded least-squares problem with the same matrices. Since
-``‖𝒜U − b‖² = ‖R₁U − c₁‖² + ‖c_z‖²`` for every U, it is solved on the small triangular system
-``R₁ U ≈ c₁`` (Nn_u × Nn_u) by bounded-variable least squares (BVLS, ``scipy.optimize.lsq_linear``);
-an unconstrained solution already inside the bounds is returned unchanged.
+Extension beyond the paper: constraints (:mod:`ubfmpc.mpc.constraints`: input boxes, input
+rates, output bounds or corridors, state bounds; each hard or soft) on every stage of the
+horizon. With any, the problem is the constrained QP in condensed form of
+:mod:`ubfmpc.mpc.condensed_qp`: since ``‖𝒜U − b‖² = ‖R₁U − c₁‖² + ‖c_z‖²`` for every U, it is
+solved on the small triangular system (Nn_u × Nn_u) by DAQP, with the rows of every stage
+written in U. An unconstrained solution that meets every row is returned unchanged; a problem
+whose hard rows cannot be met falls back to them made soft (input boxes stay hard) and says
+``infeasible``. Without constraints nothing of this runs.
 
 The matrices A, B are frozen over the horizon (paper Sec. IV-A) and change every step, so F, G,
 F_Δ, G_Δ are rebuilt at each call: the N+1 output maps ``C A^j`` by N small products, the Markov
