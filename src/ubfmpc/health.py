@@ -1,7 +1,7 @@
 """Health of a run: warnings when the data contradict the assumptions of the estimator.
 
 A function of the config and the data only — never of the machine (no real-time warnings) — so a
-run warns the same on every machine and executor. Four rules:
+run warns the same on every machine and executor. Five rules:
 
 * **empty intersections** above :data:`EMPTY_EVENTS_LIMIT` (1 %) of the steps: the data do not fit
   the estimator's bounds ρ, r (the UBF had to inflate r or keep its prediction; WIN's LP failed);
@@ -14,7 +14,9 @@ run warns the same on every machine and executor. Four rules:
   ``ubfmpc validate`` before anything runs);
 * **infeasible hard constraints** at any step: the MPC fell back to the soft problem there
   (``events/infeasible``), so the plan of that step violates a hard constraint. The run goes
-  on and completes (exit status 0): the warning, not a failure, is how it is told.
+  on and completes (exit status 0): the warning, not a failure, is how it is told;
+* the **true plant crossed a hard constraint** at some step (the figures of merit
+  ``constraint_violated_steps``): the plan kept it, the plant did not.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from .loop import RunResult
+from .metrics import true_rows
 from .mpc.constraints import FALLBACK
 
 #: Largest fraction of steps with empty-intersection events that passes without a warning.
@@ -73,6 +76,17 @@ def run_warnings(result: RunResult, config: Mapping[str, Any]) -> list[str]:
             f"other than input boxes softened with weight {FALLBACK.weight:g}, so their plans "
             "violate a hard constraint (docs/constraints.md)"
         )
+    checked = true_rows(result)
+    if checked is not None and checked.rows.hard.any():
+        crossed = checked.violation[:, checked.rows.hard]
+        steps_crossed = int((crossed > 0.0).any(axis=1).sum())
+        if steps_crossed:
+            out.append(
+                f"the true plant crossed a hard constraint at {steps_crossed} of "
+                f"{crossed.shape[0]} steps (by up to {crossed.max():.3g} in the constraint's "
+                "unit): a hard constraint holds on the plan, not on the plant, unless "
+                "controller.robust tightens it under the conditions of docs/constraints.md"
+            )
     x, lo, hi = result.x[:n], result.x_lo[:n], result.x_hi[:n]
     inside = ((lo <= x) & (x <= hi)).mean(axis=0)
     for i in info.measured:

@@ -53,6 +53,7 @@ from ubfmpc.mpc.constraints import (
     StateBound,
     stage_rows,
 )
+from ubfmpc.mpc.tightening import tightened_bounds
 
 __all__ = [
     "MPC",
@@ -284,7 +285,10 @@ class MPC:
         J = float(qr[nU, nU] ** 2)  # J = ‖c_z‖² (eq. 28)
         if self._qp is None:
             return MPCSolution(u=U[: self.nu].copy(), U=U, J=J)
-        lo, hi = self._rows.bounds(W)
+        s = self.settings
+        lo, hi = tightened_bounds(
+            self._rows, W, A, estimate.x_hat, estimate.set, s.robust, s.rho, s.kf_sigma
+        )
         u_prev = np.zeros(self.nu) if u_prev is None else np.asarray(u_prev, dtype=float)
         return self._solve_constrained(A, B, estimate.x_hat, u_prev, lo, hi, qr, U, J)
 

@@ -96,3 +96,23 @@ def margins(
         hi_margin[j] = np.asarray(error_set.support(V)) - centre + tube
         lo_margin[j] = np.asarray(error_set.support(-V)) + centre + tube
     return np.maximum(lo_margin, 0.0), np.maximum(hi_margin, 0.0)
+
+
+def tightened_bounds(
+    rows: StageRows,
+    W: np.ndarray,
+    A: np.ndarray,
+    x_hat: np.ndarray,
+    error_set: ConvexSet,
+    mode: str,
+    rho: np.ndarray | None,
+    sigma: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``rows.bounds(W)`` tightened by :func:`margins` (N = W's rows), each (N, m): what a
+    solver hands its constrained core. A side the margins cross (lo > hi) makes the hard
+    problem infeasible, and the step falls back to the soft one."""
+    lo, hi = rows.bounds(W)
+    if mode == "none":
+        return lo, hi
+    lo_margin, hi_margin = margins(rows, A, x_hat, error_set, rho, W.shape[0], mode, sigma)
+    return lo + lo_margin, hi - hi_margin
