@@ -8,6 +8,9 @@
 >>> runs = ubfmpc.load("results/paper/sweep.h5")
 >>> df = ubfmpc.metrics_table(runs)         # pandas: one row per run
 >>> ds = run.to_xarray()                    # labelled by time and the plant's signal names
+>>> done = ubfmpc.sweep("configs/exp2.yaml", grid={"controller.horizon": [5, 10]}, seeds="0:3",
+...                     out="results/h.h5")      # the archive `ubfmpc sweep` writes
+>>> rep = ubfmpc.report(done.archive)         # the report `ubfmpc report` writes
 
 pandas and xarray are imported only by the functions that return their objects.
 """
@@ -16,6 +19,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -36,9 +40,13 @@ from .plants.base import PlantInfo
 
 if TYPE_CHECKING:
     import pandas
+    import rich.console
+    import rich.progress
     import xarray
 
     from .archive import StoredRun
+    from .report import Report
+    from .sweep import RunOutcome, SweepSummary
 
 ConfigLike = str | os.PathLike[str] | Mapping[str, Any] | Config
 
@@ -351,3 +359,303 @@ def metrics_table(runs: Sequence[Run]) -> pandas.DataFrame:
                 row[f"{key}[{label}]"] = v
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+# ----------------------------------------------------------------------------- sweeps, reports
+PathLike = str | os.PathLike[str]
+
+
+class SweepProgress:
+    """The progress of a sweep as `ubfmpc sweep` and :func:`sweep` show it, on a rich
+    ``console``: in a terminal a live bar; in Jupyter one line updated in place (an HTML
+    progress bar, plain text for other front ends — no terminal codes); in a log (a pipe, a
+    file) a line per archived run. :meth:`start` and :meth:`done` are the ``on_start`` and
+    ``on_done`` of :func:`~ubfmpc.sweep.run_sweep`."""
+
+    def __init__(self, out: Path, console: rich.console.Console) -> None:
+        self.out, self.console = out, console
+        self.todo = self.finished = self.failed = 0
+        self.last = ""
+        self._bar: rich.progress.Progress | None = None
+        self._line: Any = None  # the Jupyter display handle
+
+    def start(self, total: int, todo: int) -> None:
+        """The archive is locked and open: say what is to run and show the bar."""
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+
+        self.todo = todo
+        self.head = f"{total} runs in the grid, {total - todo} already in {self.out}, {todo} to run"
+        if self.console.is_jupyter:
+            from IPython.display import display
+
+            self._line = display(_ProgressLine(self), display_id=True)
+            return
+        self.console.print(self.head, highlight=False)
+        columns = (
+            TextColumn("[bold]sweep"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("runs  [red]{task.fields[failed]} failed[/]  {task.fields[last]}"),
+            TimeElapsedColumn(),
+            TextColumn("eta"),
+            TimeRemainingColumn(),
+        )
+        self._bar = Progress(*columns, console=self.console)
+        self._bar.add_task("sweep", total=todo, failed=0, last="")
+        self._bar.start()
+
+    def done(self, outcome: RunOutcome) -> None:
+        """One more run archived."""
+        ok = outcome.result.status == "complete"
+        self.finished += 1
+        self.failed += not ok
+        self.last = outcome.task.label
+        if self._line is not None:
+            self._line.update(_ProgressLine(self))
+        if self._bar is None:
+            return
+        self._bar.update(self._bar.task_ids[0], advance=1, failed=self.failed, last=self.last)
+        if not self.console.is_terminal:  # a log (overnight sweeps): one line per archived run
+            what = "done" if ok else f"FAILED: {outcome.result.error}"
+            self.console.print(f"[{self.finished}/{self.todo}] {self.last}: {what}",
+                               highlight=False, markup=False)  # fmt: skip
+
+    def __enter__(self) -> SweepProgress:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        """Leave the bar as it ends (the sweep finished, failed or was interrupted)."""
+        if self._bar is not None:
+            self._bar.stop()
+
+    def finish(self, summary: SweepSummary) -> None:
+        """The sweep's counts and its failed runs, each with its error."""
+        self.console.print(f"[green]{self.out}:[/] {summary.counts()}", highlight=False)
+        for task, error in summary.failed:
+            self.console.print(f"[red]failed:[/] {task.run_id} {task.label}: {error}",
+                               highlight=False)  # fmt: skip
+
+
+class _ProgressLine:
+    """What a sweep's progress shows in Jupyter: an HTML ``<progress>`` and one line of text."""
+
+    def __init__(self, p: SweepProgress) -> None:
+        self.done, self.todo = p.finished, p.todo
+        last = f"; last: {p.last}" if p.last else ""
+        self.text = f"{p.head}; {p.finished}/{p.todo} runs, {p.failed} failed{last}"
+
+    def __repr__(self) -> str:
+        return self.text
+
+    def _repr_html_(self) -> str:
+        import html
+
+        bar = f'<progress value="{self.done}" max="{max(self.todo, 1)}" style="width: 16em">'
+        return f"{bar}</progress> <code>{html.escape(self.text)}</code>"
+
+
+class SweepResult:
+    """What :func:`sweep` did: ``archive`` (its path), ``summary`` (the
+    :class:`~ubfmpc.sweep.SweepSummary`: ``total``, ``skipped``, ``completed``, ``failed`` as
+    (task, error), ``warned``, ``damaged``) and ``run_ids``, the runs of the sweep's grid in
+    its order (the archive may hold others)."""
+
+    def __init__(self, archive: Path, summary: SweepSummary, run_ids: Sequence[str]) -> None:
+        self.archive, self.summary, self.run_ids = archive, summary, tuple(run_ids)
+
+    def __repr__(self) -> str:
+        return f"SweepResult({self.archive}: {self.summary.counts()})"
+
+    def runs(self) -> list[Run]:
+        """The sweep's runs as :func:`load` reads them (failed ones with their status)."""
+        by_id = {r.run_id: r for r in load(self.archive)}
+        return [by_id[rid] for rid in self.run_ids if rid in by_id]
+
+
+def _paths(value: Any, where: str) -> list[Path]:
+    """One path or a non-empty list of them (:class:`TypeError` naming ``where`` if not)."""
+    if isinstance(value, str | os.PathLike):
+        return [Path(value)]
+    if (
+        isinstance(value, Sequence)
+        and value
+        and all(isinstance(v, str | os.PathLike) for v in value)
+    ):
+        return [Path(v) for v in value]
+    raise TypeError(
+        f"{where}: expected the path of a config or sweep file, or a list of config paths, "
+        f"got {type(value).__name__} {value!r:.40}"
+    )
+
+
+def _names(value: Any, where: str) -> list[str] | None:
+    """``"ubf,win"`` or ``["ubf", "win"]`` → a list of names; None stays None."""
+    if value is None:
+        return None
+    if isinstance(value, str):
+        return [v.strip() for v in value.split(",") if v.strip()]
+    if isinstance(value, Sequence) and all(isinstance(v, str) for v in value):
+        return list(value)
+    raise TypeError(
+        f"{where}: expected names such as 'ubf,win' or ['ubf', 'win'], got {value!r:.40}"
+    )
+
+
+def _axes(value: Any, where: str) -> dict[str, list[Any]]:
+    """A ``grid`` or ``zip`` argument: dotted key → a list of values, made :func:`plain`."""
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise TypeError(
+            f"{where}: expected a mapping of dotted config keys to lists of values, e.g. "
+            f"{{'controller.horizon': [5, 10]}}, got {type(value).__name__}"
+        )
+    axes = {}
+    for key, values in value.items():
+        if not isinstance(key, str) or not key.strip() or "=" in key:
+            raise TypeError(f"{where}: expected dotted config keys, got {key!r:.40}")
+        if isinstance(values, str) or not isinstance(values, Sequence | np.ndarray):
+            raise TypeError(
+                f"{where}[{key!r}]: expected a list of values, got {type(values).__name__}"
+            )
+        axes[key] = [plain(v, f"{where}[{key!r}][{i}]") for i, v in enumerate(values)]
+    return axes
+
+
+def _seeds(value: Any) -> str | list[int] | None:
+    if value is None or isinstance(value, str):
+        return value
+    if isinstance(value, int | np.integer) and not isinstance(value, bool):
+        return [int(value)]
+    if isinstance(value, Sequence | range | np.ndarray) and all(
+        isinstance(v, int | np.integer) and not isinstance(v, bool) for v in value
+    ):
+        return [int(v) for v in value]
+    raise TypeError(
+        f"seeds: expected 'a:b', 'a,b,c', an integer or a list of them, got {value!r:.40}"
+    )
+
+
+def sweep(
+    configs: PathLike | Sequence[PathLike],
+    *,
+    grid: Mapping[str, Sequence[Any]] | None = None,
+    zip: Mapping[str, Sequence[Any]] | None = None,
+    seeds: str | int | Sequence[int] | None = None,
+    estimators: str | Sequence[str] | None = None,
+    costs: str | Sequence[str] | None = None,
+    set: Mapping[str, Any] | None = None,
+    out: PathLike | None = None,
+    jobs: int = 1,
+    dask: str | None = None,
+    retry_failed: bool = False,
+    fail_fast: bool = False,
+    max_samples: int | None = None,
+    max_memory: float = 0.0,
+    progress: bool | Callable[[int, int], None] = True,
+) -> SweepResult:
+    """Run a sweep into one archive, as `ubfmpc sweep` does (docs/studies.md).
+
+    ``configs``: experiment config files, or one sweep file (a YAML with ``configs:``, like
+    configs/paper.yaml), its settings then overridden by the arguments. ``grid``: dotted key →
+    values, every combination; ``zip``: dotted key → values, advancing together (as many
+    each); ``seeds``: ``"a:b"`` (b excluded), ``"a,b,c"``, an integer or a list (default
+    ``"0:5"``); ``estimators``, ``costs``: names (default: the sweep file's, or ubf, win and
+    stcf, incf); ``set``: overrides of every run, as in :func:`run`; ``out``: the archive
+    (default: the sweep file's ``out``, else results/sweep.h5; its directory is created).
+    ``jobs`` worker processes, or a Dask cluster at ``dask`` (``"local"`` or an address).
+
+    Resumable: runs already finished in the archive are skipped (``retry_failed``: failed ones
+    are computed again). ``progress``: True shows a bar (a live one in a terminal, one updated
+    in place in Jupyter) and the counts at the end; False shows nothing; a function is called
+    as ``progress(done, to_run)`` at the start and after each archived run.
+
+    Bad input raises, before anything runs, :class:`~ubfmpc.config.ConfigError` (one line per
+    problem in ``.problems``) or :class:`~ubfmpc.sweep.SweepError` with the messages of
+    `ubfmpc sweep`, or a :class:`TypeError` naming an argument of the wrong type. A failed run
+    is archived with its error and counted in ``summary.failed``; an interrupt raises
+    :class:`~ubfmpc.sweep.SweepInterrupted` and keeps every run finished before it.
+    """
+    from rich.console import Console
+
+    from .sweep import build_spec, oversubscribed, plan_tasks, run_sweep
+
+    if isinstance(jobs, bool) or not isinstance(jobs, int | np.integer) or jobs < 1:
+        raise TypeError(f"jobs: expected an integer ≥ 1, got {jobs!r:.40}")
+    if not (isinstance(progress, bool) or callable(progress)):
+        raise TypeError(f"progress: expected True, False or a function (done, total), got "
+                        f"{type(progress).__name__}")  # fmt: skip
+    spec = build_spec(
+        _paths(configs, "configs"),
+        estimators=_names(estimators, "estimators"),
+        costs=_names(costs, "costs"),
+        seeds=_seeds(seeds),
+        grid=_axes(grid, "grid"),
+        zip_axes=_axes(zip, "zip"),
+        overrides=overrides_of({} if set is None else set),
+        out=None if out is None else _paths(out, "out")[0],
+    )
+    tasks = plan_tasks(spec, jobs=int(jobs), dask=dask, max_samples=max_samples,
+                       max_memory=max_memory)  # fmt: skip
+    for line in oversubscribed(jobs, dask):
+        warnings.warn(line, stacklevel=2)
+    shown = SweepProgress(spec.out, Console(stderr=True))
+    on_start: Callable[[int, int], None] | None = shown.start if progress is True else None
+    on_done: Callable[[RunOutcome], None] | None = shown.done if progress is True else None
+    if callable(progress):
+        tell = progress
+
+        def on_start(total: int, todo: int) -> None:
+            shown.todo = todo
+            tell(0, todo)
+
+        def on_done(outcome: RunOutcome) -> None:
+            shown.finished += 1
+            tell(shown.finished, shown.todo)
+
+    with shown:
+        summary = run_sweep(tasks, spec.out, jobs=int(jobs), dask=dask, fail_fast=fail_fast,
+                            retry_failed=retry_failed, on_start=on_start,
+                            on_done=on_done)  # fmt: skip
+    if progress is True:
+        shown.finish(summary)
+    return SweepResult(spec.out, summary, [t.run_id for t in tasks])
+
+
+def report(
+    archive: PathLike,
+    out: PathLike | None = None,
+    *,
+    formats: str | Sequence[str] | None = None,
+    archive_tables: bool = True,
+    paper_configs: Sequence[ConfigLike] | None = None,
+) -> Report:
+    """Report an archive, as `ubfmpc report` does: the study (every figure of merit per group of
+    the keys that vary, with figures against each numeric axis) and, from the runs at the
+    paper's settings, Table I, Figs. 2–4 and the claims — into ``out`` (default: beside the
+    archive; created if missing). Never simulates.
+
+    ``formats``: the table formats (``"md,csv"`` or a list; default all: md, csv, tex);
+    ``archive_tables``: also
+    write ``/tables/study`` and ``/tables/table1`` into the archive; ``paper_configs``: the
+    configs (paths, mappings or Configs) of the paper's settings (default configs/exp1.yaml
+    and configs/exp2.yaml). Returns the :class:`~ubfmpc.report.Report` record (``files``,
+    ``claims``, ``study_rows``, …). Raises :class:`~ubfmpc.archive.ArchiveError` or
+    :class:`~ubfmpc.report.ReportError` (the messages of `ubfmpc report`), before anything is
+    written.
+    """
+    from .report import FORMATS, make_report
+
+    where = Path(_paths(archive, "archive")[0])
+    target = where.parent if out is None else Path(_paths(out, "out")[0])
+    papers = [resolved_dict(config_of(c)) for c in paper_configs or ()]
+    chosen = FORMATS if formats is None else _names(formats, "formats") or []
+    return make_report(where, target, chosen, paper_configs=papers or None,
+                       table_in_archive=archive_tables)  # fmt: skip

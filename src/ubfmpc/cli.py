@@ -24,7 +24,6 @@ if TYPE_CHECKING:
     from .api import Run
     from .config import Config
     from .loop import RunResult
-    from .sweep import RunOutcome, SweepSummary, Task
 
 app = typer.Typer(
     name="ubfmpc",
@@ -554,22 +553,24 @@ def sweep(
     is 1 if any failed, 2 on bad input or an archive that cannot be written (disk full), 130 on
     Ctrl-C and 143 on SIGTERM (the finished runs stay archived; rerun to resume).
     """
-    from .budget import Budget
+    from .api import SweepProgress
     from .config import ConfigError
-    from .sweep import SweepError, SweepInterrupted, build_spec, expand
-    from .sweep.executors import check_dask_address
+    from .sweep import (
+        SweepError,
+        SweepInterrupted,
+        build_spec,
+        oversubscribed,
+        plan_tasks,
+        run_sweep,
+    )
 
     paths = list(configs or [Path("configs/paper.yaml")])
     try:
         spec = build_spec(paths, estimators=_csv(estimators), costs=_csv(costs), seeds=seeds,
                           grid=grid or [], zip_axes=zip_ or [], overrides=set_ or [],
                           out=out_path)  # fmt: skip
-        if dask is not None:
-            check_dask_address(dask)
-        workers = 1 if dask is not None else jobs
-        budget = Budget(max_memory=int(max_memory * 2**30), workers=workers,
-                        **_samples(max_samples))  # fmt: skip
-        tasks = expand(spec, budget)
+        tasks = plan_tasks(spec, jobs=jobs, dask=dask, max_samples=max_samples,
+                           max_memory=max_memory)  # fmt: skip
     except ConfigError as exc:
         _fail(exc.problems)
     except SweepError as exc:
@@ -577,12 +578,12 @@ def sweep(
     except KeyboardInterrupt as exc:
         _interrupted(exc, "; nothing was written")
     _note_cold_cache()
-    cores = os.cpu_count() or 1
-    if jobs > cores and dask is None:
-        _warn([f"--jobs {jobs} is more than the {cores} cores of this machine: the workers "
-               "will share them, so the sweep will not finish sooner"])  # fmt: skip
+    _warn(oversubscribed(jobs, dask))
     try:
-        summary = _run_sweep_with_progress(tasks, spec.out, jobs, dask, fail_fast, retry_failed)
+        with SweepProgress(spec.out, err) as shown:
+            summary = run_sweep(tasks, spec.out, jobs=jobs, dask=dask, fail_fast=fail_fast,
+                                retry_failed=retry_failed, on_start=shown.start,
+                                on_done=shown.done)  # fmt: skip
     except SweepError as exc:
         _fail([str(exc)])
     except SweepInterrupted as exc:
@@ -599,13 +600,7 @@ def sweep(
             f"; rerun the same command to resume ({spec.out} keeps every run finished)",
             at_once=jobs > 1 and dask is None,
         )
-    err.print(
-        f"[green]{spec.out}:[/] {summary.total} runs — {summary.skipped} already done, "
-        f"{len(summary.completed)} computed, {len(summary.failed)} failed",
-        highlight=False,
-    )
-    for task, error in summary.failed:
-        err.print(f"[red]failed:[/] {task.run_id} {task.label}: {error}", highlight=False)
+    shown.finish(summary)
     redone = {*summary.completed, *(task.run_id for task, _ in summary.failed)}
     _warn([f"{rid}: damaged in the archive ({why}), so it was computed again"
            if rid in redone else f"{rid}: damaged in the archive ({why}); not computed again "
@@ -617,62 +612,6 @@ def sweep(
             _warn(warnings[:1], f"{task.run_id} {task.label}: ")
     if summary.failed:
         raise typer.Exit(1)
-
-
-def _run_sweep_with_progress(
-    tasks: Sequence[Task],
-    out: Path,
-    jobs: int,
-    dask: str | None,
-    fail_fast: bool,
-    retry_failed: bool,
-) -> SweepSummary:
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
-
-    from .sweep import run_sweep
-
-    columns = (
-        TextColumn("[bold]sweep"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("runs  [red]{task.fields[failed]} failed[/]  {task.fields[last]}"),
-        TimeElapsedColumn(),
-        TextColumn("eta"),
-        TimeRemainingColumn(),
-    )
-    bar = Progress(*columns, console=err)
-    task_id = bar.add_task("sweep", total=len(tasks), failed=0, last="")
-    failed = 0
-
-    def start(total: int, todo: int) -> None:  # the archive is locked and open: show progress
-        err.print(f"{total} runs in the grid, {total - todo} already in {out}, {todo} to run")
-        bar.update(task_id, total=todo)
-        bar.start()
-
-    def done(outcome: RunOutcome) -> None:
-        nonlocal failed
-        ok = outcome.result.status == "complete"
-        failed += not ok
-        bar.update(task_id, advance=1, failed=failed, last=outcome.task.label)
-        if not err.is_terminal:  # a log (overnight sweeps): one line per archived run
-            n = int(bar.tasks[0].completed)
-            what = "done" if ok else f"FAILED: {outcome.result.error}"
-            err.print(
-                f"[{n}/{bar.tasks[0].total:.0f}] {outcome.task.label}: {what}", highlight=False
-            )
-
-    try:
-        return run_sweep(tasks, out, jobs=jobs, dask=dask, fail_fast=fail_fast,
-                         retry_failed=retry_failed, on_start=start, on_done=done)  # fmt: skip
-    finally:
-        bar.stop()
 
 
 @app.command(cls=HelpCommand, epilog=REPORT_EXAMPLES)
@@ -725,20 +664,22 @@ def report(
     from rich import box
     from rich.table import Table
 
+    from .api import report as make_report
     from .archive import ArchiveError
     from .archive.store import REDO_DAMAGED
-    from .config import resolved_dict
-    from .report import FORMATS, ReportError, make_report
+    from .config import ConfigError
+    from .report import FORMATS, ReportError
 
     chosen = _csv(formats) or []
     unknown = sorted(set(chosen) - set(FORMATS))
     if unknown:
         _fail([f"--format: unknown {', '.join(unknown)}; expected some of {', '.join(FORMATS)}"])
     target = out_dir or archive.parent
-    papers = [resolved_dict(_load(p, [])) for p in paper_config or []]
     try:
-        rep = make_report(archive, target, chosen, paper_configs=papers or None,
-                          table_in_archive=archive_tables)  # fmt: skip
+        rep = make_report(archive, target, formats=chosen, paper_configs=paper_config,
+                          archive_tables=archive_tables)  # fmt: skip
+    except ConfigError as exc:  # a --paper-config
+        _fail(exc.problems)
     except (ArchiveError, ReportError) as exc:
         _fail([str(exc)])
     except OSError as exc:

@@ -21,6 +21,8 @@ from .driver import (
     SweepInterrupted,
     SweepSummary,
     archive_lock,
+    oversubscribed,
+    plan_tasks,
     run_sweep,
 )
 from .executors import RunOutcome, execute, failed_result, run_task
@@ -57,8 +59,10 @@ __all__ = [
     "failed_result",
     "is_sweep_file",
     "load_sweep_file",
+    "oversubscribed",
     "parse_grid",
     "parse_seeds",
+    "plan_tasks",
     "run_sweep",
     "run_task",
 ]

@@ -15,8 +15,9 @@ from typing import Any
 
 from ..archive import Archive, ArchiveError, completed_ids, require_free_space
 from ..atomic import OutputDirError, make_output_dir
-from .executors import RunOutcome, execute
-from .spec import SweepError, Task
+from ..budget import Budget
+from .executors import RunOutcome, check_dask_address, execute
+from .spec import SweepError, SweepSpec, Task, expand
 
 
 class SweepInterrupted(KeyboardInterrupt):
@@ -179,6 +180,41 @@ class SweepSummary:
     warned: list[tuple[Task, tuple[str, ...]]] = field(default_factory=list)
     stopped_early: bool = False
     damaged: dict[str, str] = field(default_factory=dict)
+
+    def counts(self) -> str:
+        """``"12 runs — 2 already done, 9 computed, 1 failed"``."""
+        return (f"{self.total} runs — {self.skipped} already done, {len(self.completed)} "
+                f"computed, {len(self.failed)} failed")  # fmt: skip
+
+
+def plan_tasks(
+    spec: SweepSpec,
+    *,
+    jobs: int = 1,
+    dask: str | None = None,
+    max_samples: int | None = None,
+    max_memory: float = 0.0,
+) -> list[Task]:
+    """The tasks of ``spec`` (:func:`expand`), each within the budget of one run:
+    ``max_samples`` (None: the default), ``max_memory`` GiB (0: half the RAM), shared by
+    ``jobs`` workers (one process here for a Dask cluster, whose address is checked). What
+    `ubfmpc sweep` and :func:`ubfmpc.sweep` check before anything runs; raises
+    :class:`SweepError` or ``ConfigError``."""
+    if dask is not None:
+        check_dask_address(dask)
+    limits = {} if max_samples is None else {"max_samples": max_samples}
+    budget = Budget(max_memory=int(max_memory * 2**30), workers=1 if dask is not None else jobs,
+                    **limits)  # fmt: skip
+    return expand(spec, budget)
+
+
+def oversubscribed(jobs: int, dask: str | None) -> list[str]:
+    """The warning for more local workers than cores (none for a Dask cluster)."""
+    cores = os.cpu_count() or 1
+    if jobs <= cores or dask is not None:
+        return []
+    return [f"--jobs {jobs} is more than the {cores} cores of this machine: the workers will "
+            "share them, so the sweep will not finish sooner"]  # fmt: skip
 
 
 def archive_runs(path: Path) -> int:

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -321,17 +321,18 @@ def build_spec(
     *,
     estimators: Sequence[str] | None = None,
     costs: Sequence[str] | None = None,
-    seeds: str | None = None,
-    grid: Sequence[str] = (),
-    zip_axes: Sequence[str] = (),
+    seeds: str | Sequence[int] | None = None,
+    grid: Sequence[str] | Mapping[str, list[Any]] = (),
+    zip_axes: Sequence[str] | Mapping[str, list[Any]] = (),
     overrides: Sequence[str] = (),
     out: Path | None = None,
 ) -> SweepSpec:
     """The sweep the command line describes: one sweep file (a YAML with ``configs:``) or
     experiment configs, then the options on top — ``estimators`` and ``costs`` (names; empty
-    or None keeps the file's or the default), ``seeds`` (``a:b``, ``a,b,c``), ``grid`` items
-    ``key=v1,v2``, ``zip_axes`` items likewise (advancing together), ``overrides``
-    ``key=value`` and the archive ``out``. Raises :class:`SweepError` or ``ConfigError``."""
+    or None keeps the file's or the default), ``seeds`` (``a:b``, ``a,b,c`` or a list),
+    ``grid`` items ``key=v1,v2`` (or a mapping key → list of values), ``zip_axes`` likewise
+    (advancing together), ``overrides`` ``key=value`` and the archive ``out``. Raises
+    :class:`SweepError` or ``ConfigError``."""
     if len(paths) == 1 and paths[0].is_file() and is_sweep_file(paths[0]):
         spec = load_sweep_file(paths[0])
     else:
@@ -343,8 +344,14 @@ def build_spec(
     spec.costs = list(costs or spec.costs)
     if seeds is not None:
         spec.seeds = parse_seeds(seeds)
-    spec.grid.update(parse_grid(grid))
-    spec.zip.update(parse_grid(zip_axes, "--zip"))
+    for axes, items, option in ((spec.grid, grid, "--grid"), (spec.zip, zip_axes, "--zip")):
+        if isinstance(items, Mapping):
+            empty = [key for key, values in items.items() if not values]
+            if empty:
+                raise SweepError(f"{option} {empty[0]}: no values; give at least one")
+            axes.update({key: list(values) for key, values in items.items()})
+        else:
+            axes.update(parse_grid(items, option))
     spec.overrides += list(overrides)
     spec.out = out or spec.out
     return spec
