@@ -397,7 +397,7 @@ class SweepProgress:
 
             self._line = display(_ProgressLine(self), display_id=True)
             return
-        self.console.print(self.head, highlight=False)
+        self.console.print(self.head, highlight=False, soft_wrap=True)
         columns = (
             TextColumn("[bold]sweep"),
             BarColumn(),
@@ -425,7 +425,7 @@ class SweepProgress:
         if not self.console.is_terminal:  # a log (overnight sweeps): one line per archived run
             what = "done" if ok else f"FAILED: {outcome.result.error}"
             self.console.print(f"[{self.finished}/{self.todo}] {self.last}: {what}",
-                               highlight=False, markup=False)  # fmt: skip
+                               highlight=False, soft_wrap=True, markup=False)  # fmt: skip
 
     def __enter__(self) -> SweepProgress:
         return self
@@ -437,10 +437,19 @@ class SweepProgress:
 
     def finish(self, summary: SweepSummary) -> None:
         """The sweep's counts and its failed runs, each with its error."""
-        self.console.print(f"[green]{self.out}:[/] {summary.counts()}", highlight=False)
+        self._say(f"{self.out}:", "green", summary.counts())
         for task, error in summary.failed:
-            self.console.print(f"[red]failed:[/] {task.run_id} {task.label}: {error}",
-                               highlight=False)  # fmt: skip
+            self._say("failed:", "red", f"{task.run_id} {task.label}: {error}")
+
+    def _say(self, head: str, style: str, text: str) -> None:
+        """``head`` in ``style``, then ``text``; in Jupyter as plain text (what rich shows there
+        carries terminal codes in its text/plain)."""
+        from rich.text import Text
+
+        if self.console.is_jupyter:
+            print(head, text)
+        else:
+            self.console.print(Text.assemble((head, style), " ", text), soft_wrap=True)
 
 
 class _ProgressLine:
