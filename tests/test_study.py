@@ -150,3 +150,27 @@ def test_compare_pairs_runs_by_seed(tmp_path: Path) -> None:
     assert runner.invoke(app, ["compare", one, str(b)]).exit_code == 0
     bad = runner.invoke(app, ["compare", f"{a}:deadbeef", str(b)])
     assert bad.exit_code == 2 and "no complete run 'deadbeef'" in bad.stderr
+
+
+def test_zipped_axes_are_one_axis_of_the_study_figure(study) -> None:
+    """--zip noise and r with --grid N: the figure against the noise draws one line per N, each
+    through both noise values, labelled by both zipped keys (issue 23: ten isolated dots, one
+    legend entry each); the heatmap fills every cell of noise × N."""
+    from ubfmpc.report.trends import heatmap_figure, trend_figure
+
+    archive, out = study
+    found = make_report(archive, out, formats=(), table_in_archive=False).study
+    fig = trend_figure(found, "sensor.noise_bound")
+    panels = [ax for ax in fig.axes if ax.get_visible() and ax.get_lines()]
+    assert panels
+    for ax in panels:
+        labels = sorted(line.get_label() for line in ax.get_lines())
+        assert labels == ["controller.horizon = 10", "controller.horizon = 5"]
+        for line in ax.get_lines():
+            assert list(line.get_xdata()) == [1e-3, 4e-3]
+        assert ax.get_xlabel().startswith("sensor.noise_bound = estimator.r")
+    assert "sensor.noise_bound = estimator.r" in fig.get_suptitle()
+    heat = heatmap_figure(found, "sensor.noise_bound", "controller.horizon")
+    cells = np.asarray(heat.axes[0].images[0].get_array())
+    assert cells.shape == (2, 2) and np.all(np.isfinite(cells))
+    assert heat.axes[0].get_xlabel() == "sensor.noise_bound = estimator.r"

@@ -4,8 +4,10 @@ two axes are numeric.
 An axis is numeric when its values are numbers, or lists whose entries all vary by one common
 factor (a noise bound ``[1e-3, 1e-3, 1e-3] → [2e-3, 2e-3, 2e-3]``): then the x value is the
 first entry. Each panel shows the mean over seeds with a ±ci95 band, one line per combination of
-the other axes' values. Panels: the RMSE of each output (eq. 31), the RMS input increment (mean
-over inputs), the enclosure rate (mean over the measured states) and the median step time.
+the other axes' values; axes that advance together (``--zip``, ``zip:``) are one axis, drawn
+once and labelled by their keys (``sensor.noise_bound = estimator.r``). Panels: the RMSE of each
+output (eq. 31), the RMS input increment (mean over inputs), the enclosure rate (mean over the
+measured states) and the median step time.
 """
 
 from __future__ import annotations
@@ -68,6 +70,17 @@ def _together(study: Study, a: str, b: str) -> bool:
     return len(pairs) == len(study.axes[a]) == len(study.axes[b])
 
 
+def zipped_with(study: Study, axis: str) -> list[str]:
+    """The other axes that advance together with ``axis`` (a ``--zip``), in the study's order:
+    with ``axis`` they are one axis, whose value fixes theirs."""
+    return [b for b in study.axes if b != axis and _together(study, axis, b)]
+
+
+def axis_label(study: Study, axis: str) -> str:
+    """``axis`` named by its keys: ``"sensor.noise_bound = estimator.r"`` for zipped axes."""
+    return " = ".join([axis, *zipped_with(study, axis)])
+
+
 def numeric_axes(study: Study) -> list[str]:
     """The axes of ``study`` that are numeric (module docstring), in order; an axis that
     advances together with an earlier one (zipped) is left out, its figure would repeat."""
@@ -86,8 +99,10 @@ def _log(xs: Sequence[float]) -> bool:
 
 
 def trend_figure(study: Study, axis: str) -> Figure:
-    """The main figures of merit against ``axis`` (mean ± ci95 over seeds)."""
-    names = list(study.axes)
+    """The main figures of merit against ``axis`` (mean ± ci95 over seeds), one line for each
+    value of the other axes; the axes zipped with ``axis`` are part of it, not other axes."""
+    names = [a for a in study.axes if a not in zipped_with(study, axis)]
+    along = axis_label(study, axis)
     xs_of = dict(zip((axis_text(v) for v in study.axes[axis]), numeric_x(study.axes[axis]) or [],
                      strict=True))  # fmt: skip
     first_runs = next(iter(study.groups.values()))
@@ -118,7 +133,7 @@ def trend_figure(study: Study, axis: str) -> Figure:
             ax.fill_between(x, lo, hi, color=colour, alpha=0.2, lw=0)
         ax.set_title(title, fontsize="medium")
         ax.set_ylabel(unit)
-        ax.set_xlabel(axis if not list_axis else f"{axis} (first entry; all scale together)")
+        ax.set_xlabel(along if not list_axis else f"{along} (first entry; all scale together)")
         if log_x:
             ax.set_xscale("log")
         if len(xs_of) <= 8:
@@ -128,7 +143,7 @@ def trend_figure(study: Study, axis: str) -> Figure:
     for ax in axes[len(panels) :]:
         ax.set_visible(False)
     n_seeds = sorted({len(r) for r in study.groups.values()})
-    fig.suptitle(f"Figures of merit against {axis}: mean ± 95 % CI over "
+    fig.suptitle(f"Figures of merit against {along}: mean ± 95 % CI over "
                  f"{'/'.join(map(str, n_seeds))} seed(s)")  # fmt: skip
     fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center",
                ncols=min(3, len(lines)), fontsize="small")  # fmt: skip
@@ -137,11 +152,12 @@ def trend_figure(study: Study, axis: str) -> Figure:
 
 def heatmap_figure(study: Study, x_axis: str, y_axis: str) -> Figure:
     """Mean RMSE over the outputs (eq. 31, mean over seeds) on the grid of two numeric axes,
-    at the first value of every other axis."""
+    at the first value of every other axis (the axes zipped with either are part of it)."""
     xs = numeric_x(study.axes[x_axis]) or []
     ys = numeric_x(study.axes[y_axis]) or []
     grid = np.full((len(ys), len(xs)), np.nan)
-    others = [a for a in study.axes if a not in (x_axis, y_axis)]
+    own = {x_axis, y_axis, *zipped_with(study, x_axis), *zipped_with(study, y_axis)}
+    others = [a for a in study.axes if a not in own]
     for key, runs in study.groups.items():
         point = study.point(key)
         if any(point[a] != study.axes[a][0] for a in others):
@@ -154,8 +170,8 @@ def heatmap_figure(study: Study, x_axis: str, y_axis: str) -> Figure:
     im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
     ax.set_xticks(range(len(xs)), [f"{v:.3g}" for v in xs])
     ax.set_yticks(range(len(ys)), [f"{v:.3g}" for v in ys])
-    ax.set_xlabel(x_axis)
-    ax.set_ylabel(y_axis)
+    ax.set_xlabel(axis_label(study, x_axis))
+    ax.set_ylabel(axis_label(study, y_axis))
     for i in range(len(ys)):
         for j in range(len(xs)):
             if np.isfinite(grid[i, j]):
