@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 JOBS   ?= 2
 
-.PHONY: run test check lint type bench paper clean
+.PHONY: run test check lint type bench paper docs-figures clean
 
 $(STAMP): pyproject.toml
 	@echo "ubfmpc setup: creating the virtual environment $(VENV) (about 2 minutes the first time)"
@@ -25,9 +25,9 @@ test: $(STAMP)  ## the whole test suite
 	$(PY) -m pytest -q -n $(JOBS)
 
 lint: $(STAMP)  ## ruff, and the architecture's import contracts (pyproject's [tool.importlinter])
-	$(PY) -m ruff check src tests benchmarks examples
+	$(PY) -m ruff check src tests benchmarks examples tools
 	$(VENV)/bin/lint-imports --no-cache
-	$(PY) -m ruff format --check src tests benchmarks examples
+	$(PY) -m ruff format --check src tests benchmarks examples tools
 
 type: $(STAMP)
 	$(PY) -m mypy
@@ -42,6 +42,9 @@ paper: $(STAMP)  ## the paper sweep (Exp. I and II × UBF/WIN × StCF/InCF × 10
 	$(VENV)/bin/ubfmpc sweep configs/paper.yaml --jobs $(JOBS)
 	$(VENV)/bin/ubfmpc sweep configs/studies/misspecified.yaml --out results/paper/sweep.h5 --jobs $(JOBS)
 	$(VENV)/bin/ubfmpc report results/paper/sweep.h5 --out results/paper
+
+docs-figures: $(STAMP)  ## every figure under docs/img/, from the current code: the studies of docs/studies.md swept afresh and reported (≈ 30 min on 2 cores)
+	$(PY) tools/docs_figures.py --jobs $(JOBS)
 
 clean:
 	rm -rf $(VENV) build dist src/*.egg-info .pytest_cache .mypy_cache .ruff_cache .hypothesis

@@ -181,3 +181,24 @@ def notebook_text(nb: nbformat.NotebookNode) -> str:
             parts.append(o.get("text", ""))
             parts += [v if isinstance(v, str) else str(v) for v in o.get("data", {}).values()]
     return "\n".join(parts)
+
+
+def test_every_docs_figure_is_made_by_make_docs_figures_and_its_doc_says_so() -> None:
+    """docs/img/ holds only figures that tools/docs_figures.py (``make docs-figures``) makes
+    from a study of configs/studies/, and every doc that shows one names that command."""
+    import importlib.util
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("docs_figures", root / "tools/docs_figures.py")
+    assert spec is not None and spec.loader is not None
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    shown = {p.name for p in (root / "docs/img").iterdir()}
+    assert shown == set(tool.FIGURES)
+    for study, _ in tool.FIGURES.values():
+        assert (root / "configs/studies" / f"{study}.yaml").is_file()
+    assert "docs-figures:" in (root / "Makefile").read_text()
+    for doc in [root / "README.md", *sorted((root / "docs").glob("*.md"))]:
+        text = doc.read_text()
+        if "](img/" in text or "](docs/img/" in text:
+            assert "make docs-figures" in text, doc.name

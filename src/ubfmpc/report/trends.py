@@ -133,7 +133,7 @@ def trend_figure(study: Study, axis: str) -> Figure:
             ax.fill_between(x, lo, hi, color=colour, alpha=0.2, lw=0)
         ax.set_title(title, fontsize="medium")
         ax.set_ylabel(unit)
-        ax.set_xlabel(along if not list_axis else f"{along} (first entry; all scale together)")
+        ax.set_xlabel(along if not list_axis else f"{along}\n(first entry; all scale together)")
         if log_x:
             ax.set_xscale("log")
         if len(xs_of) <= 8:

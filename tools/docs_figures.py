@@ -1,0 +1,81 @@
+"""``make docs-figures``: every figure under docs/img/, made again from the current code.
+
+Each figure is the study figure of one sweep file of configs/studies/ (docs/studies.md): the
+study is swept afresh into ``results/docs-figures/<study>.h5`` — an archive an earlier call left
+there is removed first, so that no run of older code is reused (``--resume`` keeps it, for a
+call that was interrupted) — reported into ``results/docs-figures/<study>/``, and its figure
+against the study's axis copied to ``docs/img/``. The archives and reports stay, for reading
+the numbers docs/studies.md quotes.
+
+Run: ``.venv/bin/python tools/docs_figures.py [--jobs N] [--resume] [study …]`` (all four
+studies take about half an hour on 2 cores). It drives the Python API, ``ubfmpc.sweep`` and
+``ubfmpc.report``, the library of ``ubfmpc sweep`` and ``ubfmpc report``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+from pathlib import Path
+
+import ubfmpc
+
+ROOT = Path(__file__).resolve().parents[1]
+WORK = ROOT / "results" / "docs-figures"
+
+#: docs/img/<figure> ← (the sweep file configs/studies/<study>.yaml, the report's figure).
+FIGURES = {
+    "study-horizon.png": ("horizon", "study-controller.horizon.png"),
+    "study-noise.png": ("noise", "study-sensor.noise_bound.png"),
+    "study-window.png": ("window", "study-estimator.win.window.png"),
+    "study-misspecified.png": ("misspecified", "study-estimator.r.png"),
+}
+
+
+def make_figure(figure: str, *, jobs: int, resume: bool) -> Path:
+    """Sweep, report and copy one figure of :data:`FIGURES`; returns its path in docs/img/."""
+    study, made = FIGURES[figure]
+    archive = WORK / f"{study}.h5"
+    if not resume:
+        archive.unlink(missing_ok=True)
+    done = ubfmpc.sweep(ROOT / "configs" / "studies" / f"{study}.yaml", out=archive, jobs=jobs)
+    if done.summary.failed:
+        print(f"{study}: {len(done.summary.failed)} run(s) failed (the report lists them)")
+    report = ubfmpc.report(archive, WORK / study, formats="md,csv")
+    target = ROOT / "docs" / "img" / figure
+    shutil.copyfile(report.out_dir / made, target)
+    return target
+
+
+def main(argv: list[str] | None = None) -> int:
+    from ubfmpc.archive import ArchiveError
+    from ubfmpc.config import ConfigError
+    from ubfmpc.report import ReportError
+    from ubfmpc.sweep import SweepError
+
+    studies = {study: figure for figure, (study, _) in FIGURES.items()}
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("studies", nargs="*", metavar="study",
+                        help=f"some of {', '.join(studies)} (default: all)")  # fmt: skip
+    parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    parser.add_argument("--resume", action="store_true", help="keep the archives already there")
+    args = parser.parse_args(argv)
+    unknown = [s for s in args.studies if s not in studies]
+    if unknown:
+        parser.error(f"unknown study {unknown[0]!r}; expected some of {', '.join(studies)}")
+    for study in args.studies or studies:
+        try:
+            path = make_figure(studies[study], jobs=args.jobs, resume=args.resume)
+        except ConfigError as exc:
+            print("\n".join(f"error: {p}" for p in exc.problems), file=sys.stderr)
+            return 2
+        except (SweepError, ArchiveError, ReportError) as exc:
+            print(f"error: {study}: {exc}", file=sys.stderr)
+            return 2
+        print(f"{path.relative_to(ROOT)}: from configs/studies/{study}.yaml")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
