@@ -90,6 +90,38 @@ def _triangularise(M, p, dense_from):
 
 
 @njit(cache=True)
+def _cost_rows(A, B, C, W, q_yw, q_dy, q_u, D, p):
+    """In place: ``D = [R_D | d̃_0 … d̃_{N−1}]``, the Householder QR of the stage cost rows
+    ``[D_u D_x | d_0 … d_{N−1}]`` (module docstring), d_i in column ``p + i``.
+
+    D_u fills columns 0 … nu−1 and D_x columns nu … nu+n−1; columns nu+n … p−1 (a longer stage
+    state, none when p = nu + n) stay zero. D has max(2 ny + nu, p) rows.
+    """
+    n, nu = B.shape
+    ny = C.shape[0]
+    N = W.shape[0]
+    D[:, :] = 0.0
+    for r in range(ny):
+        for c in range(nu):
+            cb = 0.0
+            for k in range(n):
+                cb += C[r, k] * B[k, c]
+            D[r, c] = q_yw[r] * cb  # Q_yw C B
+            D[ny + r, c] = q_dy[r] * cb  # Q_Δy C B
+        for c in range(n):
+            ca = 0.0
+            for k in range(n):
+                ca += C[r, k] * A[k, c]
+            D[r, nu + c] = q_yw[r] * ca  # Q_yw C A
+            D[ny + r, nu + c] = q_dy[r] * (ca - C[r, c])  # Q_Δy C (A − I)
+        for i in range(N):
+            D[r, p + i] = -q_yw[r] * W[i, r]  # d_i = −Q_yw w_{k+i+1}
+    for c in range(nu):
+        D[2 * ny + c, c] = q_u[c]  # Q_u
+    _triangularise(D, p, 0)
+
+
+@njit(cache=True)
 def _riccati_step(A, B, C, x_hat, W, q_yw, q_dy, q_u, D, T, K, S, U):
     """One MPC step by the square-root Riccati recursion (module docstring); fills U.
 
@@ -110,30 +142,9 @@ def _riccati_step(A, B, C, x_hat, W, q_yw, q_dy, q_u, D, T, K, S, U):
         0, or i + 1 when R_uu,i is singular (U is then not filled).
     """
     n, nu = B.shape
-    ny = C.shape[0]
     N = W.shape[0]
     p = nu + n
-
-    # stage rows [D_u D_x | d_0 … d_{N−1}], then Q_Dᵀ of them: [R_D | d̃_0 … d̃_{N−1}]
-    D[:, :] = 0.0
-    for r in range(ny):
-        for c in range(nu):
-            cb = 0.0
-            for k in range(n):
-                cb += C[r, k] * B[k, c]
-            D[r, c] = q_yw[r] * cb  # Q_yw C B
-            D[ny + r, c] = q_dy[r] * cb  # Q_Δy C B
-        for c in range(n):
-            ca = 0.0
-            for k in range(n):
-                ca += C[r, k] * A[k, c]
-            D[r, nu + c] = q_yw[r] * ca  # Q_yw C A
-            D[ny + r, nu + c] = q_dy[r] * (ca - C[r, c])  # Q_Δy C (A − I)
-        for i in range(N):
-            D[r, p + i] = -q_yw[r] * W[i, r]  # d_i = −Q_yw w_{k+i+1}
-    for c in range(nu):
-        D[2 * ny + c, c] = q_u[c]  # Q_u
-    _triangularise(D, p, 0)
+    _cost_rows(A, B, C, W, q_yw, q_dy, q_u, D, p)  # [R_D | d̃_0 … d̃_{N−1}]
 
     # backward sweep: V_i(x) = ‖S_i x + s_i‖² + ρ_i from V_{i+1}, V_N = 0
     S[:, :] = 0.0  # [S_N | s_N]
