@@ -1,11 +1,12 @@
 """The numba-compiled kernels: whether the on-disk cache already holds them, and warming it.
 
 The robot's model, the RK4 plant, the matrix exponential, the UBF's interval steps, the WIN's
-dual simplex, the zonotope filter's step and the Riccati MPC are compiled with
-``numba.njit(cache=True)``. The first run on a machine compiles them (≈ 50 s, 30 s of it the
-dual simplex); later processes load them from ``__pycache__`` beside the sources. The command
-line says so before a run with a cold cache, and ``make`` warms the cache at setup (``python -m
-ubfmpc.kernels``), so no first run sits silently at step 0.
+dual simplex, the zonotope filter's step, the Riccati MPC and its stage-wise interior point (the
+constrained steps) are compiled with ``numba.njit(cache=True)``. The first run on a machine
+compiles them (≈ 50 s, 30 s of it the dual simplex); later processes load them from
+``__pycache__`` beside the sources. The command line says so before a run with a cold cache,
+and ``make`` warms the cache at setup (``python -m ubfmpc.kernels``), so no first run sits
+silently at step 0.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ def _kernels() -> list[Any]:
     """The kernels every robot run needs (numba dispatchers)."""
     from . import discretize
     from .estimators import ubf, win_lp, zono
+    from .mpc import stagewise_qp
     from .plants import pkm4rrr
 
     return [
@@ -36,6 +38,7 @@ def _kernels() -> list[Any]:
         ubf._time_update,
         win_lp._solve_step,
         zono.zono_step,
+        stagewise_qp._ipm,
     ]
 
 
@@ -79,7 +82,26 @@ def warm() -> float:
         ["estimator.kind=zono"],
     ):
         run_experiment(validate_config(apply_overrides({}, [*short, *extra]), "<warm-up>"))
+    _warm_stagewise_qp()
     return time.perf_counter() - started
+
+
+def _warm_stagewise_qp() -> None:
+    """One constrained Riccati step on a small double integrator (every constraint type, hard
+    and soft, and a fallback): compiles the stage-wise interior point's kernels."""
+    import numpy as np
+
+    from .estimators import Estimate
+    from .mpc import MPCSettings, RiccatiMPC
+    from .mpc.constraints import InputBox, InputRate, OutputBound, Soft, StateBound
+
+    A, B, C = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]]), np.eye(1, 2)
+    one = np.ones(1)
+    constraints = (InputBox(-one, one), InputRate(-0.5 * one, 0.5 * one),
+                   StateBound(np.full(2, -np.inf), np.zeros(2)),
+                   OutputBound(-0.1 * one, 0.1 * one, relative=True, soft=Soft(10.0)))  # fmt: skip
+    mpc = RiccatiMPC(MPCSettings(3, np.ones(1), np.ones(1), np.ones(1), constraints), C, 1)
+    mpc.solve(A, B, Estimate.point(np.array([1.0, 0.0])), np.zeros((3, 1)), np.zeros(1))
 
 
 if __name__ == "__main__":

@@ -34,8 +34,13 @@ O(n (nu + n)²) flops per stage, O(N) in all. Forward pass: x_0 = x̂_k,
 u_i = −R_uu,i⁻¹ (R_ux,i x_i + r_u,i), x_{i+1} = A x_i + B u_i; and J = V_0(x̂_k), the same optimum
 as the QR's ‖c_z‖² (eq. 28).
 
-R_uu,i is nonsingular when every q_u > 0 (Q_u is a block of D_u). There are no input bounds on
-this path (``SUPPORTS`` is empty); ``auto`` sends a constrained problem to the QR solver.
+R_uu,i is nonsingular when every q_u > 0 (Q_u is a block of D_u).
+
+Constraints (every type of :mod:`ubfmpc.mpc.constraints`, hard or soft): a step with any goes
+to the stage-wise interior point of :mod:`ubfmpc.mpc.stagewise_qp`, whose every iteration is
+this recursion with the constraint rows weighted into the stage matrices (O(N) per iteration);
+a hard problem without a solution falls back to the soft one of ``StageRows.fallback`` and says
+``infeasible``. Without constraints the kernel below runs alone, as it always has.
 
 The whole step (D from A, B, C, the two sweeps) runs in one numba kernel; the class keeps the
 weights and the work arrays built once per run.
@@ -48,6 +53,7 @@ from numba import njit
 
 from ubfmpc.estimators.base import Estimate
 from ubfmpc.mpc.base import MPCSettings, MPCSolution, check_settings
+from ubfmpc.mpc.constraints import InputBox, InputRate, OutputBound, StateBound, stage_rows
 
 __all__ = ["RiccatiMPC"]
 
@@ -214,7 +220,7 @@ class RiccatiMPC:
     Parameters
     ----------
     settings : MPCSettings
-        No constraints on this path (``SUPPORTS`` is empty); ``solver`` is not read here.
+        Every constraint type is kept (``SUPPORTS``); ``solver`` is not read here.
     C : ndarray, shape (ny, n)
         Output matrix, fixed within a run.
     nu : int
@@ -222,7 +228,7 @@ class RiccatiMPC:
     """
 
     solver_name = "riccati"
-    SUPPORTS: frozenset[type] = frozenset()
+    SUPPORTS: frozenset[type] = frozenset({InputBox, InputRate, OutputBound, StateBound})
 
     def __init__(self, settings: MPCSettings, C: np.ndarray, nu: int) -> None:
         C = np.array(C, dtype=float)
@@ -238,6 +244,14 @@ class RiccatiMPC:
         self._K = np.empty((N, nu, p + 1))  # [R_uu,i  R_ux,i  r_u,i]
         self._S = np.empty((n, n + 1))  # [S_i | s_i]
         self._shapes = ((n, n), (n, nu), (n,), (N, ny))  # A, B, x̂, W: the kernel trusts them
+        self._qp = None
+        if settings.constraints:
+            # imported here: an unconstrained run never loads the interior point's kernels
+            from ubfmpc.mpc.stagewise_qp import StagewiseQP
+
+            self._rows = stage_rows(settings.constraints, C, nu)
+            self._fallback = self._rows.fallback()
+            self._qp = StagewiseQP(C, nu, N, chk.q_yw, chk.q_dy, chk.q_u, self._rows)
 
     def solve(self, A: np.ndarray, B: np.ndarray, estimate: Estimate, W: np.ndarray,
               u_prev: np.ndarray | None = None) -> MPCSolution:  # fmt: skip
@@ -254,17 +268,21 @@ class RiccatiMPC:
         W : ndarray, shape (N, ny)
             Reference preview (w_{k+1}, …, w_{k+N}).
         u_prev : ndarray, shape (nu,), optional
-            u_{k−1} (not read: this path keeps no constraints).
+            u_{k−1}, read by input-rate constraints (None: zero).
 
         Returns
         -------
         MPCSolution
-            First move u_k [N·m], the sequence U and the optimal cost J = V_0(x̂_k).
+            First move u_k [N·m], the sequence U and the optimal cost J = V_0(x̂_k); with
+            constraints, the interior point's plan (:meth:`solve_constrained`).
         """
         x_hat = estimate.x_hat
         shapes = (A.shape, B.shape, x_hat.shape, W.shape)
         if shapes != self._shapes:
             raise ValueError(f"A, B, x_hat, W must have shapes {self._shapes}, got {shapes}")
+        if self._qp is not None:
+            lo, hi = self._rows.bounds(W)
+            return self.solve_constrained(A, B, x_hat, W, u_prev, lo, hi)
         U = np.empty(self.N * self.nu)
         q_yw, q_dy, q_u = self._q
         J, info = _riccati_step(
@@ -273,3 +291,31 @@ class RiccatiMPC:
         if info != 0:
             raise np.linalg.LinAlgError(f"R_uu of stage {info - 1} is singular (Q_u > 0 needed)")
         return MPCSolution(u=U[: self.nu].copy(), U=U, J=float(J))
+
+    def solve_constrained(self, A: np.ndarray, B: np.ndarray, x_hat: np.ndarray, W: np.ndarray,
+                          u_prev: np.ndarray | None, lo: np.ndarray,
+                          hi: np.ndarray) -> MPCSolution:  # fmt: skip
+        """One constrained step for the stage bounds ``lo, hi`` (N, m) of the settings' rows
+        (:meth:`~ubfmpc.mpc.constraints.StageRows.bounds`, or shifted by the caller), by the
+        stage-wise interior point (:mod:`ubfmpc.mpc.stagewise_qp`).
+
+        When the hard rows are infeasible (a Farkas certificate, or no convergence with the
+        plan outside them), the fallback's problem is solved instead (every hard row but the
+        input boxes made soft, :meth:`~ubfmpc.mpc.constraints.StageRows.fallback`) and the
+        solution says ``infeasible``. ``iterations`` counts both solves.
+        """
+        if self._qp is None:
+            raise ValueError("solve_constrained needs constraints in the settings")
+        u_prev = np.zeros(self.nu) if u_prev is None else np.asarray(u_prev, dtype=float)
+        res = self._qp.solve(A, B, x_hat, W, u_prev, lo, hi)
+        iterations, infeasible = res.iterations, False
+        if res.status == "infeasible" or (res.status == "max_iterations" and res.violation > 1e-6):
+            res = self._qp.solve(A, B, x_hat, W, u_prev, lo, hi, rows=self._fallback)
+            iterations, infeasible = iterations + res.iterations, True
+        if res.status == "singular":
+            raise np.linalg.LinAlgError("R_uu of some stage is singular (Q_u > 0 needed)")
+        rows = self._rows
+        active = np.zeros(len(self.settings.constraints), dtype=bool)
+        active[rows.source[np.any(res.active, axis=0)]] = True
+        return MPCSolution(u=res.U[: self.nu].copy(), U=res.U, J=res.J, infeasible=infeasible,
+                           active=active, iterations=iterations)  # fmt: skip

@@ -325,7 +325,8 @@ def _farkas(RD, G, At, Bt, U, a, lo, hi, lam_l, lam_u, has_l, has_u, hard, box_l
 @njit(cache=True)
 def _ipm(RD, dt, G, At, Bt, z0, lo, hi, weight, quad, hard, box_lo, box_hi, U, max_iter, tol):
     """The interior point of the module docstring from the plan U (N, nu), overwritten by the
-    solution. Returns (status, iterations, slacks s (N, m), active (N, m) bool)."""
+    solution. Returns (status, iterations, slacks s (N, m), active (N, m) bool, the cost J less
+    the constant rows below R_D, the largest hard-row violation relative to its scale)."""
     N, nu = U.shape
     m = G.shape[0]
     nz = At.shape[0]
@@ -354,14 +355,21 @@ def _ipm(RD, dt, G, At, Bt, z0, lo, hi, weight, quad, hard, box_lo, box_hi, U, m
         _step_state(At, Bt, Z[i], U[i], Z[i + 1])
     _rows(G, U, Z, a)
 
-    # scales: of each row (its bounds), of the multipliers
-    rs = np.ones((N, m))
+    # scales: of each row (its bounds; 1 for bounds at 0), of its initial slacks θ (inside a
+    # quarter of the interval), of the multipliers
+    rs = np.zeros((N, m))
+    theta = np.empty((N, m))
     for i in range(N):
         for r in range(m):
             if has_l[r]:
-                rs[i, r] = max(rs[i, r], 1.0 + abs(lo[i, r]))
+                rs[i, r] = max(rs[i, r], abs(lo[i, r]))
             if has_u[r]:
-                rs[i, r] = max(rs[i, r], 1.0 + abs(hi[i, r]))
+                rs[i, r] = max(rs[i, r], abs(hi[i, r]))
+            if rs[i, r] == 0.0:
+                rs[i, r] = 1.0
+            theta[i, r] = 1e-2 * rs[i, r]
+            if has_l[r] and has_u[r]:
+                theta[i, r] = max(min(theta[i, r], 0.25 * (hi[i, r] - lo[i, r])), 1e-6 * rs[i, r])
     hu = 0.0  # the stage Hessian's largest diagonal entry in u: λ's scale in the stopping test
     hz = 0.0  # in (u, z): the initial multipliers
     for c in range(p):
@@ -381,24 +389,26 @@ def _ipm(RD, dt, G, At, Bt, z0, lo, hi, weight, quad, hard, box_lo, box_hi, U, m
     n_ineq = 0
     for i in range(N):
         for r in range(m):
-            theta = 1e-2 * rs[i, r]
+            th = theta[i, r]
+            # a soft row's three multipliers share ½ weight (its slack's stationarity holds)
+            lam = weight[r] / 6.0 if soft[r] else lam_start
             if soft[r]:
                 out = 0.0
                 if has_l[r]:
                     out = max(out, lo[i, r] - a[i, r])
                 if has_u[r]:
                     out = max(out, a[i, r] - hi[i, r])
-                s[i, r] = out + theta
+                s[i, r] = out + th
                 ts[i, r] = s[i, r]
-                ls[i, r] = lam_start
+                ls[i, r] = lam
                 n_ineq += 1
             if has_l[r]:
-                tl[i, r] = max(a[i, r] + s[i, r] - lo[i, r], theta)
-                ll[i, r] = lam_start
+                tl[i, r] = max(a[i, r] + s[i, r] - lo[i, r], th)
+                ll[i, r] = lam
                 n_ineq += 1
             if has_u[r]:
-                tu[i, r] = max(hi[i, r] - a[i, r] + s[i, r], theta)
-                lu[i, r] = lam_start
+                tu[i, r] = max(hi[i, r] - a[i, r] + s[i, r], th)
+                lu[i, r] = lam
                 n_ineq += 1
 
     # per-iteration arrays
@@ -429,6 +439,7 @@ def _ipm(RD, dt, G, At, Bt, z0, lo, hi, weight, quad, hard, box_lo, box_hi, U, m
 
     status = MAX_ITER
     it = 0
+    alpha = 0.0
     best, best_it = np.inf, 0
     U_best, s_best = U.copy(), s.copy()
     while True:
@@ -470,7 +481,8 @@ def _ipm(RD, dt, G, At, Bt, z0, lo, hi, weight, quad, hard, box_lo, box_hi, U, m
             for r in range(m):
                 force = max(force, abs(Yd[i, r]) * gn[r])
         res_d /= force
-        merit = max(res_p / tol, max(res_d, res_s) / (1e2 * tol), res_c / (1e-3 * tol))
+
+        merit = max(res_p / tol, max(res_d, res_s) / (1e2 * tol), res_c / (1e-1 * tol))
         if merit <= 1.0:
             status = OPTIMAL
             break
@@ -487,6 +499,7 @@ def _ipm(RD, dt, G, At, Bt, z0, lo, hi, weight, quad, hard, box_lo, box_hi, U, m
             for i in range(N):
                 _step_state(At, Bt, Z[i], U[i], Z[i + 1])
             _rows(G, U, Z, a)
+            _cost_residual(RD, dt, U, Z, E)
             break
         if res_p > tol and _farkas(
             RD, G, At, Bt, U, a, lo, hi, ll, lu, has_l, has_u, hard, box_lo, box_hi
@@ -619,14 +632,28 @@ def _ipm(RD, dt, G, At, Bt, z0, lo, hi, weight, quad, hard, box_lo, box_hi, U, m
         _rows(G, U, Z, a)
         _cost_residual(RD, dt, U, Z, E)
 
+    # the plan's rows: active (at a bound, or a soft one exceeded), hard ones' violation, cost
     active = np.zeros((N, m), dtype=np.bool_)
+    violation = 0.0  # the largest of a hard row, relative to its scale
+    J = 0.0  # ‖R_D [u_i; z_i] + d̃_i‖² summed, and the soft penalties
     for i in range(N):
+        for c in range(p):
+            J += E[i, c] * E[i, c]
         for r in range(m):
             near = 1e-7 * rs[i, r]
             low = has_l[r] and a[i, r] - lo[i, r] <= near
             high = has_u[r] and hi[i, r] - a[i, r] <= near
             active[i, r] = low or high or (soft[r] and s[i, r] > near)
-    return status, it, s, active
+            if soft[r]:
+                J += weight[r] * s[i, r] + quad[r] * s[i, r] * s[i, r]
+            else:
+                out = 0.0
+                if has_l[r]:
+                    out = max(out, lo[i, r] - a[i, r])
+                if has_u[r]:
+                    out = max(out, a[i, r] - hi[i, r])
+                violation = max(violation, out / rs[i, r])
+    return status, it, s, active, J, violation
 
 
 @njit(cache=True)
@@ -656,6 +683,8 @@ class StagewiseResult:
         ``"singular"`` (some R_uu,i, when a q_u is zero).
     iterations : int
         Interior-point iterations.
+    violation : float
+        The plan's largest violation of a hard row, relative to 1 + |bound| (0 when kept).
     """
 
     U: np.ndarray
@@ -664,6 +693,7 @@ class StagewiseResult:
     active: np.ndarray
     status: str
     iterations: int
+    violation: float
 
 
 class StagewiseQP:
@@ -741,22 +771,9 @@ class StagewiseQP:
         hi_ = np.ascontiguousarray(hi, dtype=float)
         cert = rows.hard.copy()  # the rows a Farkas certificate combines: hard, not a box
         cert[[r for r, _ in self._box]] = False
-        status, it, s, active = _ipm(RD, dt, G, At, Bt, z0, lo_, hi_, rows.weight,
-                                     rows.quadratic, cert, box_lo, box_hi, U, max_iter,
-                                     TOL)  # fmt: skip
-        J = _cost(A, B, self.C, q_yw, q_dy, q_u, x_hat, W, U) + float(
-            np.sum(s @ rows.weight + (s * s) @ rows.quadratic)
-        )
-        return StagewiseResult(U.reshape(-1), J, s, active, STATUS_NAMES[status], it)
-
-
-def _cost(A, B, C, q_yw, q_dy, q_u, x_hat, W, U) -> float:
-    """Eq. 13 of the plan U (N, nu) along its simulated states."""
-    x, y_prev, J = x_hat, C @ x_hat, 0.0
-    for j in range(U.shape[0]):
-        x = A @ x + B @ U[j]
-        y = C @ x
-        J += float(np.sum((q_yw * (y - W[j])) ** 2) + np.sum((q_dy * (y - y_prev)) ** 2))
-        J += float(np.sum((q_u * U[j]) ** 2))
-        y_prev = y
-    return J
+        status, it, s, active, J, violation = _ipm(
+            RD, dt, G, At, Bt, z0, lo_, hi_, rows.weight, rows.quadratic, cert, box_lo, box_hi,
+            U, max_iter, TOL
+        )  # fmt: skip
+        J += float(np.sum(D[p:, p:] ** 2))  # the cost rows below R_D (constant)
+        return StagewiseResult(U.reshape(-1), J, s, active, STATUS_NAMES[status], it, violation)
