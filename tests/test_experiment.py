@@ -170,10 +170,9 @@ def test_hold_statistics_need_two_samples_after_settling() -> None:
 
 def test_the_mpc_solver_that_ran_is_recorded_and_archived(tmp_path) -> None:
     """controller.solver: auto keeps the paper's QR at N = 10 and takes the Riccati solver above
-    it; the archive says which one ran. Riccati with u_max is a config error."""
+    it; the archive says which one ran. Riccati with u_max is a valid config (issue 19)."""
     from ubfmpc.api import load
     from ubfmpc.api import run as api_run
-    from ubfmpc.config import ConfigError
 
     short = load_config("configs/exp2.yaml", [*SHORT, "controller.horizon=20"])
     long_run = api_run(short)
@@ -187,10 +186,8 @@ def test_the_mpc_solver_that_ran_is_recorded_and_archived(tmp_path) -> None:
     (stored,) = load(tmp_path / "r.h5")
     assert stored.result.mpc_solver == "riccati"
     assert run_experiment(load_config("configs/exp2.yaml", SHORT)).mpc_solver == "qr"
-    with pytest.raises(
-        ConfigError, match=r"controller\.solver: riccati does not support input constraints"
-    ):
-        load_config("configs/exp2.yaml", ["controller.solver=riccati", "controller.u_max=5"])
+    bounded = load_config("configs/exp2.yaml", ["controller.solver=riccati", "controller.u_max=5"])
+    assert bounded.controller.solver == "riccati"  # the Riccati keeps input bounds (issue 19)
 
 
 def test_a_run_limits_blas_to_one_thread_unless_the_user_set_it(monkeypatch) -> None:

@@ -37,6 +37,7 @@ from ubfmpc.mpc import (
     support_problem,
 )
 from ubfmpc.mpc.base import SOLVER_NAMES
+from ubfmpc.mpc.constraints import CONSTRAINT_TYPES
 
 REL = 1e-9  # agreement of u, U (relative to max |U|) and of J (relative)
 
@@ -202,7 +203,7 @@ C_ROBOT = np.hstack([np.eye(3), np.zeros((3, 3))])
         (RICCATI_MIN_HORIZON, "auto", None, "qr"),
         (RICCATI_MIN_HORIZON + 1, "auto", None, "riccati"),
         (80, "auto", None, "riccati"),
-        (80, "auto", np.ones(4), "qr"),  # bounds only on the QR path
+        (80, "auto", np.ones(4), "riccati"),  # the Riccati keeps bounds too (interior point)
         (80, "qr", None, "qr"),
         (1, "riccati", None, "riccati"),
         (80, "qr", np.ones(4), "qr"),
@@ -225,15 +226,11 @@ def test_the_registry_holds_every_named_solver():
     }
 
 
-def test_riccati_with_bounds_is_refused_with_a_clear_message():
+def test_riccati_keeps_every_constraint_type():
     s = settings_with(40, "riccati", u_max=np.ones(4))
-    with pytest.raises(ValueError, match=r"riccati MPC solver does not support input constraints"):
-        make_mpc(s, C_ROBOT, 4)
-    assert support_problem("riccati", s.constraints) == (
-        "riccati does not support input constraints; use solver: qr or auto"
-    )
-    assert support_problem("qr", s.constraints) is None
-    assert support_problem("auto", s.constraints) is None
+    assert make_mpc(s, C_ROBOT, 4).solver_name == "riccati"
+    assert support_problem("riccati", s.constraints) is None
+    assert set(CONSTRAINT_TYPES.values()) == RiccatiMPC.SUPPORTS
 
 
 def test_an_unknown_solver_name_is_refused():
