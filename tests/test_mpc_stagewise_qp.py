@@ -291,3 +291,16 @@ def test_the_iteration_cap_is_reported():
     res = qp.solve(A, B, x_hat, W, np.zeros(2), *rows.bounds(W), max_iter=2)
     assert (res.status, res.iterations) == ("max_iterations", 2)
     assert qp.solve(A, B, x_hat, W, np.zeros(2), *rows.bounds(W)).status == "optimal"
+
+
+def test_bounds_that_do_not_bind_return_the_unconstrained_plan():
+    rng = np.random.default_rng(3)
+    A, B, C = random_system(rng, 4, 2, 2, 0.9)
+    s0 = random_settings(rng, 12, 2, 2, True)
+    x_hat, W = rng.standard_normal(4), rng.standard_normal((12, 2))
+    free = RiccatiMPC(s0, C, 2).solve(A, B, Estimate.point(x_hat), W)
+    wide = 10.0 * np.abs(free.U).max()
+    s = dataclasses.replace(s0, constraints=(InputBox(-wide, wide), InputRate(-wide, wide)))
+    sol = RiccatiMPC(s, C, 2).solve(A, B, Estimate.point(x_hat), W)
+    np.testing.assert_array_equal(sol.U, free.U)
+    assert sol.J == free.J and sol.iterations == 0 and not sol.active.any()

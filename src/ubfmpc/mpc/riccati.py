@@ -48,6 +48,8 @@ weights and the work arrays built once per run.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from numba import njit
 
@@ -283,6 +285,11 @@ class RiccatiMPC:
         if self._qp is not None:
             lo, hi = self._rows.bounds(W)
             return self.solve_constrained(A, B, x_hat, W, u_prev, lo, hi)
+        return self._unconstrained(A, B, x_hat, W)
+
+    def _unconstrained(self, A: np.ndarray, B: np.ndarray, x_hat: np.ndarray,
+                       W: np.ndarray) -> MPCSolution:  # fmt: skip
+        """The minimiser of eq. 13 without constraints (the kernel of the module docstring)."""
         U = np.empty(self.N * self.nu)
         q_yw, q_dy, q_u = self._q
         J, info = _riccati_step(
@@ -299,14 +306,20 @@ class RiccatiMPC:
         (:meth:`~ubfmpc.mpc.constraints.StageRows.bounds`, or shifted by the caller), by the
         stage-wise interior point (:mod:`ubfmpc.mpc.stagewise_qp`).
 
-        When the hard rows are infeasible (a Farkas certificate, or no convergence with the
-        plan outside them), the fallback's problem is solved instead (every hard row but the
-        input boxes made soft, :meth:`~ubfmpc.mpc.constraints.StageRows.fallback`) and the
-        solution says ``infeasible``. ``iterations`` counts both solves.
+        When the unconstrained plan keeps every row (within its bounds, soft ones too) it is the
+        solution (``iterations`` 0). When the hard rows are infeasible (a Farkas certificate, or
+        no convergence with the plan outside them), the fallback's problem is solved instead
+        (every hard row but the input boxes made soft,
+        :meth:`~ubfmpc.mpc.constraints.StageRows.fallback`) and the solution says
+        ``infeasible``. ``iterations`` counts both solves.
         """
         if self._qp is None:
             raise ValueError("solve_constrained needs constraints in the settings")
         u_prev = np.zeros(self.nu) if u_prev is None else np.asarray(u_prev, dtype=float)
+        n_constraints = len(self.settings.constraints)
+        free = self._unconstrained(A, B, x_hat, W)
+        if self._qp.keeps(A, B, x_hat, u_prev, free.U, lo, hi):  # no row binds: it is optimal
+            return dataclasses.replace(free, active=np.zeros(n_constraints, dtype=bool))
         res = self._qp.solve(A, B, x_hat, W, u_prev, lo, hi)
         iterations, infeasible = res.iterations, False
         if res.status == "infeasible" or (res.status == "max_iterations" and res.violation > 1e-6):
@@ -315,7 +328,7 @@ class RiccatiMPC:
         if res.status == "singular":
             raise np.linalg.LinAlgError("R_uu of some stage is singular (Q_u > 0 needed)")
         rows = self._rows
-        active = np.zeros(len(self.settings.constraints), dtype=bool)
+        active = np.zeros(n_constraints, dtype=bool)
         active[rows.source[np.any(res.active, axis=0)]] = True
         return MPCSolution(u=res.U[: self.nu].copy(), U=res.U, J=res.J, infeasible=infeasible,
                            active=active, iterations=iterations)  # fmt: skip

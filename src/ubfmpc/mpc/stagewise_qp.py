@@ -657,6 +657,26 @@ def _ipm(RD, dt, G, At, Bt, z0, lo, hi, weight, quad, hard, box_lo, box_hi, U, m
 
 
 @njit(cache=True)
+def _inside(At, Bt, G, z0, U, lo, hi):
+    """True when every row of the plan U (N, nu) from z0 lies within [lo, hi] (N, m)."""
+    N = U.shape[0]
+    z, z_next = z0.copy(), np.empty(z0.size)
+    nu = U.shape[1]
+    for i in range(N):
+        for r in range(G.shape[0]):
+            acc = 0.0
+            for c in range(nu):
+                acc += G[r, c] * U[i, c]
+            for c in range(z.size):
+                acc += G[r, nu + c] * z[c]
+            if acc < lo[i, r] or acc > hi[i, r]:
+                return False
+        _step_state(At, Bt, z, U[i], z_next)
+        z[:] = z_next
+    return True
+
+
+@njit(cache=True)
 def _limit(alpha, v, dv):
     """The largest step ≤ alpha keeping v + step·dv ≥ 0 (v > 0)."""
     if dv < 0.0:
@@ -746,6 +766,18 @@ class StagewiseQP:
             G[:, nu + n :] = rows.E_p
         return At, Bt, G
 
+    def keeps(self, A: np.ndarray, B: np.ndarray, x_hat: np.ndarray, u_prev: np.ndarray,
+              U: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:  # fmt: skip
+        """Whether the plan U (N nu,) keeps every row within ``lo, hi`` (N, m)."""
+        At, Bt, G = self._stage_matrices(A, B, self.rows)
+        lo_, hi_ = np.ascontiguousarray(lo, dtype=float), np.ascontiguousarray(hi, dtype=float)
+        return bool(_inside(At, Bt, G, self._z0(x_hat, u_prev), U.reshape(self.N, self.nu), lo_,
+                            hi_))  # fmt: skip
+
+    def _z0(self, x_hat: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
+        """The first stage state: x̂, or [x̂; u_{k−1}]."""
+        return np.concatenate([x_hat, u_prev]) if self.augmented else np.array(x_hat, dtype=float)
+
     def solve(self, A: np.ndarray, B: np.ndarray, x_hat: np.ndarray, W: np.ndarray,
               u_prev: np.ndarray, lo: np.ndarray, hi: np.ndarray,
               rows: StageRows | None = None, U0: np.ndarray | None = None,
@@ -761,7 +793,7 @@ class StagewiseQP:
         RD = np.ascontiguousarray(np.triu(D[:p, :p]))
         dt = np.ascontiguousarray(D[:p, p:].T)
         At, Bt, G = self._stage_matrices(A, B, rows)
-        z0 = np.concatenate([x_hat, u_prev]) if self.augmented else np.array(x_hat, dtype=float)
+        z0 = self._z0(x_hat, u_prev)
         box_lo, box_hi = np.full((N, nu), -np.inf), np.full((N, nu), np.inf)
         for r, j in self._box:
             box_lo[:, j] = np.maximum(box_lo[:, j], lo[:, r])
