@@ -12,8 +12,10 @@ quantile of the plans' tracking error (x and y, weight 1e4). Per N it prints:
   rows active in the plans, and the interior point's iterations (mean / max);
 - ``warm``: the same problems solved by ``StagewiseQP.solve`` from the previous step's plan
   shifted by one stage (iterations mean / max, median µs), against ``cold`` from zero;
-- ``daqp``: ``daqp.solve`` alone on the condensed problem (H, f and the constraint matrix formed
-  beforehand; the corridor's slacks as extra variables with the ℓ1 weight), median µs.
+- ``box only``: the torque box alone (hard), ``RiccatiMPC.solve`` and ``daqp.solve`` alone on
+  the condensed problem (H = 2 𝒜ᵀ𝒜, f and the constraint matrix formed beforehand), median µs,
+  and how far DAQP's first moves are from ours (DAQP's slacks for the soft corridor would need
+  a zero Hessian block, which it does not take).
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from bench_harness import median_time, record_closed_loop
 from ubfmpc.config import mpc_settings, reference_of
 from ubfmpc.estimators import Estimate
 from ubfmpc.mpc import InputBox, MPCSettings, RiccatiMPC, prediction_matrices, stacked_system
-from ubfmpc.mpc.constraints import OutputBound, Soft, StageRows
+from ubfmpc.mpc.constraints import OutputBound, Soft, StageRows, stage_rows
 from ubfmpc.mpc.stagewise_qp import StagewiseQP
 
 HORIZONS = (10, 20, 40, 80)
@@ -157,24 +159,38 @@ def main() -> None:
 
         tw = median_time(warm, reps=2 * STEPS, warmup=4)
         tc = median_time(cold, reps=2 * STEPS, warmup=4)
-        data = [condensed(A, B, C, s, rows, x, W, up) for (A, B, x, W), up in
+        # DAQP on the hard torque box alone (its soft rows need slacks with no curvature), and
+        # the Riccati step on the same problem
+        s_box = dataclasses.replace(s, constraints=s.constraints[:1])
+        rows_box = stage_rows(s_box.constraints, C, nu)
+        mpc_box = RiccatiMPC(s_box, C, nu)
+        data = [condensed(A, B, C, s_box, rows_box, x, W, up) for (A, B, x, W), up in
                 zip(problems, u_prev, strict=True)]  # fmt: skip
         sense = [np.zeros(d[3].size, dtype=np.int32) for d in data]
         first = [daqp.solve(*d, sense[j])[0][:nu] for j, d in enumerate(data)]
-        gap = max(np.abs(f - sol.u).max() for f, sol in zip(first, sols, strict=True))
-        scale = max(np.abs(sol.U).max() for sol in sols)
+        box_sols = [mpc_box.solve(A, B, Estimate.point(x), W, up) for (A, B, x, W), up in
+                    zip(problems, u_prev, strict=True)]  # fmt: skip
+        gap = max(np.abs(f - sol.u).max() for f, sol in zip(first, box_sols, strict=True))
+        scale = max(np.abs(sol.U).max() for sol in box_sols)
 
         def dq(i: int, data=data, sense=sense) -> object:
             j = i % STEPS
             return daqp.solve(*data[j], sense[j])
 
+        def box(i: int, mpc=mpc_box, problems=problems, u_prev=u_prev) -> object:
+            A, B, x, W = problems[i % STEPS]
+            return mpc.solve(A, B, Estimate.point(x), W, u_prev[i % STEPS])
+
         td = median_time(dq, reps=2 * STEPS, warmup=4)
+        tb = median_time(box, reps=2 * STEPS, warmup=4)
+        box_its = [sol.iterations for sol in box_sols]
         print(
             f"N={N:3d} riccati {t.median_us:8.1f} µs  active {100 * share:4.1f} %  iterations "
             f"{its.mean():5.1f} / {its.max():3d}  | cold {tc.median_us:8.1f} µs "
             f"{np.mean([r.iterations for r in res]):5.1f} / {max(r.iterations for r in res):3d}"
             f"  warm {tw.median_us:8.1f} µs {np.mean(warm_its):5.1f} / {max(warm_its):3d}"
-            f"  | daqp {td.median_us:8.1f} µs (first moves within {gap / scale:.1e})"
+            f"  || box only: riccati {tb.median_us:8.1f} µs {np.mean(box_its):5.1f} / "
+            f"{max(box_its):3d}, daqp {td.median_us:8.1f} µs (first moves within {gap / scale:.1e})"
         )
 
 

@@ -48,10 +48,17 @@ feasible plan U in the input boxes, Σ λ_k c_k(U) ≥ 0; this sum is affine in 
 over the box (an O(N) adjoint sweep) below zero proves that no U keeps those rows. Without a
 certificate by ``MAX_ITERATIONS`` the status says so (:data:`MAX_ITER`).
 
-Warm start (across MPC steps): only the primal plan carries over — the previous step's plan
-shifted by one stage (its last input repeated) starts the iteration, the slacks t pushed
-interior (t_k = max(c_k, θ_k)); the multipliers restart, since an interior point gains little
-from an old, nearly complementary point.
+The rows of each stage matrix are sorted by decreasing norm before its Householder QR (the
+weights ω span 1e-20 … 1e20 near the end; unsorted, heavy rows below light ones cost the last
+eight digits of the step, Cox & Higham 1998); the Newton step is solved for the change of the
+iterate, and the per-row elimination is written without cancellation.
+
+Warm start (across MPC steps): measured and not used. Starting from the previous step's plan
+shifted by one stage (its last input repeated; slacks pushed interior, multipliers restarted)
+took 13.9 / 21.8 / 25.1 iterations against 13.5 / 23.3 / 27.8 from zero at N = 10 / 40 / 80 on
+the robot's replayed steps (benchmarks/bench_stagewise_qp.py): an interior point gains little
+from an old, nearly complementary point. So nothing carries over between steps; ``U0`` of
+:meth:`StagewiseQP.solve` stays for callers who want to try.
 """
 
 from __future__ import annotations
