@@ -34,8 +34,13 @@ O(n (nu + n)²) flops per stage, O(N) in all. Forward pass: x_0 = x̂_k,
 u_i = −R_uu,i⁻¹ (R_ux,i x_i + r_u,i), x_{i+1} = A x_i + B u_i; and J = V_0(x̂_k), the same optimum
 as the QR's ‖c_z‖² (eq. 28).
 
-R_uu,i is nonsingular when every q_u > 0 (Q_u is a block of D_u). There are no input bounds on
-this path (``SUPPORTS`` is empty); ``auto`` sends a constrained problem to the QR solver.
+R_uu,i is nonsingular when every q_u > 0 (Q_u is a block of D_u).
+
+Constraints (every type of :mod:`ubfmpc.mpc.constraints`, hard or soft): a step with any goes
+to the stage-wise interior point of :mod:`ubfmpc.mpc.stagewise_qp`, whose every iteration is
+this recursion with the constraint rows weighted into the stage matrices (O(N) per iteration);
+a hard problem without a solution falls back to the soft one of ``StageRows.fallback`` and says
+``infeasible``. Without constraints the kernel below runs alone, as it always has.
 
 The whole step (D from A, B, C, the two sweeps) runs in one numba kernel; the class keeps the
 weights and the work arrays built once per run.
@@ -43,11 +48,14 @@ weights and the work arrays built once per run.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from numba import njit
 
 from ubfmpc.estimators.base import Estimate
 from ubfmpc.mpc.base import MPCSettings, MPCSolution, check_settings
+from ubfmpc.mpc.constraints import InputBox, InputRate, OutputBound, StateBound, stage_rows
 
 __all__ = ["RiccatiMPC"]
 
@@ -90,6 +98,38 @@ def _triangularise(M, p, dense_from):
 
 
 @njit(cache=True)
+def _cost_rows(A, B, C, W, q_yw, q_dy, q_u, D, p):
+    """In place: ``D = [R_D | d̃_0 … d̃_{N−1}]``, the Householder QR of the stage cost rows
+    ``[D_u D_x | d_0 … d_{N−1}]`` (module docstring), d_i in column ``p + i``.
+
+    D_u fills columns 0 … nu−1 and D_x columns nu … nu+n−1; columns nu+n … p−1 (a longer stage
+    state, none when p = nu + n) stay zero. D has max(2 ny + nu, p) rows.
+    """
+    n, nu = B.shape
+    ny = C.shape[0]
+    N = W.shape[0]
+    D[:, :] = 0.0
+    for r in range(ny):
+        for c in range(nu):
+            cb = 0.0
+            for k in range(n):
+                cb += C[r, k] * B[k, c]
+            D[r, c] = q_yw[r] * cb  # Q_yw C B
+            D[ny + r, c] = q_dy[r] * cb  # Q_Δy C B
+        for c in range(n):
+            ca = 0.0
+            for k in range(n):
+                ca += C[r, k] * A[k, c]
+            D[r, nu + c] = q_yw[r] * ca  # Q_yw C A
+            D[ny + r, nu + c] = q_dy[r] * (ca - C[r, c])  # Q_Δy C (A − I)
+        for i in range(N):
+            D[r, p + i] = -q_yw[r] * W[i, r]  # d_i = −Q_yw w_{k+i+1}
+    for c in range(nu):
+        D[2 * ny + c, c] = q_u[c]  # Q_u
+    _triangularise(D, p, 0)
+
+
+@njit(cache=True)
 def _riccati_step(A, B, C, x_hat, W, q_yw, q_dy, q_u, D, T, K, S, U):
     """One MPC step by the square-root Riccati recursion (module docstring); fills U.
 
@@ -110,30 +150,9 @@ def _riccati_step(A, B, C, x_hat, W, q_yw, q_dy, q_u, D, T, K, S, U):
         0, or i + 1 when R_uu,i is singular (U is then not filled).
     """
     n, nu = B.shape
-    ny = C.shape[0]
     N = W.shape[0]
     p = nu + n
-
-    # stage rows [D_u D_x | d_0 … d_{N−1}], then Q_Dᵀ of them: [R_D | d̃_0 … d̃_{N−1}]
-    D[:, :] = 0.0
-    for r in range(ny):
-        for c in range(nu):
-            cb = 0.0
-            for k in range(n):
-                cb += C[r, k] * B[k, c]
-            D[r, c] = q_yw[r] * cb  # Q_yw C B
-            D[ny + r, c] = q_dy[r] * cb  # Q_Δy C B
-        for c in range(n):
-            ca = 0.0
-            for k in range(n):
-                ca += C[r, k] * A[k, c]
-            D[r, nu + c] = q_yw[r] * ca  # Q_yw C A
-            D[ny + r, nu + c] = q_dy[r] * (ca - C[r, c])  # Q_Δy C (A − I)
-        for i in range(N):
-            D[r, p + i] = -q_yw[r] * W[i, r]  # d_i = −Q_yw w_{k+i+1}
-    for c in range(nu):
-        D[2 * ny + c, c] = q_u[c]  # Q_u
-    _triangularise(D, p, 0)
+    _cost_rows(A, B, C, W, q_yw, q_dy, q_u, D, p)  # [R_D | d̃_0 … d̃_{N−1}]
 
     # backward sweep: V_i(x) = ‖S_i x + s_i‖² + ρ_i from V_{i+1}, V_N = 0
     S[:, :] = 0.0  # [S_N | s_N]
@@ -203,7 +222,7 @@ class RiccatiMPC:
     Parameters
     ----------
     settings : MPCSettings
-        No constraints on this path (``SUPPORTS`` is empty); ``solver`` is not read here.
+        Every constraint type is kept (``SUPPORTS``); ``solver`` is not read here.
     C : ndarray, shape (ny, n)
         Output matrix, fixed within a run.
     nu : int
@@ -211,7 +230,7 @@ class RiccatiMPC:
     """
 
     solver_name = "riccati"
-    SUPPORTS: frozenset[type] = frozenset()
+    SUPPORTS: frozenset[type] = frozenset({InputBox, InputRate, OutputBound, StateBound})
 
     def __init__(self, settings: MPCSettings, C: np.ndarray, nu: int) -> None:
         C = np.array(C, dtype=float)
@@ -227,6 +246,14 @@ class RiccatiMPC:
         self._K = np.empty((N, nu, p + 1))  # [R_uu,i  R_ux,i  r_u,i]
         self._S = np.empty((n, n + 1))  # [S_i | s_i]
         self._shapes = ((n, n), (n, nu), (n,), (N, ny))  # A, B, x̂, W: the kernel trusts them
+        self._qp = None
+        if settings.constraints:
+            # imported here: an unconstrained run never loads the interior point's kernels
+            from ubfmpc.mpc.stagewise_qp import StagewiseQP
+
+            self._rows = stage_rows(settings.constraints, C, nu)
+            self._fallback = self._rows.fallback()
+            self._qp = StagewiseQP(C, nu, N, chk.q_yw, chk.q_dy, chk.q_u, self._rows)
 
     def solve(self, A: np.ndarray, B: np.ndarray, estimate: Estimate, W: np.ndarray,
               u_prev: np.ndarray | None = None) -> MPCSolution:  # fmt: skip
@@ -243,17 +270,26 @@ class RiccatiMPC:
         W : ndarray, shape (N, ny)
             Reference preview (w_{k+1}, …, w_{k+N}).
         u_prev : ndarray, shape (nu,), optional
-            u_{k−1} (not read: this path keeps no constraints).
+            u_{k−1}, read by input-rate constraints (None: zero).
 
         Returns
         -------
         MPCSolution
-            First move u_k [N·m], the sequence U and the optimal cost J = V_0(x̂_k).
+            First move u_k [N·m], the sequence U and the optimal cost J = V_0(x̂_k); with
+            constraints, the interior point's plan (:meth:`solve_constrained`).
         """
         x_hat = estimate.x_hat
         shapes = (A.shape, B.shape, x_hat.shape, W.shape)
         if shapes != self._shapes:
             raise ValueError(f"A, B, x_hat, W must have shapes {self._shapes}, got {shapes}")
+        if self._qp is not None:
+            lo, hi = self._rows.bounds(W)
+            return self.solve_constrained(A, B, x_hat, W, u_prev, lo, hi)
+        return self._unconstrained(A, B, x_hat, W)
+
+    def _unconstrained(self, A: np.ndarray, B: np.ndarray, x_hat: np.ndarray,
+                       W: np.ndarray) -> MPCSolution:  # fmt: skip
+        """The minimiser of eq. 13 without constraints (the kernel of the module docstring)."""
         U = np.empty(self.N * self.nu)
         q_yw, q_dy, q_u = self._q
         J, info = _riccati_step(
@@ -262,3 +298,37 @@ class RiccatiMPC:
         if info != 0:
             raise np.linalg.LinAlgError(f"R_uu of stage {info - 1} is singular (Q_u > 0 needed)")
         return MPCSolution(u=U[: self.nu].copy(), U=U, J=float(J))
+
+    def solve_constrained(self, A: np.ndarray, B: np.ndarray, x_hat: np.ndarray, W: np.ndarray,
+                          u_prev: np.ndarray | None, lo: np.ndarray,
+                          hi: np.ndarray) -> MPCSolution:  # fmt: skip
+        """One constrained step for the stage bounds ``lo, hi`` (N, m) of the settings' rows
+        (:meth:`~ubfmpc.mpc.constraints.StageRows.bounds`, or shifted by the caller), by the
+        stage-wise interior point (:mod:`ubfmpc.mpc.stagewise_qp`).
+
+        When the unconstrained plan keeps every row (within its bounds, soft ones too) it is the
+        solution (``iterations`` 0). When the hard rows are infeasible (a Farkas certificate, or
+        no convergence with the plan outside them), the fallback's problem is solved instead
+        (every hard row but the input boxes made soft,
+        :meth:`~ubfmpc.mpc.constraints.StageRows.fallback`) and the solution says
+        ``infeasible``. ``iterations`` counts both solves.
+        """
+        if self._qp is None:
+            raise ValueError("solve_constrained needs constraints in the settings")
+        u_prev = np.zeros(self.nu) if u_prev is None else np.asarray(u_prev, dtype=float)
+        n_constraints = len(self.settings.constraints)
+        free = self._unconstrained(A, B, x_hat, W)
+        if self._qp.keeps(A, B, x_hat, u_prev, free.U, lo, hi):  # no row binds: it is optimal
+            return dataclasses.replace(free, active=np.zeros(n_constraints, dtype=bool))
+        res = self._qp.solve(A, B, x_hat, W, u_prev, lo, hi)
+        iterations, infeasible = res.iterations, False
+        if res.status == "infeasible" or (res.status == "max_iterations" and res.violation > 1e-6):
+            res = self._qp.solve(A, B, x_hat, W, u_prev, lo, hi, rows=self._fallback)
+            iterations, infeasible = iterations + res.iterations, True
+        if res.status == "singular":
+            raise np.linalg.LinAlgError("R_uu of some stage is singular (Q_u > 0 needed)")
+        rows = self._rows
+        active = np.zeros(n_constraints, dtype=bool)
+        active[rows.source[np.any(res.active, axis=0)]] = True
+        return MPCSolution(u=res.U[: self.nu].copy(), U=res.U, J=res.J, infeasible=infeasible,
+                           active=active, iterations=iterations)  # fmt: skip
