@@ -79,3 +79,36 @@ def test_tube_keeps_the_true_output_within_its_limit_and_none_does_not(solver):
           f"p − limit {max(crossed_tube):.3g} m; tube fell back at {fallbacks} steps")  # fmt: skip
     assert max(crossed_tube) <= 1e-9  # the QP's primal tolerance, far below ρ = 1e-6
     assert crossed_none >= len(SEEDS) // 2
+
+
+WALL = {
+    "reference": {"points": [[0, 0, 0], [0.08, 0.05, 0.10], [0.08, -0.06, -0.10]]},
+    "plant": {"integrator": {"method": "discrete"}, "process_noise": [1.0e-6] * 6},
+    "controller": {
+        "constraints": [{"kind": "output", "upper": [0.08, float("inf"), float("inf")]}]
+    },
+}
+
+
+@pytest.mark.slow
+def test_the_robot_on_the_discrete_plant_keeps_a_wall_with_tube():
+    """The robot's first two segments, the second along the wall x_TCP ≤ 0.08 m where the
+    reference runs, on the discrete plant with process noise within ρ, UBF: ``tube`` never lets
+    the true tool point cross the wall at a feasible step over 6 seeds; ``none`` crosses in
+    most of them (the corridor study, configs/studies/corridor.yaml, runs 10 seeds of each)."""
+    crossed_none = 0
+    for seed in range(6):
+        runs = {
+            robust: ubfmpc.run(
+                "configs/exp1.yaml", set={**WALL, "controller.robust": robust}, seed=seed
+            )
+            for robust in ("none", "tube")
+        }
+        for run in runs.values():
+            assert run.status == "complete", run.error
+        x_tcp = runs["tube"].result.x[:, 0]
+        infeasible = runs["tube"].result.events_infeasible.astype(bool)
+        feasible_next = np.concatenate([[True], ~infeasible[:-1]])
+        assert np.max(x_tcp[feasible_next]) <= 0.08 + 1e-12, seed
+        crossed_none += bool(runs["none"].metrics["constraint_violated_steps"][0])
+    assert crossed_none >= 4

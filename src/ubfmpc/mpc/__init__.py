@@ -7,12 +7,17 @@ optimal cost J); they agree to rounding. ``make_mpc(settings, C, nu)`` builds th
 
 - ``"qr"`` — :class:`MPC` (:mod:`ubfmpc.mpc.qr`), the paper's condensed square-root solution:
   one Householder QR of the stacked system [𝒜 | b] (eq. 24–28), O(N³). The reference solver.
-  Keeps input boxes (extension, BVLS on R₁ U ≈ c₁).
+  With constraints (extension): the condensed QP on the QR factor, solved by DAQP
+  (:mod:`ubfmpc.mpc.condensed_qp`).
 - ``"riccati"`` — :class:`RiccatiMPC` (:mod:`ubfmpc.mpc.riccati`), a square-root Riccati
   recursion (backward sweep of QR-updated cost-to-go factors, forward pass), O(N) in the
-  horizon. No constraints yet.
-- ``"auto"`` — ``"riccati"`` when N > ``RICCATI_MIN_HORIZON`` and it supports every constraint
-  of the settings, else ``"qr"``.
+  horizon. With constraints: a primal-dual interior point with one Riccati factorisation per
+  iteration (:mod:`ubfmpc.mpc.stagewise_qp`), O(N) per iteration.
+- ``"auto"`` — ``"riccati"`` when N > ``RICCATI_MIN_HORIZON`` (N > ``CONSTRAINED_RICCATI_MIN_
+  HORIZON`` with constraints), else ``"qr"``.
+
+Both keep every constraint type, hard or soft, and tighten the bounds when
+``settings.robust`` asks (:mod:`ubfmpc.mpc.tightening`).
 
 What each solver keeps is its ``SUPPORTS`` (constraint types of :mod:`ubfmpc.mpc.constraints`);
 :func:`solver_for` and the solvers' own check read it, nothing else.
@@ -38,6 +43,13 @@ SOLVERS: dict[str, type[MPC] | type[RiccatiMPC]] = {
 # seconds), and the paper's runs stay on eq. 24–28 bit for bit. From N = 20 on the QR costs ≈ 6×
 # the Riccati (170 vs 26 µs), ≈ 19× at N = 40 and ≈ 60× at N = 80: there the Riccati wins.
 RICCATI_MIN_HORIZON = 10
+# With constraints the QR path is the condensed QP on DAQP, the Riccati path an interior point
+# (≈ 12–28 iterations, each a Riccati sweep). Measured on the robot's models with a binding
+# torque box (one BLAS thread, a loaded 2-core machine): 0.30 against 0.82 ms at N = 10, 0.62
+# against 1.66 ms at N = 20, 6.0 against 3.6 ms at N = 40; with a soft corridor as well the
+# active set grows with N and the QP's cost with it (7.0 against 2.5 ms at N = 20, 49 against
+# 6.0 ms at N = 40). "auto" takes the QR up to N = 20 for constrained problems.
+CONSTRAINED_RICCATI_MIN_HORIZON = 20
 
 
 def solver_for(settings: MPCSettings) -> str:
@@ -45,7 +57,8 @@ def solver_for(settings: MPCSettings) -> str:
     if settings.solver != "auto":
         return settings.solver
     riccati_keeps_all = not unsupported(settings.constraints, RiccatiMPC.SUPPORTS)
-    if riccati_keeps_all and int(settings.horizon) > RICCATI_MIN_HORIZON:
+    least = CONSTRAINED_RICCATI_MIN_HORIZON if settings.constraints else RICCATI_MIN_HORIZON
+    if riccati_keeps_all and int(settings.horizon) > least:
         return "riccati"
     return "qr"
 
@@ -85,6 +98,7 @@ def make_mpc(settings: MPCSettings, C: np.ndarray, nu: int) -> MPCSolver:
 
 
 __all__ = [
+    "CONSTRAINED_RICCATI_MIN_HORIZON",
     "MPC",
     "RICCATI_MIN_HORIZON",
     "SOLVERS",

@@ -56,6 +56,7 @@ from numba import njit
 from ubfmpc.estimators.base import Estimate
 from ubfmpc.mpc.base import MPCSettings, MPCSolution, check_settings
 from ubfmpc.mpc.constraints import InputBox, InputRate, OutputBound, StateBound, stage_rows
+from ubfmpc.mpc.tightening import tightened_bounds
 
 __all__ = ["RiccatiMPC"]
 
@@ -283,7 +284,10 @@ class RiccatiMPC:
         if shapes != self._shapes:
             raise ValueError(f"A, B, x_hat, W must have shapes {self._shapes}, got {shapes}")
         if self._qp is not None:
-            lo, hi = self._rows.bounds(W)
+            s = self.settings
+            lo, hi = tightened_bounds(
+                self._rows, W, A, x_hat, estimate.set, s.robust, s.rho, s.kf_sigma
+            )
             return self.solve_constrained(A, B, x_hat, W, u_prev, lo, hi)
         return self._unconstrained(A, B, x_hat, W)
 
