@@ -456,9 +456,9 @@ class Controller(_Model):
     )
     solver: Literal[SOLVER_NAMES] = Field(  # type: ignore[valid-type]
         "auto",
-        description="qr: the paper's condensed QR (eq. 24-28); riccati: square-root Riccati, "
-        "linear in N, no constraints; auto: riccati above N = 10 when it keeps every "
-        "constraint, else qr",
+        description="qr: the paper's condensed QR (eq. 24-28), constraints by DAQP; riccati: "
+        "square-root Riccati, linear in N, constraints by an interior point; auto: riccati "
+        "above N = 10 (above N = 20 with constraints), else qr",
     )
 
     def constraint_values(self) -> tuple[Constraint, ...]:
