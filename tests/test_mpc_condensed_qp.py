@@ -328,3 +328,32 @@ def test_warm_started_steps_equal_cold_solves():
         a, b = warm.solve(*args), MPC(s, C, 4).solve(*args)
         np.testing.assert_allclose(a.U, b.U, rtol=0, atol=1e-10 * np.abs(b.U).max())
         u_prev = a.u
+
+
+CORRIDOR_RUN = """
+import numpy as np, ubfmpc
+cons = [{"kind": "input", "max": 0.075},
+        {"kind": "output", "relative": True, "max": [1.5e-3, 1.5e-3, float("inf")]}]
+run = ubfmpc.run("configs/exp1.yaml", seed=0, set={
+    "controller.constraints": cons, "controller.solver": "qr"})
+infeasible = run.result.events_infeasible
+print(run.status, int(infeasible.sum()), int((np.diff(infeasible) != 0).sum()))
+"""
+
+
+@pytest.mark.slow
+def test_steps_that_alternate_between_the_problem_and_its_fallback_run_to_the_end():
+    """A hard corridor on the robot that is infeasible at some steps and feasible at others: the
+    qr path switches between the problem (no soft rows) and its fallback (soft rows) many times
+    in one run. One DAQP workspace served both, and one set up without soft rows has no room for
+    their weights: the process died of heap corruption ("double free or corruption")."""
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, "-c", CORRIDOR_RUN], capture_output=True, text=True, timeout=600
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    status, infeasible, switches = out.stdout.split()
+    assert status == "complete"
+    assert int(infeasible) > 0 and int(switches) > 2

@@ -156,8 +156,10 @@ class CondensedQP:
         self._fallback = _Penalties.of(rows.fallback(), N)
         self._warm = np.zeros(N * m, dtype=np.int32)  # active/lower flags of the last plan
         self._hard = np.tile(rows.hard, N)
-        self._model = daqp.Model()
-        self._keep: list[np.ndarray] = []  # the arrays DAQP holds (empty: not set up yet)
+        # one DAQP workspace for the problem and one for its fallback, each set up at its first
+        # use with its own sense flags (a workspace set up without soft rows has no room for
+        # their weights), with the arrays it reads in place kept alive beside it
+        self._models: dict[bool, tuple[daqp.Model, list[np.ndarray]]] = {}
 
     def rows_of(
         self, A: np.ndarray, B: np.ndarray, x_hat: np.ndarray, u_prev: np.ndarray
@@ -225,20 +227,23 @@ class CondensedQP:
         """Solve with DAQP, correcting the soft rows' linear weights (module docstring):
         (x, λ, exit flag, iterations)."""
         sense = pen.sense | self._warm if WARM_START and not pen.any_soft else pen.sense
-        model = self._model
-        if self._keep:
+        fallback = pen is self._fallback
+        if fallback in self._models:
+            model, keep = self._models[fallback]
             model.update(A=M, bupper=b_hi, blower=b_lo, sense=sense)
         else:
+            model, keep = daqp.Model(), []
             model.setup(self._H, self._f, M, b_hi, b_lo, sense)
             model.settings = {"primal_tol": PRIMAL_TOL}
+            self._models[fallback] = (model, keep)
         rho = pen.rho(M)
         w_lo = w_hi = pen.weight
-        self._keep = [M, b_hi, b_lo, sense, rho]  # DAQP reads these arrays in place
+        keep[:] = [M, b_hi, b_lo, sense, rho]  # DAQP reads these arrays in place
         its = 0
         for _ in range(MAX_CORRECTIONS + 1):
             if pen.any_soft:
                 model.soft_weights(rho_l=rho, rho_u=rho, w_l=w_lo, w_u=w_hi)
-                self._keep[5:] = [w_lo, w_hi]
+                keep[5:] = [w_lo, w_hi]
             x, _, flag, info = model.solve()
             its += int(info["iterations"])
             if flag < 0 or not pen.any_soft:
