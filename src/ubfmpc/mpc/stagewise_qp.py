@@ -69,7 +69,7 @@ import numpy as np
 from numba import njit
 
 from ubfmpc.mpc.constraints import StageRows
-from ubfmpc.mpc.riccati import _cost_rows
+from ubfmpc.mpc.stage_cost import cost_rows
 
 __all__ = ["MAX_ITERATIONS", "StagewiseQP", "StagewiseResult"]
 
@@ -796,7 +796,7 @@ class StagewiseQP:
         N, nu, p = self.N, self.nu, self.p
         q_yw, q_dy, q_u = self.q
         D = self._D
-        _cost_rows(A, B, self.C, W, q_yw, q_dy, q_u, D, p)
+        cost_rows(A, B, self.C, W, q_yw, q_dy, q_u, D, p)
         RD = np.ascontiguousarray(np.triu(D[:p, :p]))
         dt = np.ascontiguousarray(D[:p, p:].T)
         At, Bt, G = self._stage_matrices(A, B, rows)
