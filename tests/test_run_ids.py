@@ -28,6 +28,7 @@ SWEEPS = {  # file → (number of runs, digest of the sorted run ids of its swee
     "configs/exp1-torque.yaml": (20, "ceaeff98568f9425"),  # new with the constraints
     "configs/exp2.yaml": (20, "215b5017c4220d40"),
     "configs/paper.yaml": (80, "5b3dc0f41f207294"),
+    "configs/studies/corridor.yaml": (180, "6efb2acf5d5345ec"),  # new with the tightening
     "configs/studies/estimators.yaml": (24, "ef21125e60c91d87"),  # new with the zonotope filter
     "configs/studies/free-choices.yaml": (120, "3aa8f5e494760a38"),
     "configs/studies/horizon.yaml": (100, "8832b0496a30be89"),
