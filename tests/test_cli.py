@@ -139,8 +139,9 @@ def test_report_renders_table_and_claims_from_a_sweep(tmp_path: Path) -> None:
          "--paper-config", str(short)],
     )  # fmt: skip
     assert result.exit_code == 0, result.output
-    assert "Table I" in result.stdout and "(d)" in result.stdout
-    assert (tmp_path / "rep" / "report.md").is_file() and (tmp_path / "rep" / "table1.md").is_file()
+    assert "(d)" in result.stdout and "Table I is left out" in result.stderr  # Exp. II only
+    assert (tmp_path / "rep" / "report.md").is_file()
+    assert not (tmp_path / "rep" / "table1.md").exists()
     assert not (tmp_path / "rep" / "table1.csv").exists()
     bad = runner.invoke(app, ["report", str(archive), "-f", "docx"])
     assert bad.exit_code == 2 and "docx" in bad.output

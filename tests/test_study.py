@@ -119,7 +119,8 @@ def test_numeric_axes_get_a_figure_and_two_a_heatmap(study) -> None:
     assert not (out / "study-estimator.r.png").exists()  # zipped with the noise: one figure
     assert (out / "study-heatmap-sensor.noise_bound-controller.horizon.png").is_file()
     text = (out / "report.md").read_text()
-    assert text.index("## What was swept") < text.index("## Table I")
+    assert text.index("## What was swept") < text.index("## The study")
+    assert "## Table I" not in text and "## Claims" not in text  # no run of the paper's robot
     assert "`controller.horizon` | 5, 10" in text
 
 

@@ -2,9 +2,12 @@
 runs of the paper's robot, and the figures of merit per group for any plant.
 
 Modules, one concept each: ``groups`` (which runs belong together), ``stats`` (statistics and
-comparisons), ``claims`` (the paper's claims and their decision rules), ``tables`` (Table I and
-the group tables in md/csv/tex), ``figures`` (Figs. 2–4 and the estimation bands), ``markdown``
-(``report.md``) and ``build`` (:func:`make_report`: read, decide, write).
+comparisons), ``claims`` (the paper's claims and their decision rules), ``tables`` (Table I in
+md/csv/tex), ``figures`` (Figs. 2–4 and the estimation bands), ``study`` (the study's axes,
+groups and tidy table), ``summary`` (the study table of report.md: main figures of merit per
+group), ``constraints`` (the constraints on the true plant per group and the price figure),
+``trends`` (the study against its numeric axes), ``markdown`` (``report.md``) and ``build``
+(:func:`make_report`: read, decide, write).
 """
 
 from .build import make_report

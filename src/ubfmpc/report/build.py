@@ -5,15 +5,20 @@ Into ``out_dir`` it writes
 
 * ``table1.md`` / ``table1.csv`` / ``table1.tex`` — Table I (Experiment I, RMSE_i of eq. 31,
   × 10⁻³) as mean ± std over seeds, the paper's value beside each, plus extra columns for any
-  other estimator variant in the archive (KF, UBF joint update, …), from the robot's runs;
+  other estimator variant in the archive (KF, UBF joint update, …), from the robot's runs
+  (only when some Experiment I run is at the paper's settings);
 * ``fig2-wireframe``, ``fig3-inputs``, ``fig4-outputs``, ``estimation-bands`` — each as PNG and
   PDF; a figure whose runs are missing is skipped with a note;
 * ``study.csv`` / ``study.md`` — every figure of merit per group of the study's axes (the keys
   whose values differ between the runs; :mod:`ubfmpc.report.study`), and
   ``study-<key>.png``/``.pdf`` — the main figures of merit against each numeric axis (a heatmap
-  ``study-heatmap-<key>-<key>`` for two numeric axes; :mod:`ubfmpc.report.trends`);
-* ``report.md`` — the tables, the claims (a)–(f) with their decision rules, numbers and verdicts,
-  links to the figures, the runs used, the failed runs and the provenance.
+  ``study-heatmap-<key>-<key>`` for two numeric axes; :mod:`ubfmpc.report.trends`), and for
+  runs with constraints ``constraints-price`` — the violation rate on the true plant against
+  the RMSE it costs, per group (:mod:`ubfmpc.report.constraints`);
+* ``report.md`` — what the archive is (plant, configs, axes, groups), the paper's Table I and
+  claims (a)–(f) when it has runs at the paper's settings, the study table, the constraint
+  tables, links to the figures, the runs used, the failed runs and the provenance
+  (:mod:`ubfmpc.report.markdown`).
 
 Table I, the claims and Figs. 2–4 use only the runs at the paper's settings: the paper's robot
 with a resolved config equal to ``configs/exp1.yaml`` or ``configs/exp2.yaml`` apart from seed,
@@ -44,6 +49,7 @@ from ..config import flatten
 from ..paper import PAPER_PLANT, is_paper_plant
 from ..version import __version__
 from .claims import check_claims, claim_unknown_bounds
+from .constraints import PRICE_STEM, constraint_tables, price_figure
 from .figures import _make_figures, _save_figure
 from .groups import (
     ReportError,
@@ -51,6 +57,7 @@ from .groups import (
     _exp,
     _sort_key,
     group_metrics,
+    is_paper_run,
     is_paper_setting,
     misspecified_runs,
 )
@@ -201,20 +208,22 @@ def _report(
         study = find_study(entries)
         paper_runs = [e for e in entries if is_paper_setting(e, paper_configs)]
         groups = group_metrics(paper_runs)
-        rows = table1_rows(groups) if paper_runs else []
+        rows = table1_rows(groups) if any(k.experiment == "I" for k in groups) else []
         claims = check_claims(groups) if paper_runs else []
         if paper_runs:
             by_ratio = misspecified_runs(entries, paper_configs)
             claims.append(claim_unknown_bounds(by_ratio, paper_runs[0].plant.measured.tolist()))
         figures, notes = _make_figures(arc, paper_runs, out) if paper_runs else ({}, [])
-    if not paper_runs:
+    if not paper_runs and any(is_paper_run(e) for e in entries):
         notes.append(
             "no run at the paper's settings (the paper's robot with "
             + ("the --paper-config files" if paper_configs else "configs/exp1.yaml or exp2.yaml")
             + " apart from seed, name, estimator and cost): Table I, the claims and Figs. 2–4 "
             "are left out; the study table has every group"
         )
-    elif len(paper_runs) < len(entries):
+    if paper_runs and not rows:
+        notes.append("no Experiment I run at the paper's settings: Table I is left out")
+    if paper_runs and len(paper_runs) < len(entries):
         notes.append(
             f"Table I, the claims and Figs. 2–4 use the {len(paper_runs)} run(s) at the paper's "
             f"settings only; the other {len(entries) - len(paper_runs)} are in the study table"
@@ -275,8 +284,12 @@ TABLE1_FIELDS = ("estimator", "cost", "output", "mean", "std", "n", "paper")
 
 
 def _study_figures(study: Study, out_dir: Path) -> dict[str, list[Path]]:
-    """``study-<key>`` for each numeric axis, and a heatmap of the first two."""
+    """``study-<key>`` for each numeric axis, a heatmap of the first two, and for runs with
+    constraints the price of the guarantee (:func:`~ubfmpc.report.constraints.price_figure`)."""
     figures: dict[str, list[Path]] = {}
+    tables = constraint_tables(study)
+    if tables:
+        figures[PRICE_STEM] = _save_figure(price_figure(study, tables), out_dir, PRICE_STEM)
     numeric = numeric_axes(study)
     for axis in numeric:
         stem = f"study-{axis}"

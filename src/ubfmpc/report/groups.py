@@ -14,10 +14,11 @@ from ..paper import combo_label, is_paper_plant
 Experiment = Literal["I", "II"]
 
 
-_ESTIMATOR_ORDER = {"ubf": 0, "ubf-joint": 1, "win": 2, "kf": 3, "zono": 4}
+#: The order of the estimator variants and of the costs in tables and figures.
+ESTIMATOR_ORDER = {"ubf": 0, "ubf-joint": 1, "win": 2, "kf": 3, "zono": 4}
 
 
-_COST_ORDER = {"incf": 0, "stcf": 1}
+COST_ORDER = {"incf": 0, "stcf": 1}
 
 
 class ReportError(ValueError):
@@ -36,7 +37,7 @@ class GroupKey(NamedTuple):
 
 def _sort_key(key: tuple[str, str]) -> tuple[int, str, int, str]:
     est, cost = key
-    return (_ESTIMATOR_ORDER.get(est, 9), est, _COST_ORDER.get(cost, 9), cost)
+    return (ESTIMATOR_ORDER.get(est, 9), est, COST_ORDER.get(cost, 9), cost)
 
 
 def classify(config: Mapping[str, Any]) -> tuple[str, str, str]:

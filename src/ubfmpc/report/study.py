@@ -7,13 +7,15 @@ axes at once — nothing is pooled — and only runs that differ in nothing but 
 replicates. ``name`` is an axis when it tells runs apart that the other axes do not (two
 configs alike but for their names are two groups); a name that only labels the other axes'
 values (``exp1``, ``exp2`` beside their ``reference.stop_at``) is left out of the table, where
-it would repeat them. Statistics per group:
+it would repeat them. A key a resolved config leaves out at its neutral default
+(``controller.robust: none``) reads as that default. Statistics per group:
 mean, sample std (ddof 1) and the half-width of the 95 % confidence interval of the mean,
 ``ci95 = t_{0.975, n−1} · std / √n`` (Student's t over the seeds; NaN for one seed).
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from collections.abc import Mapping, Sequence
@@ -25,6 +27,7 @@ import numpy as np
 from ..archive import StoredRun
 from ..config import flatten, schema_order, varying_keys
 from ..metrics import component_names
+from .groups import COST_ORDER, ESTIMATOR_ORDER
 
 #: The key of the replicates, never an axis.
 NOT_AXES = ("seed",)
@@ -61,54 +64,104 @@ class Study:
         return {axis: json.loads(k) for axis, k in zip(self.axes, key, strict=True)}
 
 
-def _sorted(values: list[Any]) -> list[Any]:
-    """Numbers ascending, lists of numbers by their first entry, anything else as it came."""
+def _sorted(key: str, values: list[Any]) -> list[Any]:
+    """Numbers ascending, lists of numbers by their first entry; the estimator and the cost in
+    the report's order (UBF, WIN, KF, …; InCF, StCF), other names (strings) with the schema's
+    default first, then alphabetically; anything else as it came."""
     if all(_is_number(v) for v in values):
         return sorted(values)
     if all(isinstance(v, list) and v and _is_number(v[0]) for v in values):
         return sorted(values, key=lambda v: v[0])
+    if key in NAMED_ORDER and all(isinstance(v, str) for v in values):
+        return sorted(values, key=lambda v: (NAMED_ORDER[key].get(v, len(NAMED_ORDER[key])), v))
+    if all(isinstance(v, str) for v in values):
+        default = schema_default(key)
+        return sorted(values, key=lambda v: (v != default, v))
     return values
+
+
+#: The order of the values of the axes the report knows by name.
+NAMED_ORDER = {"estimator.kind": ESTIMATOR_ORDER, "controller.cost": COST_ORDER}
+
+
+def schema_default(key: str) -> Any:
+    """The schema's default of the dotted ``key`` (that of the paper's robot for a plant-sized
+    key); ``None`` for a key the schema does not have or a value that is not a plain number,
+    name or flag (an empty list for an empty sequence)."""
+    value: Any = _default_config()
+    for part in key.split("."):
+        value = getattr(value, part, None)
+    if isinstance(value, tuple | list) and not value:
+        return []
+    return value if value is None or isinstance(value, str | int | float | bool) else None
+
+
+@functools.cache
+def _default_config() -> Any:
+    from ..config import Config
+
+    return Config()
+
+
+def _values(runs: Sequence[StoredRun], keys: Sequence[str]) -> list[dict[str, Any]]:
+    """Each run's values of the dotted ``keys``; a key its resolved config leaves out (the
+    neutral default of a feature that is off, such as ``controller.robust: none``) takes the
+    schema's default, so that it reads as that value, not as null."""
+    flats = [flatten(r.config) for r in runs]
+    return [{k: flat[k] if k in flat else schema_default(k) for k in keys} for flat in flats]
+
+
+def run_point(run: StoredRun, keys: Sequence[str]) -> dict[str, Any]:
+    """The values of the dotted ``keys`` in ``run``'s config, a key left out at its neutral
+    default read as that default (as the study's groups do)."""
+    return _values([run], keys)[0]
 
 
 def find_study(runs: Sequence[StoredRun]) -> Study:
     """The axes of ``runs`` and the runs grouped by all of them (sorted by seed)."""
-    axes = varying_keys([r.config for r in runs], ignore=NOT_AXES)
+    keys = list(varying_keys([r.config for r in runs], ignore=NOT_AXES))
+    values = _values(runs, keys)
+    axes: dict[str, list[Any]] = {}
+    for k in keys:
+        distinct = list({json.dumps(v[k], sort_keys=True): v[k] for v in values}.values())
+        if len(distinct) > 1:
+            axes[k] = distinct
     for label in LABEL_AXES:
-        if label in axes and not _separates(runs, label, [a for a in axes if a != label]):
+        if label in axes and not _separates(values, label, [a for a in axes if a != label]):
             del axes[label]
     order = schema_order()
     axes = {
-        k: _sorted(v)
+        k: _sorted(k, v)
         for k, v in sorted(axes.items(), key=lambda kv: (order.get(kv[0], len(order)), kv[0]))
     }
     groups: dict[tuple[str, ...], list[StoredRun]] = {}
-    for r in runs:
-        groups.setdefault(_point(r.config, list(axes)), []).append(r)
+    for r, v in zip(runs, values, strict=True):
+        groups.setdefault(_point(v, list(axes)), []).append(r)
     rank = {a: [json.dumps(v, sort_keys=True) for v in vals] for a, vals in axes.items()}
     ordered = sorted(groups, key=lambda k: [rank[a].index(v) for a, v in zip(axes, k, strict=True)])
     return Study(axes, {k: sorted(groups[k], key=lambda r: r.seed) for k in ordered})
 
 
-def _separates(runs: Sequence[StoredRun], key: str, others: Sequence[str]) -> bool:
-    """Whether runs alike in every key of ``others`` differ in ``key``."""
+def _separates(values: Sequence[Mapping[str, Any]], key: str, others: Sequence[str]) -> bool:
+    """Whether runs (their ``values``) alike in every key of ``others`` differ in ``key``."""
     seen: dict[tuple[str, ...], tuple[str, ...]] = {}
-    for r in runs:
-        value = _point(r.config, [key])
-        if seen.setdefault(_point(r.config, others), value) != value:
+    for v in values:
+        if seen.setdefault(_point(v, others), _point(v, [key])) != _point(v, [key]):
             return True
     return False
 
 
-def _point(config: Mapping[str, Any], keys: Sequence[str]) -> tuple[str, ...]:
-    """The values of the dotted ``keys`` in ``config``, as JSON text (a group's key)."""
-    flat = flatten(config)
-    return tuple(json.dumps(flat.get(k), sort_keys=True) for k in keys)
+def _point(values: Mapping[str, Any], keys: Sequence[str]) -> tuple[str, ...]:
+    """The ``values`` of ``keys`` as JSON text (a group's key)."""
+    return tuple(json.dumps(values[k], sort_keys=True) for k in keys)
 
 
 def study_rows(study: Study) -> list[dict[str, Any]]:
     """The tidy table: one row per group × metric × component with one column per axis (its
     dotted key), ``metric``, ``component`` (a state/output/input name, empty for a scalar),
-    ``mean``, ``std``, ``ci95`` and ``n`` (the runs with a finite value). SI units."""
+    ``mean``, ``std``, ``ci95`` and ``n`` (the runs with a finite value). SI units. A component
+    with no finite value in a group has no row there: it does not apply to those runs (the hold
+    figures of runs that do not stop and hold)."""
     rows: list[dict[str, Any]] = []
     for key, runs in study.groups.items():
         point = study.point(key)
@@ -118,11 +171,13 @@ def study_rows(study: Study) -> list[dict[str, Any]]:
             for i, component in enumerate(component_names(metric, runs[0].plant, values.shape[1])):
                 col = values[:, i]
                 finite = col[np.isfinite(col)]
+                if not finite.size:
+                    continue
                 rows.append({
                     **point,
                     "metric": metric,
                     "component": component,
-                    "mean": float(np.mean(finite)) if finite.size else math.nan,
+                    "mean": float(np.mean(finite)),
                     "std": float(np.std(finite, ddof=1)) if finite.size > 1 else math.nan,
                     "ci95": ci95(finite),
                     "n": int(finite.size),

@@ -7,7 +7,8 @@ first entry. Each panel shows the mean over seeds with a ±ci95 band, one line p
 the other axes' values; axes that advance together (``--zip``, ``zip:``) are one axis, drawn
 once and labelled by their keys (``sensor.noise_bound = estimator.r``). Panels: the RMSE of each
 output (eq. 31), the RMS input increment (mean over inputs), the enclosure rate (mean over the
-measured states) and the median step time.
+measured states), the median step time and, for runs that hold, the hold std of each output
+(:func:`~ubfmpc.report.summary.main_columns`, the columns of report.md's study table).
 """
 
 from __future__ import annotations
@@ -20,29 +21,8 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..archive import StoredRun
-from .study import Study, axis_text, ci95
-
-
-def _panels(run: StoredRun) -> list[tuple[str, str, float, Any]]:
-    """The panels of a trend figure: (title, unit shown, factor to it, the value of a run)."""
-    from ..plots import display
-
-    info = run.plant
-    panels: list[tuple[str, str, float, Any]] = []
-    for i, (name, unit) in enumerate(zip(info.output_names, info.output_units, strict=True)):
-        shown, factor = display(unit)
-        panels.append((f"RMSE of {name} (eq. 31)", shown or "-", factor,
-                       lambda r, i=i: float(np.ravel(r.metrics["rmse_y"])[i])))  # fmt: skip
-    measured = list(info.measured)
-    shown, factor = display(info.input_units[0] if info.input_units else "")
-    panels += [
-        ("RMS input increment (mean over inputs)", shown or "-", factor,
-         lambda r: float(np.mean(r.metrics["du_rms"]))),
-        ("enclosure of the measured states", "%", 100.0,
-         lambda r: float(np.mean(np.asarray(r.metrics["enclosure_rate"])[measured]))),
-        ("median step time", "ms", 1e3, lambda r: float(r.metrics["step_median"])),
-    ]  # fmt: skip
-    return panels
+from .study import Study, axis_text
+from .summary import main_columns
 
 
 def numeric_x(values: Sequence[Any]) -> list[float] | None:
@@ -105,8 +85,7 @@ def trend_figure(study: Study, axis: str) -> Figure:
     along = axis_label(study, axis)
     xs_of = dict(zip((axis_text(v) for v in study.axes[axis]), numeric_x(study.axes[axis]) or [],
                      strict=True))  # fmt: skip
-    first_runs = next(iter(study.groups.values()))
-    panels = _panels(first_runs[0])
+    panels = main_columns([r for runs in study.groups.values() for r in runs])
     cols = 3 if len(panels) > 4 else 2
     rows = math.ceil(len(panels) / cols)
     fig = Figure(figsize=(4.2 * cols, 3.2 * rows + 0.8), dpi=120, layout="constrained")
@@ -118,21 +97,21 @@ def trend_figure(study: Study, axis: str) -> Figure:
         lines.setdefault(others, []).append((xs_of[axis_text(point[axis])], runs))
     log_x = _log(list(xs_of.values()))
     list_axis = isinstance(study.axes[axis][0], list)
-    for (title, unit, factor, value), ax in zip(panels, axes, strict=False):
+    for column, ax in zip(panels, axes, strict=False):
         for j, (label, pts) in enumerate(lines.items()):
             pts = sorted(pts, key=lambda p: p[0])
             x = [p[0] for p in pts]
-            vals = [[factor * value(r) for r in runs] for _, runs in pts]
-            mean = np.array([np.nanmean(v) for v in vals])
-            half = np.nan_to_num(np.array([ci95(v) for v in vals]))
+            cells = [column.cell(runs) for _, runs in pts]
+            mean = np.array([c.mean for c in cells])
+            half = np.nan_to_num(np.array([c.ci95 for c in cells]))
             lo, hi = mean - half, mean + half
-            if unit == "%":  # a rate: its band stays within 0 … 100 %
+            if column.unit == "%":  # a rate: its band stays within 0 … 100 %
                 lo, hi = np.clip(lo, 0.0, 100.0), np.clip(hi, 0.0, 100.0)
             colour = f"C{j % 10}"
             ax.plot(x, mean, "o-", color=colour, lw=1.2, ms=4, label=label)
             ax.fill_between(x, lo, hi, color=colour, alpha=0.2, lw=0)
-        ax.set_title(title, fontsize="medium")
-        ax.set_ylabel(unit)
+        ax.set_title(column.title, fontsize="medium")
+        ax.set_ylabel(column.unit)
         ax.set_xlabel(along if not list_axis else f"{along}\n(first entry; all scale together)")
         if log_x:
             ax.set_xscale("log")
