@@ -1,13 +1,14 @@
 """``make docs-figures``: every figure under docs/img/, made again from the current code.
 
-Each figure is the study figure of one sweep file of configs/studies/ (docs/studies.md): the
+Each figure is a study figure of one sweep file of configs/studies/ (docs/studies.md): the
 study is swept afresh into ``results/docs-figures/<study>.h5`` — an archive an earlier call left
 there is removed first, so that no run of older code is reused (``--resume`` keeps it, for a
 call that was interrupted) — reported into ``results/docs-figures/<study>/``, and its figure
 against the study's axis copied to ``docs/img/``. The archives and reports stay, for reading
-the numbers docs/studies.md quotes.
+the numbers docs/studies.md quotes. The figure is the report's figure against the study's
+axis, or for the corridor study its violation rate against RMSE (``constraints-price``).
 
-Run: ``.venv/bin/python tools/docs_figures.py [--jobs N] [--resume] [study …]`` (all four
+Run: ``.venv/bin/python tools/docs_figures.py [--jobs N] [--resume] [study …]`` (all five
 studies take about half an hour on 2 cores). It drives the Python API, ``ubfmpc.sweep`` and
 ``ubfmpc.report``, the library of ``ubfmpc sweep`` and ``ubfmpc report``.
 """
@@ -30,6 +31,7 @@ FIGURES = {
     "study-noise.png": ("noise", "study-sensor.noise_bound.png"),
     "study-window.png": ("window", "study-estimator.win.window.png"),
     "study-misspecified.png": ("misspecified", "study-estimator.r.png"),
+    "study-corridor.png": ("corridor", "constraints-price.png"),
 }
 
 

@@ -29,8 +29,11 @@ from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
+from matplotlib.container import ErrorbarContainer
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.text import Text
+from matplotlib.transforms import Bbox
 
 from ..archive import StoredRun
 from ..metrics import constraint_label
@@ -227,25 +230,28 @@ def price_figure(study: Study, tables: Sequence[ConstraintTable]) -> Figure:
     fig = Figure(figsize=(max(4.8 * cols, 6.4), 3.9 * rows + 1.3), dpi=120, layout="constrained")
     one = len(tables) == 1  # one quantity on each axis: panels share their scales
     axes = fig.subplots(rows, cols, squeeze=False, sharex=one, sharey=one).ravel()
+    notes: list[tuple[Axes, list[tuple[str, ErrorbarContainer]]]] = []
     for ax, (table, combo) in zip(axes, panels, strict=False):
         fixed = dict(zip(panel_axes, (axis_text(v) for v in combo), strict=True))
-        drawn: list[tuple[float, float, str]] = []
+        drawn: list[tuple[str, ErrorbarContainer]] = []
         for key in table.keys:
             point = {a: axis_text(v) for a, v in study.point(key).items()}
             if any(point[a] != v for a, v in fixed.items()):
                 continue
             c, m = point.get(colour_axis or ""), point.get(marker_axis or "")
-            x, y = _point(ax, study.groups[key], table, point, colours.get(c or "", "C0"),
+            bars = _point(ax, study.groups[key], table, point, colours.get(c or "", "C0"),
                           markers.get(m or "", "o"))  # fmt: skip
-            drawn.append((x, y, " ".join(v for v in (c, m) if v is not None)))
+            drawn.append((" ".join(v for v in (c, m) if v is not None), bars))
         where = ", ".join(f"{a} = {v}" for a, v in fixed.items())
         ax.set_title(table.title + (f"\n{where}" if where else ""), fontsize="medium")
         ax.set_xlabel("steps violated on the true plant [%]")
         ax.set_ylabel(table.price.heading)
-        ax.set_xlim(left=min(ax.get_xlim()[0], -1.0))
         ax.axvline(0.0, color="0.6", lw=0.8, zorder=0)
         ax.grid(True, alpha=0.3)
-        _name_overlaps(fig, ax, drawn)
+        notes.append((ax, drawn))
+    for ax, _ in notes:  # once every panel is drawn: shared panels scale to all their points
+        ax.autoscale_view()
+        ax.set_xlim(left=min(ax.get_xlim()[0], -1.0))
     for ax in axes[len(panels) :]:
         ax.set_visible(False)
     handles = _legend(colour_axis, colours, marker_axis, markers)
@@ -254,71 +260,100 @@ def price_figure(study: Study, tables: Sequence[ConstraintTable]) -> Figure:
     seeds = sorted({len(r) for r in study.groups.values()})
     fig.suptitle(f"{PRICE_CAPTION}\nmean ± 95 % CI over {'/'.join(map(str, seeds))} seed(s) "
                  "per group")  # fmt: skip
+    _name_overlaps(fig, notes)
     return fig
 
 
 def _point(ax: Axes, runs: Sequence[StoredRun], table: ConstraintTable, point: dict[str, Any],
-           colour: str, marker: str) -> tuple[float, float]:  # fmt: skip
+           colour: str, marker: str) -> ErrorbarContainer:  # fmt: skip
     """One group: its mean violation rate and price with their ci95 (NaN bars left out)."""
     x, y = table.columns[0].cell(runs), table.price.cell(runs)
     dx, dy = np.nan_to_num(x.ci95), np.nan_to_num(y.ci95)
     xerr = [[min(dx, x.mean)], [min(dx, 100.0 - x.mean)]]  # a rate stays within 0 … 100 %
-    ax.errorbar([x.mean], [y.mean], xerr=xerr, yerr=[[dy], [dy]], fmt=marker, color=colour,
+    return ax.errorbar([x.mean], [y.mean], xerr=xerr, yerr=[[dy], [dy]], fmt=marker, color=colour,
                 ms=7, mfc=colour, mec="k", mew=0.6, elinewidth=1.0, capsize=3,
                 label=", ".join(f"{a} = {v}" for a, v in point.items()) or "all runs")  # fmt: skip
-    return x.mean, y.mean
 
 
-#: Points closer than this, as a fraction of the axes in both directions, hide one another.
-_OVERLAP = 0.03
+#: Points closer than this on the figure [px at its dpi], in both directions, hide one another.
+_OVERLAP_PX = 10.0
 
-#: Where a note may go, relative to its cluster, in fractions of the axes (the first free one).
-_NOTE_PLACES = ((0.05, 0.0), (0.05, 0.22), (0.05, -0.22), (0.3, 0.3), (0.3, -0.3), (0.3, 0.0))
+#: Where a note may go, in fractions of the axes: beside its cluster (offsets from it), or in
+#: the corners; the one that covers the fewest points and error bars is taken.
+_NOTE_OFFSETS = ((0.05, 0.0), (0.05, 0.22), (0.05, -0.22), (0.3, 0.3), (0.3, -0.3))
+_NOTE_CORNERS = ((0.6, 0.88), (0.6, 0.55), (0.3, 0.88))
 
-
-def _name_overlaps(fig: Figure, ax: Axes, drawn: Sequence[tuple[float, float, str]]) -> None:
-    """A note naming the groups of each cluster of points that hide one another, put where it
-    covers the fewest other points, with a line to the cluster."""
-    ax.autoscale_view()
-    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
-    frac = [((x - x0) / (x1 - x0), (y - y0) / (y1 - y0)) for x, y, _ in drawn]
-    box, (fig_w, fig_h) = ax.get_position(), fig.get_size_inches()
-    size_pt = (72 * box.width * fig_w, 72 * box.height * fig_h)
-    for members in (c for c in _clusters(frac) if len(c) > 1):
-        names = sorted(drawn[j][2] for j in members)
-        # the note's extent in fractions of the axes: x-small text, ≈ 6 pt a letter, 9 a line
-        w = (6.0 * max(len(n) for n in names) + 10) / size_pt[0]
-        h = (9.0 * len(names) + 6) / size_pt[1]
-        others = [frac[j] for j in range(len(drawn)) if j not in members]
-        fx, fy = np.mean(np.array([frac[j] for j in members]), axis=0).tolist()
-        places = [(min(fx + dx, 1 - w), min(max(fy + dy, h / 2), 1 - h / 2))
-                  for dx, dy in _NOTE_PLACES]  # fmt: skip
-        place = min(places, key=lambda p: _covered(others, p, w, h))
-        at = np.mean(np.array([drawn[j][:2] for j in members]), axis=0).tolist()
-        ax.annotate("\n".join(names), (at[0], at[1]), xytext=place, textcoords="axes fraction",
-                    va="center", fontsize="x-small",
-                    bbox={"fc": "w", "ec": "0.7", "alpha": 0.9, "lw": 0.5},
-                    arrowprops={"arrowstyle": "-", "color": "0.5", "lw": 0.6})  # fmt: skip
+#: How a note looks: small text in a white box, a grey line to its cluster.
+_NOTE: dict[str, Any] = {
+    "textcoords": "axes fraction",
+    "va": "center",
+    "fontsize": "x-small",
+    "bbox": {"fc": "w", "ec": "0.7", "alpha": 0.9, "lw": 0.5},
+    "arrowprops": {"arrowstyle": "-", "color": "0.5", "lw": 0.6},
+}
 
 
-def _clusters(frac: Sequence[tuple[float, float]]) -> list[list[int]]:
-    """The points (in fractions of the axes) in groups that hide one another (:data:`_OVERLAP`)."""
+def _name_overlaps(fig: Figure, panels: Sequence[tuple[Axes, list[tuple[str, Any]]]]) -> None:
+    """For each cluster of points that hide one another, a note naming its groups with a line
+    to it, put where it covers the fewest points and error bars of its panel. Measured on the
+    laid-out figure (final limits and positions), so that the figure file shows what was
+    measured."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    fig.draw_without_rendering()
+    for ax, drawn in panels:
+        px = [ax.transData.transform(c.lines[0].get_xydata()[0]) for _, c in drawn]
+        marks = [_marks(ax, c) for _, c in drawn]
+        for members in (m for m in _clusters(px) if len(m) > 1):
+            at = np.mean([c.lines[0].get_xydata()[0] for j, (_, c) in enumerate(drawn)
+                          if j in members], axis=0)  # fmt: skip
+            others = np.vstack([np.zeros((0, 2)), *(marks[j] for j in range(len(drawn))
+                                                     if j not in members)])  # fmt: skip
+            frac = ax.transAxes.inverted().transform(np.mean([px[j] for j in members], axis=0))
+            places = [(frac[0] + dx, frac[1] + dy) for dx, dy in _NOTE_OFFSETS]
+            text = "\n".join(sorted(drawn[j][0] for j in members))
+            note = ax.annotate(text, (float(at[0]), float(at[1])), xytext=places[0], **_NOTE)
+            inside = ax.get_window_extent(renderer)
+            size = Text.get_window_extent(note, renderer).padded(4.0)  # the text, not its line
+            best, fewest = places[0], math.inf
+            for place in [*places, *_NOTE_CORNERS]:
+                left, mid = ax.transAxes.transform(place)  # the text's left middle [px]
+                box = Bbox.from_bounds(left - 4.0, mid - size.height / 2, size.width, size.height)
+                if not (inside.x0 <= box.x0 and box.x1 <= inside.x1 and inside.y0 <= box.y0
+                        and box.y1 <= inside.y1):  # fmt: skip
+                    continue
+                covered = int(
+                    np.sum(
+                        (others[:, 0] >= box.x0)
+                        & (others[:, 0] <= box.x1)
+                        & (others[:, 1] >= box.y0)
+                        & (others[:, 1] <= box.y1)
+                    )
+                )
+                if covered < fewest:
+                    best, fewest = place, covered
+            note.set_position(best)
+
+
+def _marks(ax: Axes, container: ErrorbarContainer) -> np.ndarray:
+    """A group's marker and points along its error bars, in pixels (what a note would cover)."""
+    along = np.linspace(0.0, 1.0, 12)[:, None]
+    pts = [container.lines[0].get_xydata()]
+    for bars in container.lines[2]:
+        for a, b in bars.get_segments():
+            pts.append(np.asarray(a) + along * (np.asarray(b) - np.asarray(a)))
+    data = np.vstack(pts)
+    return np.asarray(ax.transData.transform(data))
+
+
+def _clusters(px: Sequence[np.ndarray]) -> list[list[int]]:
+    """The points (in pixels) in groups that hide one another (:data:`_OVERLAP_PX`)."""
     clusters: list[list[int]] = []
-    for i, (fx, fy) in enumerate(frac):
-        near = [
-            c
-            for c in clusters
-            if any(abs(fx - frac[j][0]) < _OVERLAP and abs(fy - frac[j][1]) < _OVERLAP for j in c)
-        ]
+    for i, p in enumerate(px):
+        near = [c for c in clusters if any(np.all(np.abs(p - px[j]) < _OVERLAP_PX) for j in c)]
         clusters = [c for c in clusters if c not in near] + [[i, *(j for c in near for j in c)]]
-    return clusters  # fmt: skip
-
-
-def _covered(points: Sequence[tuple[float, float]], place: tuple[float, float], w: float,
-             h: float) -> int:  # fmt: skip
-    """How many ``points`` a note of extent ``w`` × ``h`` whose left middle is ``place`` covers."""
-    left, mid = place
-    return sum(left <= x <= left + w and abs(y - mid) <= h / 2 for x, y in points)
+    return clusters
 
 
 def _legend(colour_axis: str | None, colours: dict[str, str], marker_axis: str | None,
