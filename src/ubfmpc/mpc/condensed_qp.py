@@ -64,7 +64,7 @@ from ubfmpc.mpc.constraints import StageRows
 __all__ = ["CondensedQP", "QPSolution", "condensed_rows"]
 
 #: DAQP's primal tolerance: hard rows hold to this in their own units (the robust tightening
-#: of the next issue moves bounds by ≈ 1e-6, so constrained plans are solved far tighter).
+#: (controller.robust) moves bounds by ≈ 1e-6, so constrained plans are solved far tighter).
 PRIMAL_TOL = 1e-12
 #: Stiffness of the quadratic part DAQP needs on an ℓ1 soft row, relative to the row's own
 #: curvature ‖M_i‖² (the weight correction removes its effect; ≥ 1e8 made DAQP fail).
