@@ -29,7 +29,7 @@ from qp_reference import reference_plan
 from test_mpc import random_settings, random_system, robot_like_system
 from ubfmpc.discretize import zoh
 from ubfmpc.estimators import Estimate
-from ubfmpc.mpc import MPCSettings, RiccatiMPC, prediction_matrices, stacked_system
+from ubfmpc.mpc import MPCSettings, RiccatiMPC, make_mpc, prediction_matrices, stacked_system
 from ubfmpc.mpc.constraints import (
     InputBox,
     InputRate,
@@ -304,3 +304,41 @@ def test_bounds_that_do_not_bind_return_the_unconstrained_plan():
     sol = RiccatiMPC(s, C, 2).solve(A, B, Estimate.point(x_hat), W)
     np.testing.assert_array_equal(sol.U, free.U)
     assert sol.J == free.J and sol.iterations == 0 and not sol.active.any()
+
+
+@pytest.mark.slow
+def test_the_riccati_and_qr_paths_agree_on_feasibility_along_a_robot_run():
+    """A hard corridor and a torque box on the robot's Exp. I run, every step replayed through
+    both solver paths: the same infeasible flag and the same first move at every step. The
+    interior point's Farkas test took the minimum over the input box of Σ λ c(U) where the
+    certificate needs the maximum, and called 50 of 1200 feasible steps infeasible."""
+    import ubfmpc
+    from ubfmpc.config.convert import loop_setup, mpc_settings
+
+    cons = [
+        {"kind": "input", "max": 0.075},
+        {"kind": "output", "relative": True, "max": [1.5e-3, 1.5e-3, np.inf]},
+    ]
+    over = {"controller.constraints": cons, "controller.solver": "qr"}
+    run = ubfmpc.run("configs/exp1.yaml", set=over, seed=0)
+    cfg = ubfmpc.config_of("configs/exp1.yaml", over)
+    setup, settings = loop_setup(cfg), mpc_settings(cfg)
+    C, nu, N = setup.info.C, setup.info.nu, settings.horizon
+    solvers = {
+        name: make_mpc(dataclasses.replace(settings, solver=name), C, nu)
+        for name in ("qr", "riccati")
+    }
+    res = run.result
+    flags = {"qr": 0, "riccati": 0}
+    for k in range(res.steps - 1):
+        u_prev = np.zeros(nu) if k == 0 else res.u[k - 1]
+        W = setup.reference.preview(k, N)
+        sol = {
+            name: mpc.solve(res.A[k], res.B[k], Estimate.point(res.x_hat[k]), W, u_prev)
+            for name, mpc in solvers.items()
+        }
+        assert sol["qr"].infeasible == sol["riccati"].infeasible, k
+        np.testing.assert_allclose(sol["riccati"].u, sol["qr"].u, rtol=0, atol=1e-6 * 0.075)
+        for name in flags:
+            flags[name] += sol[name].infeasible
+    assert flags["qr"] > 0  # the run has infeasible steps to agree on

@@ -44,7 +44,7 @@ Stopping: the row residuals |c_k − t_k|, the stationarity residual (the gradie
 Lagrangian in U, by an adjoint sweep) and the complementarity μ below ``TOL`` relative to the
 problem's scales. Infeasibility of the hard rows is detected by a Farkas certificate from the
 iterate's multipliers: the multipliers λ of the hard rows other than input boxes give, for every
-feasible plan U in the input boxes, Σ λ_k c_k(U) ≥ 0; this sum is affine in U, and its minimum
+feasible plan U in the input boxes, Σ λ_k c_k(U) ≥ 0; this sum is affine in U, and its maximum
 over the box (an O(N) adjoint sweep) below zero proves that no U keeps those rows. Without a
 certificate by ``MAX_ITERATIONS`` the status says so (:data:`MAX_ITER`).
 
@@ -289,7 +289,8 @@ def _adjoint(RD, E, G, At, Bt, Y, with_cost, grad):
 @njit(cache=True)
 def _farkas(RD, G, At, Bt, U, a, lo, hi, lam_l, lam_u, has_l, has_u, hard, box_lo, box_hi):
     """True when the multipliers of the hard non-box rows prove them infeasible over the input
-    box (module docstring): min over the box of Σ λ_k c_k(U) < 0, by a margin above rounding."""
+    box (module docstring): max over the box of Σ λ_k c_k(U) < 0, by a margin above rounding
+    (every plan in the box then has some c_k < 0: no plan keeps the rows)."""
     N, nu = U.shape
     m = G.shape[0]
     Y = np.zeros((N, m))
@@ -315,18 +316,18 @@ def _farkas(RD, G, At, Bt, U, a, lo, hi, lam_l, lam_u, has_l, has_u, hard, box_l
     for i in range(N):
         for c in range(nu):
             g_max = max(g_max, abs(grad[i, c]))
-    low = total  # min over the box of Σ λ c(V) = total + Σ g (V − U), g = −grad
+    high = total  # max over the box of Σ λ c(V) = total + Σ g (V − U), g = −grad
     for i in range(N):
         for c in range(nu):
             g = -grad[i, c]
             if abs(g) <= 1e-12 * g_max:
                 continue
-            bound = box_lo[i, c] if g > 0.0 else box_hi[i, c]
+            bound = box_hi[i, c] if g > 0.0 else box_lo[i, c]
             if not np.isfinite(bound):
-                return False  # the sum falls without bound along an open input
-            low += g * (bound - U[i, c])
+                return False  # the sum grows without bound along an open input
+            high += g * (bound - U[i, c])
             size += abs(g * U[i, c])
-    return low < -1e-9 * size
+    return high < -1e-9 * size
 
 
 @njit(cache=True)
