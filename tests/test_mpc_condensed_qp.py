@@ -357,3 +357,37 @@ def test_steps_that_alternate_between_the_problem_and_its_fallback_run_to_the_en
     status, infeasible, switches = out.stdout.split()
     assert status == "complete"
     assert int(infeasible) > 0 and int(switches) > 2
+
+
+@pytest.mark.slow
+def test_a_fallback_that_cycles_at_the_first_stiffness_is_solved_at_the_second():
+    """Robot steps at N = 40 with a hard corridor and a torque box, replayed through the qr
+    path: the fallback of step 663 made DAQP cycle (exit flag −2) at the soft rows' first
+    stiffness, and the run failed there; the second, cold try at RETRY_KAPPA solves it, to the
+    interior point's plan."""
+    import dataclasses
+
+    import ubfmpc
+    from ubfmpc.config.convert import loop_setup, mpc_settings
+    from ubfmpc.mpc import make_mpc
+
+    cons = [
+        {"kind": "input", "max": 0.075},
+        {"kind": "output", "relative": True, "max": [1.5e-3, 1.5e-3, np.inf]},
+    ]
+    over = {
+        "controller.constraints": cons,
+        "controller.horizon": 40,
+        "controller.solver": "riccati",
+    }
+    run = ubfmpc.run("configs/exp1.yaml", set=over, seed=0)
+    cfg = ubfmpc.config_of("configs/exp1.yaml", over)
+    setup, settings = loop_setup(cfg), mpc_settings(cfg)
+    qr = make_mpc(dataclasses.replace(settings, solver="qr"), setup.info.C, setup.info.nu)
+    res = run.result
+    for k in range(655, 670):
+        W = setup.reference.preview(k, settings.horizon)
+        sol = qr.solve(res.A[k], res.B[k], Estimate.point(res.x_hat[k]), W, res.u[k - 1])
+        if k == 663:
+            assert sol.infeasible
+            np.testing.assert_allclose(sol.u, res.u[k], rtol=0, atol=1e-6 * 0.075)

@@ -32,7 +32,8 @@ binding, against Clarabel at 1e-12):
   problems, and each slack adds a variable. DAQP's own soft constraints penalise a violation s
   by ``w·s + s²/(2ρ)`` (measured); a pure ℓ1 penalty needs ρ = ∞, and a stiff ρ (≥ 1e8 ‖M_i‖²)
   made DAQP return wrong plans. So each soft row gets ``ρ_i = min(1/(2 quadratic_i),
-  κ ‖M_i‖²)`` with κ = 1e6, and the linear weight is corrected until the multiplier of a
+  κ ‖M_i‖²)`` with κ = ``KAPPA`` (1e4; a second, cold try at ``RETRY_KAPPA`` = 1e2 when DAQP
+  cycles), and the linear weight is corrected until the multiplier of a
   violated row is exactly ``weight + 2·quadratic·s``: ``w' = weight + s (2 quadratic − 1/ρ)``,
   re-solved warm (one DAQP iteration each; the error shrinks ≈ 1/κ per correction, two or three
   suffice). The fixed point is the KKT point of the exact problem.
@@ -69,6 +70,10 @@ PRIMAL_TOL = 1e-12
 #: Stiffness of the quadratic part DAQP needs on an ℓ1 soft row, relative to the row's own
 #: curvature ‖M_i‖² (the weight correction removes its effect; ≥ 1e8 made DAQP fail).
 KAPPA = 1e4
+#: The stiffness of a second try when DAQP cycles or hits its iteration limit: the fallback of a
+#: robot step at N = 40 (a hard corridor and a torque box) cycled at KAPPA and solved at 1e3 and
+#: below to the interior point's plan; the weight correction then needs a few more rounds.
+RETRY_KAPPA = 1e2
 #: Weight corrections at most per solve (each shrinks the error of an ℓ1 row by ≈ 1/KAPPA).
 MAX_CORRECTIONS = 10
 #: DAQP's sense flags.
@@ -209,6 +214,10 @@ class CondensedQP:
         if infeasible:
             x, lam, flag, more = self._daqp(M, b_lo, b_hi, self._fallback)
             its += more
+        if flag < -1:  # cycling or the iteration limit: once more, cold, at a softer stiffness
+            penalties = self._fallback if infeasible else self._problem
+            x, lam, flag, more = self._daqp(M, b_lo, b_hi, penalties, RETRY_KAPPA)
+            its += more
         if flag < 0:
             raise RuntimeError(f"DAQP failed on the constrained MPC problem (exit flag {flag})")
         penalties = self._fallback if infeasible else self._problem
@@ -222,11 +231,18 @@ class CondensedQP:
         return QPSolution(U, J, bool(infeasible), active.reshape(N, m), its)
 
     def _daqp(
-        self, M: np.ndarray, b_lo: np.ndarray, b_hi: np.ndarray, pen: _Penalties
+        self,
+        M: np.ndarray,
+        b_lo: np.ndarray,
+        b_hi: np.ndarray,
+        pen: _Penalties,
+        kappa: float | None = None,
     ) -> tuple[np.ndarray, np.ndarray, int, int]:
         """Solve with DAQP, correcting the soft rows' linear weights (module docstring):
-        (x, λ, exit flag, iterations)."""
-        sense = pen.sense | self._warm if WARM_START and not pen.any_soft else pen.sense
+        (x, λ, exit flag, iterations). ``kappa``: a stiffness other than :data:`KAPPA`, and a
+        cold start."""
+        warm = WARM_START and not pen.any_soft and kappa is None
+        sense = pen.sense | self._warm if warm else pen.sense
         fallback = pen is self._fallback
         if fallback in self._models:
             model, keep = self._models[fallback]
@@ -236,7 +252,7 @@ class CondensedQP:
             model.setup(self._H, self._f, M, b_hi, b_lo, sense)
             model.settings = {"primal_tol": PRIMAL_TOL}
             self._models[fallback] = (model, keep)
-        rho = pen.rho(M)
+        rho = pen.rho(M, KAPPA if kappa is None else kappa)
         w_lo = w_hi = pen.weight
         keep[:] = [M, b_hi, b_lo, sense, rho]  # DAQP reads these arrays in place
         its = 0
@@ -287,8 +303,8 @@ class _Penalties:
     def any_soft(self) -> bool:
         return bool(self.soft.any())
 
-    def rho(self, M: np.ndarray) -> np.ndarray:
-        """DAQP's ρ per row: 1/(2 quadratic), at most KAPPA ‖M_i‖² (1 on hard rows)."""
+    def rho(self, M: np.ndarray, kappa: float) -> np.ndarray:
+        """DAQP's ρ per row: 1/(2 quadratic), at most kappa ‖M_i‖² (1 on hard rows)."""
         rho = np.ones(self.soft.size)
         if self.any_soft:
             curv = np.einsum("ij,ij->i", M[self.soft], M[self.soft])
@@ -296,7 +312,7 @@ class _Penalties:
             q = self.quadratic[self.soft]
             with np.errstate(divide="ignore"):
                 exact = np.where(q > 0.0, 0.5 / q, np.inf)
-            rho[self.soft] = np.minimum(exact, KAPPA * curv)
+            rho[self.soft] = np.minimum(exact, kappa * curv)
         return rho
 
     def corrected(self, s_hi: np.ndarray, s_lo: np.ndarray, rho: np.ndarray):
