@@ -35,6 +35,7 @@ solver substitutes x_{j+1} = A x_j + B u_j and keeps u_{j−1} as part of its st
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import ClassVar
@@ -189,6 +190,12 @@ class StageRows:
     def m(self) -> int:
         """Rows per stage."""
         return int(self.lo.size)
+
+    @functools.cached_property
+    def with_state(self) -> np.ndarray:
+        """Indices of the rows with a state part (E_x ≠ 0): output and state rows, those that
+        tightening moves."""
+        return np.flatnonzero(np.any(self.E_x != 0.0, axis=1))
 
     @property
     def hard(self) -> np.ndarray:

@@ -86,15 +86,23 @@ def margins(
         raise ValueError("robust 'tube' needs the disturbance bound rho")
     if isinstance(error_set, Ellipsoid):
         error_set = dataclasses.replace(error_set, kappa=sigma)
-    V = rows.E_x.T.copy()  # (n, m): (A^i)ᵀ aᵀ, i = 0 first
-    tube = np.zeros(m)  # Σ_{i≤j} |(A^i)ᵀ a|ᵀ ρ (symmetric)
-    for j in range(N):
-        if mode == "tube":
-            tube = tube + np.abs(V).T @ rho
-        V = A.T @ V  # (A^{j+1})ᵀ aᵀ
-        centre = V.T @ x_hat
-        hi_margin[j] = np.asarray(error_set.support(V)) - centre + tube
-        lo_margin[j] = np.asarray(error_set.support(-V)) + centre + tube
+    state = rows.with_state
+    ms = state.size
+    if ms == 0:
+        return lo_margin, hi_margin
+    V = np.empty((N + 1, A.shape[0], ms))  # V[i] = (A^i)ᵀ aᵀ for the state rows
+    V[0] = rows.E_x[state].T
+    for i in range(N):
+        np.dot(A.T, V[i], out=V[i + 1])
+    D = V[1:].transpose(1, 0, 2).reshape(A.shape[0], N * ms)  # stage j: (A^{j+1})ᵀ aᵀ
+    centre = D.T @ x_hat
+    hi = np.asarray(error_set.support(D)) - centre
+    lo = np.asarray(error_set.support(-D)) + centre
+    if mode == "tube":  # Σ_{i≤j} |(A^i)ᵀ a|ᵀ ρ, symmetric
+        tube = np.cumsum(np.abs(V[:-1]).transpose(0, 2, 1) @ rho, axis=0).reshape(-1)
+        hi, lo = hi + tube, lo + tube
+    hi_margin[:, state] = hi.reshape(N, ms)
+    lo_margin[:, state] = lo.reshape(N, ms)
     return np.maximum(lo_margin, 0.0), np.maximum(hi_margin, 0.0)
 
 
