@@ -29,7 +29,8 @@ square root, whatever scale the estimate carries.
 
 What it guarantees: if x_k ∈ X_k and the plant is the model with a disturbance in [−ρ, ρ], a
 plan that keeps the tightened rows of stage 0 keeps the rows on the true x_{k+1} (and on the
-applied u_k). Cost: N products (m, n)·(n, n) and 2N support evaluations of m directions.
+applied u_k). Cost: N products (n, n)·(n, m_x) on the m_x rows with a state part, and two support
+evaluations of all N m_x directions at once.
 """
 
 from __future__ import annotations
@@ -92,12 +93,14 @@ def margins(
         return lo_margin, hi_margin
     V = np.empty((N + 1, A.shape[0], ms))  # V[i] = (A^i)ᵀ aᵀ for the state rows
     V[0] = rows.E_x[state].T
+    At = np.ascontiguousarray(A.T)
     for i in range(N):
-        np.dot(A.T, V[i], out=V[i + 1])
+        np.dot(At, V[i], out=V[i + 1])
     D = V[1:].transpose(1, 0, 2).reshape(A.shape[0], N * ms)  # stage j: (A^{j+1})ᵀ aᵀ
     centre = D.T @ x_hat
-    hi = np.asarray(error_set.support(D)) - centre
-    lo = np.asarray(error_set.support(-D)) + centre
+    h = np.asarray(error_set.support(np.concatenate((D, -D), axis=1)))  # h(D), h(−D) at once
+    hi = h[: N * ms] - centre
+    lo = h[N * ms :] + centre
     if mode == "tube":  # Σ_{i≤j} |(A^i)ᵀ a|ᵀ ρ, symmetric
         tube = np.cumsum(np.abs(V[:-1]).transpose(0, 2, 1) @ rho, axis=0).reshape(-1)
         hi, lo = hi + tube, lo + tube
