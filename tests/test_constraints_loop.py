@@ -258,6 +258,7 @@ def test_the_figures_mark_the_bounds_and_the_true_violations() -> None:
     np.testing.assert_array_equal(crosses.get_ydata(), [3.0])
     inputs = plot_inputs(r)
     assert sorted(ln.get_ydata()[0] for ln in lines(inputs, "bound0")) == [-1.5, 1.5]
+    assert {ln.get_drawstyle() for ln in lines(inputs, "bound0")} == {"steps-post"}  # as u is
     np.testing.assert_allclose(lines(inputs, "violated0")[0].get_xdata(), [0.1])
     error = plot_tracking_error(r)
     assert sorted(ln.get_ydata()[0] for ln in lines(error, "bound2")) == [-0.4, 0.4]

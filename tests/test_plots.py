@@ -42,23 +42,56 @@ def _data_axes(fig: Figure):
     return [ax for ax in fig.axes if ax.get_lines() or ax.collections]
 
 
+def _outputs_columns(fig: Figure):
+    """The outputs figure's axes: the whole run (with a y label) and the zooms (without)."""
+    whole = [ax for ax in fig.axes if ax.get_ylabel()]
+    zooms = [ax for ax in fig.axes if ax.get_lines() and not ax.get_ylabel()]
+    return whole, zooms
+
+
 def test_outputs_axes_units_and_reference(run):
     result, _ = run
     fig = plots.plot_outputs(result)
-    axes = _data_axes(fig)
-    assert len(axes) == 3
+    axes, zooms = _outputs_columns(fig)
+    assert len(axes) == len(zooms) == 3
     for ax, unit in zip(axes, ("[mm]", "[mm]", "[mrad]"), strict=True):
         assert unit in ax.get_ylabel()
-        assert "[s]" in ax.get_xlabel() or ax is not axes[-1]
     assert "[s]" in axes[-1].get_xlabel()
-    for i, ax in enumerate(axes):
-        ref = _line(ax, "reference")
-        np.testing.assert_array_equal(ref.get_xdata(), result.t)
-        np.testing.assert_allclose(ref.get_ydata(), 1e3 * result.w[:, i], rtol=0, atol=1e-12)
-        assert ref.get_linestyle() == "--"
-        assert to_rgba(ref.get_color()) == to_rgba(plots.PAPER_COLOURS["reference"])
-        np.testing.assert_allclose(_line(ax, "true").get_ydata(), 1e3 * result.x[:, i])
-        np.testing.assert_allclose(_line(ax, "measured").get_ydata(), 1e3 * result.y[:, i])
+    for i, (ax, az) in enumerate(zip(axes, zooms, strict=True)):
+        for a in (ax, az):
+            ref = _line(a, "reference")
+            np.testing.assert_array_equal(ref.get_xdata(), result.t)
+            np.testing.assert_allclose(ref.get_ydata(), 1e3 * result.w[:, i], rtol=0, atol=1e-12)
+            assert ref.get_linestyle() == "--"
+            assert to_rgba(ref.get_color()) == to_rgba(plots.PAPER_COLOURS["reference"])
+            np.testing.assert_allclose(_line(a, "true").get_ydata(), 1e3 * result.x[:, i])
+        k = np.searchsorted(result.t, _line(az, "measured").get_xdata())
+        np.testing.assert_allclose(_line(az, "measured").get_ydata(), 1e3 * result.y[k, i])
+
+
+def test_outputs_measured_y_visible_in_its_zoom(run):
+    """The measured y is drawn where it can be seen: in a zoom beside each output, on top of
+    C x, at a scale where its scatter about C x takes a third of the height at least (on the
+    whole run's scale, 1 mm of noise was 1 % of it, under the line width); the zoomed stretch
+    is shaded on the whole run's axes."""
+    result, _ = run
+    fig = plots.plot_outputs(result)
+    axes, zooms = _outputs_columns(fig)
+    for i, (ax, az) in enumerate(zip(axes, zooms, strict=True)):
+        assert not [ln for ln in ax.get_lines() if ln.get_gid() == "measured"]
+        measured = _line(az, "measured")
+        assert measured.get_zorder() > _line(az, "true").get_zorder()
+        assert measured.get_linestyle() == "None" and measured.get_marker() == "."
+        k = np.searchsorted(result.t, measured.get_xdata())
+        scatter = np.ptp(1e3 * (result.y[k, i] - result.x[k, i]))
+        lo, hi = az.get_ylim()
+        assert scatter >= (hi - lo) / 3
+        assert az.get_xlim() == pytest.approx((result.t[k[0]], result.t[k[-1]]))
+        (span,) = [p for p in ax.patches if p.get_gid() == "zoom"]
+        assert span.get_x() == pytest.approx(result.t[k[0]])
+        assert span.get_x() + span.get_width() == pytest.approx(result.t[k[-1]])
+    labels = [t.get_text() for lg in fig.legends for t in lg.get_texts()]
+    assert {"measured y", "true C x", "reference w", "noise bound C x ± r"} <= set(labels)
 
 
 def test_tracking_error_lines_band_and_rmse(run):
@@ -90,8 +123,11 @@ def test_inputs_four_stacked_shared_axes(run):
     assert len(axes) == 4
     for j, ax in enumerate(axes):
         assert ax.get_ylabel() == f"u{'₁₂₃₄'[j]} [N·m]"  # unicode subscript, no mathtext
-        np.testing.assert_array_equal(_line(ax, f"u{j + 1}").get_ydata(), result.u[:, j])
+        u = _line(ax, f"u{j + 1}")
+        np.testing.assert_array_equal(u.get_ydata(), result.u[:, j])
+        assert u.get_drawstyle() == "steps-post"  # held over [t_k, t_k+1): ZOH
         assert ax.get_shared_x_axes().joined(ax, axes[0])
+    assert not fig.legends and not any(ax.get_legend() for ax in axes)  # nothing to explain
     zoom = plots.plot_inputs(result, window=(0.2, 0.5))
     t = _line(zoom.axes[0], "u1").get_xdata()
     assert t.min() >= 0.2 - 1e-9 and t.max() <= 0.5 + 1e-9
@@ -123,6 +159,28 @@ def test_estimate_error_form_band_and_outside_marks(run):
     assert result.t[10] in _line(axes[2], "outside").get_xdata()
     assert result.t[20] in _line(axes[5], "outside").get_xdata()
     assert "error form" in fig.get_suptitle()
+
+
+def test_estimate_labels_say_what_is_plotted(run):
+    """Each panel's y label is the error it plots (ψ̂ − ψ, not ψ) in mathtext, so ψ̇'s dot is
+    an accent above the letter, not a unicode combining mark set onto it; the title has two
+    lines; the legend says what the red ticks are; the note on the unmeasured ψ̇ is a footnote
+    naming it with its dot."""
+    result, _ = run
+    fig = plots.plot_estimate(_psi_dot_missed(result))
+    labels = [ax.get_ylabel() for ax in _data_axes(fig)]
+    assert labels == [
+        "$\\hat{x} - x$ [mm]", "$\\hat{y} - y$ [mm]", "$\\hat{ψ} - ψ$ [mrad]",
+        "$\\hat{\\dot{x}} - \\dot{x}$ [mm/s]", "$\\hat{\\dot{y}} - \\dot{y}$ [mm/s]",
+        "$\\hat{\\dot{ψ}} - \\dot{ψ}$ [mrad/s]",
+    ]  # fmt: skip
+    assert fig.get_suptitle().count("\n") == 1
+    (legend,) = fig.legends
+    assert "true state outside the box" in [t.get_text() for t in legend.get_texts()]
+    (note,) = [t for t in fig.texts if t.get_gid() == "note"]
+    assert "$\\dot{ψ}$" in note.get_text() and "(unmeasured)" in note.get_text()
+    texts = [*labels, fig.get_suptitle(), note.get_text()]
+    assert not any("\u0307" in text for text in texts)  # no combining dot anywhere
 
 
 def _platform_joints_home(params: PKMParams, pose: np.ndarray) -> np.ndarray:
@@ -203,8 +261,16 @@ def _one_run_figures(result: RunResult, params: PKMParams) -> dict[str, Figure]:
         "error": plots.plot_tracking_error(result),
         "inputs": plots.plot_inputs(result),
         "estimate": plots.plot_estimate(result),
+        "estimate with its note": plots.plot_estimate(_psi_dot_missed(result)),
         "path": plots.plot_path(result, PKM(params)),
     }
+
+
+def _psi_dot_missed(result: RunResult) -> RunResult:
+    """``result`` with the true ψ̇ moved out of its box at one step (the estimate's note)."""
+    x = result.x.copy()
+    x[20, 5] = result.x_lo[20, 5] - 1e-4
+    return dataclasses.replace(result, x=x)
 
 
 def test_one_run_figures_fixed_margins_clip_and_overlap_nothing(run):
@@ -219,6 +285,8 @@ def test_one_run_figures_fixed_margins_clip_and_overlap_nothing(run):
         boxes = [(f"axes {j}", ax.get_tightbbox(renderer)) for j, ax in enumerate(fig.axes)]
         boxes.append(("suptitle", fig._suptitle.get_window_extent(renderer)))  # no public getter
         boxes += [(f"legend {j}", lg.get_window_extent()) for j, lg in enumerate(fig.legends)]
+        notes = [tx for tx in fig.texts if tx is not fig._suptitle]  # the suptitle is one
+        boxes += [(f"text {j}", tx.get_window_extent(renderer)) for j, tx in enumerate(notes)]
         for name, box in boxes:
             assert page.x0 <= box.x0 and box.x1 <= page.x1, f"{kind}: {name} clipped in x"
             assert page.y0 <= box.y0 and box.y1 <= page.y1, f"{kind}: {name} clipped in y"

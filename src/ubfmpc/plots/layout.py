@@ -5,6 +5,7 @@ fixed margins measured once per figure.
 from __future__ import annotations
 
 import re
+import unicodedata
 from collections.abc import Sequence
 
 import numpy as np
@@ -58,6 +59,27 @@ def pretty(name: str) -> str:
     if m:
         return f"${m.group(1)}_\\mathrm{{{m.group(2)}}}$"
     return name
+
+
+#: Combining accents (after NFD) and their mathtext commands: ψ̇ → ``\\dot{ψ}``.
+_ACCENTS = {"\u0307": "dot", "\u0308": "ddot", "\u0302": "hat", "\u0303": "tilde", "\u0304": "bar"}
+
+
+def math_name(name: str, hat: bool = False) -> str | None:
+    """A one-letter signal name as mathtext without the ``$`` (``ψ̇`` → ``\\dot{ψ}``, ``x1`` →
+    ``x_{1}``, ``x_TCP`` → ``x_\\mathrm{TCP}``), its accents drawn above the letter rather than
+    as unicode combining marks (which Agg sets onto the letter, too small to see); ``hat``: the
+    estimate's (``\\hat{\\dot{ψ}}``). ``None`` for any other name."""
+    m = re.fullmatch(r"([^\W\d_])([\u0300-\u036f]*)(?:(\d+)|_([^\W_]+))?",
+                     unicodedata.normalize("NFD", name))  # fmt: skip
+    if m is None or any(mark not in _ACCENTS for mark in m.group(2)):
+        return None
+    base, marks, number, word = m.groups()
+    for mark in marks:
+        base = f"\\{_ACCENTS[mark]}{{{base}}}"
+    if hat:
+        base = f"\\hat{{{base}}}"
+    return base + (f"_{{{number}}}" if number else f"_\\mathrm{{{word}}}" if word else "")
 
 
 def display(unit: str) -> tuple[str, float]:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import textwrap
 from collections.abc import Sequence
 
 import numpy as np
@@ -17,6 +18,7 @@ from ..loop import RunResult
 from ..metrics import TrueRows, constraint_label, rmse, true_rows
 from ..mpc.constraints import OutputBound
 from .layout import (
+    _AXES_TITLE,
     _EDGE,
     _LEGEND_ROW,
     _TITLE,
@@ -34,6 +36,7 @@ from .layout import (
     _title,
     _window_mask,
     display,
+    math_name,
     pretty,
 )
 
@@ -64,9 +67,19 @@ def _mark_constraints(
         lo, hi = checked.lo[:, r], checked.hi[:, r]
         if rows.kinds[c] != "input_rate":
             label = f"bound {name}"
+            style = "steps-post" if rows.kinds[c] == "input" else "default"  # inputs are held
             for side in (lo, hi):
                 if np.all(np.isfinite(side)):
-                    ax.plot(t, s * side, color=colour, ls=ls, lw=1.0, label=label, gid=f"bound{c}")
+                    ax.plot(
+                        t,
+                        s * side,
+                        color=colour,
+                        ls=ls,
+                        lw=1.0,
+                        label=label,
+                        gid=f"bound{c}",
+                        drawstyle=style,
+                    )
                     label = "_" + label  # one legend entry per constraint
             ax.margins(y=0.12)  # a bound off the frame, the signal on it visible
         bad = checked.violation[:, r] > 0.0
@@ -75,53 +88,98 @@ def _mark_constraints(
                 label=label, gid=f"violated{c}")  # fmt: skip
 
 
-def _legend_of_all(axes: Sequence[Axes]) -> None:
-    """One legend on the first axes with every label of all of them (each once)."""
+#: Between a figure legend below and the x label above it [in].
+_LEGEND_GAP = 0.06
+
+
+def _legend_below(fig: Figure, axes: Sequence[Axes]) -> float:
+    """One figure legend at the bottom edge with every label of ``axes`` (each once), in as
+    many columns (3 at most) as fit the figure's width; returns the height [in] it takes, 0
+    without labels."""
     seen: dict[str, Artist] = {}
     for ax in axes:
         for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
             seen.setdefault(label, handle)
-    axes[0].legend(list(seen.values()), list(seen), loc="best", fontsize="small", ncols=3)
+    if not seen:
+        return 0.0
+    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+    width = fig.get_figwidth() * fig.dpi
+    for ncols in range(min(3, len(seen)), 0, -1):
+        legend = fig.legend(list(seen.values()), list(seen), loc="lower center", ncols=ncols,
+                            bbox_to_anchor=(0.5, _EDGE / fig.get_figheight()),
+                            fontsize="small")  # fmt: skip
+        box = legend.get_window_extent(renderer)
+        if box.width <= width - 2 * _EDGE * fig.dpi or ncols == 1:
+            break
+        legend.remove()
+    return _EDGE + box.height / fig.dpi + _LEGEND_GAP
+
+
+def _zoom_window(y: np.ndarray) -> slice:
+    """The stretch of the run the outputs figure zooms on: ``n // 20`` samples (10 at least)
+    where the outputs ``y`` (n, ny) move least against their range over the run, so the
+    measurement's scatter about them shows; the earliest of equals."""
+    n = y.shape[0]
+    width = min(n, max(n // 20, 10))
+    span = np.ptp(y, axis=0)
+    span[span == 0] = 1.0
+    starts = range(0, n - width + 1, max(width // 4, 1))
+    moves = [float(np.max(np.ptp(y[k : k + width], axis=0) / span)) for k in starts]
+    k = starts[int(np.argmin(moves))]
+    return slice(k, k + width)
 
 
 def plot_outputs(result: RunResult) -> Figure:
-    """The outputs vs time: measured ``y`` (thin, light), true ``C x`` (solid) and the
-    reference ``w`` (magenta, dashed as in paper Fig. 4); lengths in mm, angles in mrad. With
-    output constraints, their bounds (hard solid red, soft dashed purple; a corridor follows w)
-    and red crosses where the true output C x violated them.
+    """The outputs vs time: true ``C x`` (solid) and the reference ``w`` (magenta, dashed as in
+    paper Fig. 4), lengths in mm, angles in mrad; and, in a zoom beside each (a stretch where
+    the outputs move least, shaded on the left), the measured ``y`` as dots on top of ``C x``
+    within its noise bound ±r — at the scale of the whole run, 1 mm of noise is under the
+    line width. With output constraints, their bounds (hard solid red, soft dashed purple; a
+    corridor follows w) and red crosses where the true output C x violated them.
 
-    Lines carry gids ``measured``, ``true`` and ``reference`` (and ``bound<c>``,
-    ``violated<c>``).
+    Lines carry gids ``true`` and ``reference`` on both axes of an output, ``measured`` on the
+    zoom (and ``bound<c>``, ``violated<c>`` on the left); the zoomed stretch is the patch with
+    gid ``zoom``, the noise bound the PolyCollection with gid ``noise``.
     """
     info = result.plant
-    fig = _fixed_figure(9.0, 1.0 + 2.0 * info.ny)
-    axes = _stacked(fig, info.ny)
+    fig = _fixed_figure(11.0, 1.0 + 2.0 * info.ny)
+    grid = fig.subplots(info.ny, 2, sharex="col", squeeze=False, width_ratios=(3, 1))
+    axes, zooms = list(grid[:, 0]), list(grid[:, 1])
     t = result.t
     y_true = result.x @ info.C.T
     scale = _scales(info.output_units)
     checked, n = true_rows(result), _done(result)
-    for i, ax in enumerate(axes):
+    r = _noise_bound(result)
+    zoom = _zoom_window(y_true[:n])
+    for i, (ax, az) in enumerate(zip(axes, zooms, strict=True)):
         s = scale[i]
-        ax.plot(t, s * result.y[:, i], color="0.6", lw=0.6, label="measured y", gid="measured")
-        ax.plot(t, s * y_true[:, i], color="k", lw=1.2, label="true C x", gid="true")
-        ax.plot(
-            t,
-            s * result.w[:, i],
-            color=PAPER_COLOURS["reference"],
-            ls="--",
-            lw=1.2,
-            label="reference w",
-            gid="reference",
-        )
+        for a in (ax, az):
+            a.plot(t, s * y_true[:, i], color="k", lw=1.2, label="true C x", gid="true")
+            a.plot(t, s * result.w[:, i], color=PAPER_COLOURS["reference"], ls="--", lw=1.2,
+                   label="reference w", gid="reference")  # fmt: skip
+            a.grid(True, alpha=0.3)
         if checked is not None:  # row k: C x_{k+1} at t_{k+1}
             kinds = ("output", "corridor")
             _mark_constraints(ax, result, checked, kinds, i, t[1:n], y_true[1:n, i], s)
+        ax.axvspan(t[zoom.start], t[zoom.stop - 1], color="0.5", alpha=0.15, lw=0,
+                   label="zoomed stretch (right)", gid="zoom")  # fmt: skip
         ax.set_ylabel(_axis_label(info.output_names[i], info.output_units[i]))
-        ax.grid(True, alpha=0.3)
-    _legend_of_all(axes)
+        tz, band = t[zoom], s * y_true[zoom, i]
+        az.fill_between(tz, band - s * r[i], band + s * r[i], color="tab:orange", alpha=0.2,
+                        lw=0, label="noise bound C x ± r", gid="noise")  # fmt: skip
+        az.plot(tz, s * result.y[zoom, i], ls="none", marker=".", ms=3.5, color="0.3",
+                label="measured y", gid="measured", zorder=3)  # fmt: skip
+        z = np.concatenate([s * result.y[zoom, i], band - s * r[i], band + s * r[i]])
+        pad = 0.08 * (np.ptp(z) or 1.0)
+        az.set_ylim(z.min() - pad, z.max() + pad)
+    zooms[0].set_xlim(t[zoom.start], t[zoom.stop - 1])
+    zooms[0].set_title(f"zoom: t = {t[zoom.start]:.2f} … {t[zoom.stop - 1]:.2f} s",
+                       fontsize="medium")  # fmt: skip
+    legend = _legend_below(fig, [*zooms, *axes])
     axes[-1].set_xlabel(TIME_LABEL)
+    zooms[-1].set_xlabel(TIME_LABEL)
     fig.suptitle(_title(result, "Outputs"))
-    _fit_margins(fig, [list(axes)], top=_TITLE, bottom=_XLABEL)
+    _fit_margins(fig, [axes, zooms], top=_TITLE + _AXES_TITLE, bottom=_XLABEL + legend)
     return fig
 
 
@@ -191,10 +249,11 @@ def plot_tracking_error(result: RunResult) -> Figure:
 
 
 def plot_inputs(result: RunResult, window: tuple[float, float] | None = None) -> Figure:
-    """The inputs vs time (the robot: drive torques u_1 … u_4 [N·m]), stacked on a shared time
-    axis (as the paper's Fig. 3, which zooms on u_2 and u_4); ``window = (t0, t1)`` zooms on a
-    time span. With input constraints, the input boxes' bounds and red crosses where an applied
-    input violated a box or a rate bound (lines ``bound<c>``, ``violated<c>``)."""
+    """The inputs vs time (the robot: drive torques u_1 … u_4 [N·m]) as steps, each held over
+    its sampling period (ZOH), stacked on a shared time axis (as the paper's Fig. 3, which zooms
+    on u_2 and u_4); ``window = (t0, t1)`` zooms on a time span. With input constraints, the
+    input boxes' bounds (steps too) and red crosses where an applied input violated a box or a
+    rate bound (lines ``bound<c>``, ``violated<c>``), explained in a legend below."""
     info = result.plant
     fig = _fixed_figure(9.0, 1.5 + 1.5 * info.nu)
     axes = _stacked(fig, info.nu)
@@ -203,20 +262,40 @@ def plot_inputs(result: RunResult, window: tuple[float, float] | None = None) ->
     scale = _scales(info.input_units)
     checked, n = true_rows(result), _done(result)
     for j, ax in enumerate(axes):
-        ax.plot(t, scale[j] * result.u[mask, j], color="tab:blue", lw=0.9, gid=f"u{j + 1}")
+        ax.plot(
+            t,
+            scale[j] * result.u[mask, j],
+            color="tab:blue",
+            lw=0.9,
+            gid=f"u{j + 1}",
+            drawstyle="steps-post",
+        )  # held over the sampling period (ZOH)
         if checked is not None:  # row k: the applied u_k at t_k
             u_j, kinds = result.u[: n - 1, j], ("input", "input_rate")
             _mark_constraints(ax, result, checked, kinds, j, result.t[: n - 1], u_j, scale[j])
         ax.set_ylabel(_axis_label(info.input_names[j], info.input_units[j]))
         ax.grid(True, alpha=0.3)
-    if checked is not None:
-        _legend_of_all(axes)
+    legend = _legend_below(fig, axes)
     axes[-1].set_xlabel(TIME_LABEL)
     if window is not None:
         axes[-1].set_xlim(*window)
     fig.suptitle(_title(result, "Inputs"))
-    _fit_margins(fig, [list(axes)], top=_TITLE, bottom=_XLABEL)
+    _fit_margins(fig, [list(axes)], top=_TITLE, bottom=_XLABEL + legend)
     return fig
+
+
+def _error_label(name: str, unit: str) -> str:
+    """The y label of a state's estimation error: ``$\\hat{ψ} - ψ$ [mrad]``."""
+    m, est = math_name(name), math_name(name, hat=True)
+    what = f"${est} - {m}$" if m is not None else f"{pretty(name)}: estimate − true"
+    shown = display(unit)[0]
+    return f"{what} [{shown}]" if shown else what
+
+
+def _state(name: str) -> str:
+    """A state's name in a text: mathtext where :func:`math_name` reads it (ψ̇'s dot visible)."""
+    m = math_name(name)
+    return f"${m}$" if m is not None else pretty(name)
 
 
 def _unmeasured_note(result: RunResult, outside: np.ndarray) -> str:
@@ -229,22 +308,26 @@ def _unmeasured_note(result: RunResult, outside: np.ndarray) -> str:
     missed = [i for i in range(result.plant.n) if i not in measured and outside[:, i].any()]
     if not missed:
         return ""
-    import textwrap
-
-    names = ", ".join(result.plant.state_names[i] for i in missed)
-    text = (f"{names} (unmeasured): paper-mode UBF never corrects it with data, and ρ is below the "
+    names = ", ".join(_state(result.plant.state_names[i]) for i in missed)
+    return (f"{names} (unmeasured): paper-mode UBF never corrects it with data, and ρ is below the "
             "one-step model mismatch, so its box can miss; estimator.ubf.update: joint uses the "
             "data (docs/estimators.md §2.7)")  # fmt: skip
-    return "\n".join(textwrap.wrap(text, 110))
+
+
+#: Height [in] of one line of the estimate figure's footnote (fontsize "small").
+_NOTE_LINE = 0.17
 
 
 def plot_estimate(result: RunResult) -> Figure:
     """Estimation error per state, in error form: ``x̂ − x`` (line) and the estimator's box
-    ``[x_lo − x, x_hi − x]`` (shaded; the UBF box, WIN window-end box or KF ±3σ band). The true
+    relative to the true state, ``[x_lo − x, x_hi − x]`` (shaded; the UBF box, WIN window-end box
+    or KF ±3σ band); each panel's y label names what it plots (``ψ̂ − ψ [mrad]``). The true
     state is inside the box exactly when the band covers zero; steps where it is outside are
-    marked with red ticks at zero. Error form makes sub-millimetre boxes visible.
+    marked with red ticks at zero ("true state outside the box" in the legend). A two-line
+    title; why a paper-mode UBF box misses an unmeasured state is a footnote below the legend.
 
-    Lines carry gids ``error`` and ``outside``; the band is the PolyCollection with gid ``box``.
+    Lines carry gids ``error`` and ``outside``; the band is the PolyCollection with gid ``box``;
+    the footnote is the figure text with gid ``note``.
     """
     info = result.plant
     cols = 2 if info.n >= 4 else 1
@@ -275,10 +358,11 @@ def plot_estimate(result: RunResult) -> Figure:
             color="tab:blue",
             alpha=0.25,
             lw=0,
-            label="box [x_lo − x, x_hi − x]",
+            label="box edges relative to x: [x_lo − x, x_hi − x]",
         )
         ax.collections[-1].set_gid("box")
-        ax.plot(t, s * err[:, i], color="tab:blue", lw=0.9, label="x̂ − x", gid="error")
+        ax.plot(t, s * err[:, i], color="tab:blue", lw=0.9, label="estimate error x̂ − x",
+                gid="error")  # fmt: skip
         ax.axhline(0.0, color="k", lw=0.5, alpha=0.6)
         k_out = np.flatnonzero(outside[:, i])
         rate = 1.0 - k_out.size / max(n, 1)
@@ -289,7 +373,7 @@ def plot_estimate(result: RunResult) -> Figure:
             marker="|",
             ms=9,
             color="tab:red",
-            label="steps with x outside the box",
+            label="true state outside the box",
             gid="outside",
         )
         ax.text(
@@ -301,25 +385,30 @@ def plot_estimate(result: RunResult) -> Figure:
             fontsize="x-small",
             color="tab:red" if k_out.size else "0.3",
         )
-        ax.set_ylabel(_axis_label(info.state_names[i], info.state_units[i]))
+        ax.set_ylabel(_error_label(info.state_names[i], info.state_units[i]))
         ax.grid(True, alpha=0.3)
     columns = [axes[c * rows : (c + 1) * rows] for c in range(cols)]
     for column in columns:
         column[-1].set_xlabel(TIME_LABEL)
+    note = _unmeasured_note(result, outside)
+    lines = textwrap.wrap(note, int(13 * fig.get_figwidth()))
+    below = _EDGE + len(lines) * _NOTE_LINE
+    if lines:
+        fig.text(0.5, _EDGE / fig.get_figheight(), "\n".join(lines), ha="center", va="bottom",
+                 fontsize="small", color="0.25", gid="note")  # fmt: skip
     fig.legend(
         handles=[axes[0].collections[0], axes[0].get_lines()[0], axes[0].get_lines()[-1]],
         loc="lower center",
-        bbox_to_anchor=(0.5, _EDGE / fig.get_figheight()),
+        bbox_to_anchor=(0.5, below / fig.get_figheight()),
         ncols=3,
         fontsize="small",
     )
-    note = _unmeasured_note(result, outside)
     fig.suptitle(
         _title(result, "State estimate")
-        + "\nerror form, x̂ − x and the box [x_lo − x, x_hi − x]: the true state is in the box"
-        " where the band covers 0" + (f"\n{note}" if note else ""),
-        fontsize="medium" if note else "large",
+        + "\nerror form: x̂ − x and the box relative to x; the true state is in its box where the"
+        " band covers 0"
     )
-    top = _TITLE + (1 + note.count("\n") + 1 if note else 1) * _TITLE_LINE
-    _fit_margins(fig, columns, top=top, bottom=_XLABEL + _LEGEND_ROW)
+    top = _TITLE + _TITLE_LINE
+    bottom = _XLABEL + _LEGEND_ROW + len(lines) * _NOTE_LINE
+    _fit_margins(fig, columns, top=top, bottom=bottom)
     return fig
