@@ -279,7 +279,7 @@ def plot_inputs(result: RunResult, window: tuple[float, float] | None = None) ->
     axes[-1].set_xlabel(TIME_LABEL)
     if window is not None:
         axes[-1].set_xlim(*window)
-    fig.suptitle(_title(result, "Inputs"))
+    fig.suptitle(_title(result, "Inputs (zero-order hold)"))
     _fit_margins(fig, [list(axes)], top=_TITLE, bottom=_XLABEL + legend)
     return fig
 
