@@ -5,7 +5,8 @@ Run: ``.venv/bin/python benchmarks/bench.py [--quick] [--skip-paper]``. Writes
 table), and prints the table with rich. Every time is a median of ``time.perf_counter_ns``
 samples after a warm-up (``bench_harness.median_time``); the baselines (OSQP, lstsq) are measured
 in the same run on the same stacked problems. What each figure covers is in the docstrings of
-``bench_model``, ``bench_mpc``, ``bench_estimators``, ``bench_closed_loop`` and ``bench_cli``.
+``bench_model``, ``bench_mpc``, ``bench_constrained``, ``bench_estimators``,
+``bench_closed_loop`` and ``bench_cli``.
 
 Not a test: targets are printed PASS/MISS, never asserted; the exit status is 0 either way.
 """
@@ -23,6 +24,7 @@ from pathlib import Path
 
 import bench_cli
 import bench_closed_loop
+import bench_constrained
 import bench_estimators
 import bench_model
 import bench_mpc
@@ -106,6 +108,7 @@ ROWS: tuple[Row, ...] = (
     ),
     Row("mpc", "MPC / lstsq", "ratio_mpc_lstsq", "x"),
     *(Row(**row) for row in bench_mpc.HORIZON_ROWS),
+    *(Row(**row) for row in bench_constrained.ROWS),
     Row("estimator", "UBF paper step", "est_ubf_paper_s", "µs", "<=", 20e-6),
     Row("estimator", "UBF joint step", "est_ubf_joint_s", "µs", "<=", 1e-3),
     Row("estimator", "WIN step (M = 20, default solver)", "est_win_m20_s", "µs", "<=", 1e-3),
@@ -183,7 +186,7 @@ ROWS: tuple[Row, ...] = (
     Row("cli", "  bytes per run in the archive", "report_1000_bytes_per_run", "MB"),
 )
 
-SCALE = {"µs": 1e6, "ms": 1e3, "s": 1.0, "MB": 1e-6, "x": 1.0, "": 1.0}
+SCALE = {"µs": 1e6, "ms": 1e3, "s": 1.0, "MB": 1e-6, "x": 1.0, "": 1.0, "%": 100.0, "rel": 1.0}
 
 
 def fmt(value: float | None, unit: str) -> str:
@@ -193,6 +196,10 @@ def fmt(value: float | None, unit: str) -> str:
     v = value * SCALE[unit]
     if unit == "x":
         return f"{v:.3f}×"
+    if unit == "%":
+        return f"{v:.0f} %"
+    if unit == "rel":  # a relative difference
+        return f"{v:.1e}"
     digits = 0 if abs(v) >= 1000 else (1 if abs(v) >= 100 else 2)
     return f"{v:.{digits}f} {unit}".rstrip()
 
@@ -285,6 +292,11 @@ def collect(
         figures["ratio_mpc_osqp_q_only"] = r.ratios["mpc_fixed_over_osqp_q_only"]
         figures["ratio_mpc_lstsq"] = r.ratios["mpc_over_lstsq"]
 
+    def constrained() -> None:
+        r = bench_constrained.run(rec_box[0])
+        figures.update(r.figures)
+        details["constrained"] = r.details
+
     def estimators() -> None:
         r = bench_estimators.run(rec_box[0], reps.estimator, reps.warmup, reps_win=reps.win)
         details["estimators"] = {
@@ -351,6 +363,7 @@ def collect(
         ("recording (exp1, UBF & InCF)", record),
         ("model update and RK4", model),
         ("MPC vs OSQP, DAQP and lstsq; N = 5 … 80", mpc),
+        ("constrained MPC vs DAQP, OSQP and Clarabel; N = 10 … 80", constrained),
         ("estimators", estimators),
     ]
     if not skip_closed_loop:
@@ -458,8 +471,52 @@ def render_markdown(results: dict) -> str:
         )
         verdict_md = {"PASS": "PASS", "MISS": "**MISS**"}.get(r["verdict"], r["verdict"])
         lines.append(f"| {label} | {r['value']} | {r['target']} | {verdict_md} | {r['note']} |")
-    lines.append("")
+    lines += ["", *constrained_markdown(results)]
     return "\n".join(lines)
+
+
+def constrained_tables(figures: dict[str, float]) -> dict[str, list[list[str]]]:
+    """The per-horizon tables of the constrained MPC section, one per case: rows of
+    [figure, value at each N of ``bench_constrained.HORIZONS``]."""
+    return {
+        case: [
+            [label, *(fmt(figures.get(key.format(N=N)), unit) for N in bench_constrained.HORIZONS)]
+            for label, key, unit in bench_constrained.matrix(case)
+        ]
+        for case in bench_constrained.CASES
+    }
+
+
+def constrained_markdown(results: dict) -> list[str]:
+    """The section of ``docs/benchmarks.md`` with the constrained step's per-horizon tables."""
+    c = bench_constrained
+    head = "| figure | " + " | ".join(f"N = {N}" for N in c.HORIZONS) + " |"
+    rule = "|---|" + "---:|" * len(c.HORIZONS)
+    lines = [
+        "## Constrained MPC step, N = 10 … 80",
+        "",
+        "The rows *mpc constrained* above, in full (`benchmarks/bench_constrained.py`): the",
+        f"recorded Exp. I run replayed on {c.BLOCKS} blocks of {c.BLOCK} consecutive steps spread",
+        "over the path, a hard torque box binding on "
+        f"{100 * c.BINDING:.0f} % of the steps' unconstrained plans (its",
+        "limit per N), and the soft corridor of configs/exp1-corridor.yaml. Medians over the",
+        "steps of the whole controller step (`ubfmpc.mpc.MPCSolver.solve`) and of each peer",
+        "on the same problems in the same run: DAQP's set-up and solve alone on the condensed",
+        "QP (H given,",
+        "primal tolerance 1e-12, cold; the corridor in DAQP's soft form, one solve), OSQP on",
+        "the sparse stage-wise QP (warm, `update(q, l, u, Ax)` + `solve()`, eps 1e-8, polished,",
+        f"at most {c.OSQP_MAX_ITER} iterations), Clarabel on the same QP (`update` + `solve`,",
+        "gap and feasibility 1e-10); ours: DAQP at 1e-12 (`qr`), residuals 1e-10 (`riccati`).",
+        "Iterations are means a step (DAQP's are its active-set changes; `qr`'s include the",
+        "soft rows' weight corrections). *First move off qr's*: the largest difference over",
+        "the steps, relative to the largest |u| (OSQP at its cap on the corridor is far off).",
+        "",
+    ]
+    for case, table in constrained_tables(results["figures"]).items():
+        lines += [f"**{c.CASE_LABELS[case]}**", "", head, rule]
+        lines += [f"| {' | '.join(row)} |" for row in table]
+        lines.append("")
+    return lines
 
 
 def print_table(results: dict) -> None:
@@ -483,6 +540,15 @@ def print_table(results: dict) -> None:
     if not console.is_terminal:
         console = Console(width=140)  # piped or logged: do not wrap the table at 80 columns
     console.print(t)
+    for case, table in constrained_tables(results["figures"]).items():
+        tc = Table(title=f"constrained MPC, {bench_constrained.CASE_LABELS[case]} (medians)",
+                   box=box.SIMPLE_HEAD)  # fmt: skip
+        tc.add_column("figure")
+        for N in bench_constrained.HORIZONS:
+            tc.add_column(f"N = {N}", justify="right", no_wrap=True)
+        for row in table:
+            tc.add_row(*row)
+        console.print(tc)
     console.print(f"[dim]{load_summary(results)}; machine: {results['machine']['cpu']}[/]")
 
 

@@ -364,6 +364,9 @@ def _horizon_sweep(
 OSQP_TARGETS = {10: 1 / 3, 40: 1 / 2}
 DAQP_TARGETS = {10: 2.0, 20: 1.0, 40: 1.0, 80: 1.0}
 GROWTH_TARGET = 6.0
+# the unconstrained Riccati step no slower than before the constrained solvers: the figures of
+# the last bench without them (commit 3e22056, one BLAS thread)
+RICCATI_BEFORE = {5: 9.04e-6, 10: 14.75e-6, 20: 28.02e-6, 40: 76.50e-6, 80: 111.5e-6}
 
 
 def _auto_solver(N: int) -> str:
@@ -390,7 +393,13 @@ def _horizon_rows(N: int) -> tuple[dict, ...]:
                 f"N = {N}: MPC step, {label}",
                 f"mpc_{name}_n{N}_s",
                 "µs",
-                note="auto picks it" if name == auto else "",
+                RICCATI_BEFORE[N] if name == "riccati" else None,
+                "; ".join(
+                    [
+                        *(["auto picks it"] if name == auto else []),
+                        *(["≤ its figure at 3e22056"] if name == "riccati" else []),
+                    ]
+                ),
             )
             for name, label in solvers.items()
         ),

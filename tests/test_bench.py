@@ -16,6 +16,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 import bench
 import bench_closed_loop
+import bench_constrained
 import bench_estimators
 import bench_model
 import bench_mpc
@@ -63,6 +64,61 @@ def test_component_benchmarks_run_on_tiny_counts(rec) -> None:
     est = bench_estimators.run(rec, reps=3, warmup=1, reps_win=2)
     assert set(est) == set(bench_estimators.CASES)
     assert all(v.timing.reps >= 2 for v in est.values())
+
+
+def test_constrained_benchmark_runs_and_its_solvers_agree(rec, monkeypatch) -> None:
+    monkeypatch.setattr(bench_constrained, "HORIZONS", (10, 40))
+    monkeypatch.setattr(bench_constrained, "BLOCKS", 1)
+    monkeypatch.setattr(bench_constrained, "BLOCK", 3)
+    monkeypatch.setattr(bench_constrained, "passes", lambda N: 1)
+    r = bench_constrained.run(rec)
+    for case in bench_constrained.CASES:
+        for N in (10, 40):
+            keys = {key.format(N=N) for _, key, _ in bench_constrained.matrix(case)}
+            assert keys <= set(r.figures), keys - set(r.figures)
+            peers = ("riccati", "daqp", "osqp", "clarabel")
+            off = {n: r.figures[f"cmpc_{case}_{n}_n{N}_diff"] for n in peers}
+            # the same problem: both paths and DAQP alone answer it (the corridor in DAQP's
+            # soft form to O(1/KAPPA)); OSQP converges on the hard box. On this short run the
+            # corridor cannot be kept and the ℓ1 optimum is flat: costs agree to 1e-11, moves
+            # to ≈ 4e-5
+            tol = 1e-7 if case == "box" else 1e-4
+            assert off["riccati"] < tol and off["daqp"] < tol
+            if case == "box":
+                assert off["osqp"] < 1e-6
+            assert off["clarabel"] < 1e-2
+        assert r.figures[f"cmpc_{case}_torque_n10"] > 0  # the box binds at some step
+        assert r.figures[f"ratio_cmpc_{case}_riccati_n40_over_n10"] > 0
+    row_keys = {row["key"] for row in bench_constrained.ROWS if "n80" not in row["key"]}
+    assert {k for k in row_keys if "n20" not in k} <= set(r.figures)
+
+
+def test_constrained_rows_judge_the_solver_auto_picks() -> None:
+    rows = {r.key: r for r in bench.ROWS if r.section == "mpc constrained"}
+    for N in bench_constrained.HORIZONS:
+        auto = bench_constrained._auto(N)
+        other = next(s for s in bench_constrained.SOLVERS if s != auto)
+        assert rows[f"ratio_cmpc_corridor_{auto}_daqp_n{N}"].target == (2.0 if N == 10 else 1.0)
+        assert rows[f"ratio_cmpc_corridor_{other}_daqp_n{N}"].target is None
+    assert rows["ratio_cmpc_corridor_riccati_n40_over_n10"].target == 6.0
+    riccati = [r for r in bench.ROWS if r.key.startswith("mpc_riccati_n")]
+    assert len(riccati) == len(bench_mpc.HORIZONS) and all(r.op == "<=" for r in riccati)
+
+
+def test_constrained_tables_in_the_markdown(tmp_path: Path) -> None:
+    figures = {"cmpc_corridor_qr_n10_s": 350e-6, "cmpc_corridor_torque_n10": 0.5,
+               "ratio_cmpc_corridor_qr_daqp_n10": 4.5}  # fmt: skip
+    tables = bench.constrained_tables(figures)
+    assert set(tables) == set(bench_constrained.CASES)
+    first = tables["corridor"][0]
+    assert first[1:] == ["350.0 µs", "—", "—", "—"]  # one column per horizon
+    shares = next(row for row in tables["corridor"] if row[0].startswith("steps with the torque"))
+    assert shares[1] == "50 %"
+    rows = {r["key"]: r for r in bench.table_rows(figures)}
+    assert rows["ratio_cmpc_corridor_qr_daqp_n10"]["verdict"] == "MISS"  # 4.5 > 2
+    text = "\n".join(bench.constrained_markdown({"figures": figures}))
+    assert "| figure | N = 10 | N = 20 | N = 40 | N = 80 |" in text
+    assert "| qr: condensed QP, DAQP on R₁ | 350.0 µs | — | — | — |" in text
 
 
 def test_closed_loop_figures_from_a_run_result(rec) -> None:
