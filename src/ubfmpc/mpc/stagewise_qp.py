@@ -56,7 +56,7 @@ iterate, and the per-row elimination is written without cancellation.
 Warm start (across MPC steps): measured and not used. Starting from the previous step's plan
 shifted by one stage (its last input repeated; slacks pushed interior, multipliers restarted)
 took 13.9 / 21.8 / 25.1 iterations against 13.5 / 23.3 / 27.8 from zero at N = 10 / 40 / 80 on
-the robot's replayed steps (benchmarks/bench_stagewise_qp.py): an interior point gains little
+the robot's replayed steps (measured when the solver was written): an interior point gains little
 from an old, nearly complementary point. So nothing carries over between steps; ``U0`` of
 :meth:`StagewiseQP.solve` stays for callers who want to try.
 """
