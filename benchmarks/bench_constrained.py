@@ -68,6 +68,8 @@ from ubfmpc.mpc import InputBox, MPCSettings, make_mpc, solver_for
 from ubfmpc.mpc import condensed_qp as cq
 from ubfmpc.mpc.condensed_qp import condensed_rows
 from ubfmpc.mpc.constraints import StageRows, stage_rows
+from ubfmpc.mpc.tightening import tightened_bounds
+from ubfmpc.sets import Box
 
 HORIZONS = (10, 20, 40, 80)
 BLOCKS, BLOCK = 8, 8  # blocks of consecutive recorded steps replayed, steps a block
@@ -81,6 +83,7 @@ OSQP_MAX_ITER = 4000  # ADMM on the exact ℓ1 corridor: ≥ 5000 iterations, an
 CLARABEL_TOL = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
 DAQP_TOL = cq.PRIMAL_TOL
 ACTIVE_TOL = 1e-9  # a row within this of its bound is active
+TUBE_TARGET = 1.2  # a step with robust: tube ≤ 1.2× the same constrained step without it
 
 Step = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # A, B, x̂, W, u_prev
 
@@ -101,6 +104,8 @@ class Case:
     steps: list[Step]
     rows: StageRows
     u_max: float
+    boxes: list[Box]  # the recorded estimate's box at each step (what `robust` tightens by)
+    rho: np.ndarray  # the estimator's disturbance bound
 
 
 def replayed_steps(K: int) -> list[int]:
@@ -117,8 +122,12 @@ def cases(rec: Recording, N: int) -> list[Case]:
     C, nu = plant.C, plant.nu
     ref = reference_of(rec.cfg)  # type: ignore[arg-type]
     s = replace(mpc_settings(rec.cfg, plant.ny, nu), horizon=N)  # type: ignore[arg-type]
+    replayed = replayed_steps(rec.steps)
     steps = [(rec.A[k], rec.B[k], rec.x_hat[k], ref.preview(k, N), rec.u[k - 1])
-             for k in replayed_steps(rec.steps)]  # fmt: skip
+             for k in replayed]  # fmt: skip
+    res = rec.result
+    boxes = [Box(res.x_lo[k], res.x_hi[k]) for k in replayed]  # type: ignore[attr-defined]
+    rho = np.asarray(rec.cfg.estimator.rho, dtype=float)  # type: ignore[attr-defined]
     free = make_mpc(replace(s, solver="riccati"), C, nu)
     peaks = [np.abs(free.solve(A, B, Estimate.point(x), W).U).max() for A, B, x, W, _ in steps]
     u_max = float(np.quantile(peaks, 1.0 - BINDING))
@@ -127,7 +136,7 @@ def cases(rec: Recording, N: int) -> list[Case]:
     for name, cons in (("box", (InputBox.symmetric(u_max),)),
                        ("corridor", (InputBox.symmetric(u_max), *corridor))):  # fmt: skip
         sc = replace(s, constraints=cons)
-        out.append(Case(N, name, sc, C, steps, stage_rows(cons, C, nu), u_max))
+        out.append(Case(N, name, sc, C, steps, stage_rows(cons, C, nu), u_max, boxes, rho))
     return out
 
 
@@ -483,7 +492,20 @@ def run_case(case: Case) -> tuple[dict[str, float], dict[str, object]]:
             for (U, _), Uq in zip(out, U_qr, strict=True)
         )
     fig.update({f"{k}_n{case.N}": v for k, v in activity(case, U_qr).items()})
+    fig[f"tighten_n{case.N}_s"] = tightening_time(case)
     return fig, det
+
+
+def tightening_time(case: Case) -> float:
+    """The median time of ``controller.robust: tube``'s margins on a step (the recorded UBF box
+    and ρ): what tightening adds to a constrained step (its support evaluations)."""
+    n = len(case.steps)
+
+    def call(i: int) -> None:
+        A, _, x_hat, W, _ = case.steps[i % n]
+        tightened_bounds(case.rows, W, A, x_hat, case.boxes[i % n], "tube", case.rho, 3.0)
+
+    return median_time(call, n * passes(case.N), warmup=1).median_s
 
 
 def run(rec: Recording | None = None) -> ConstrainedBench:
@@ -509,6 +531,11 @@ def run(rec: Recording | None = None) -> ConstrainedBench:
             figures[f"ratio_cmpc_{case}_{name}_n40_over_n10"] = (
                 figures[f"cmpc_{case}_{name}_n40_s"] / figures[f"cmpc_{case}_{name}_n10_s"]
             )
+        for N in HORIZONS:  # the step `auto` runs, with tube's margins added, over the step
+            step = figures[f"cmpc_{case}_{_auto(N)}_n{N}_s"]
+            figures[f"ratio_cmpc_{case}_tube_n{N}"] = (
+                step + figures[f"cmpc_{case}_tighten_n{N}_s"]
+            ) / step
     return ConstrainedBench(figures=figures, details=details)
 
 
@@ -561,6 +588,16 @@ ROWS: tuple[dict, ...] = (
         "linear: 4",
     ),
     _row("torque box + corridor: qr N = 40 / N = 10", "ratio_cmpc_corridor_qr_n40_over_n10", "x"),
+    *(
+        _row(
+            f"N = {N}, torque box + corridor: (step + tube's margins) / step",
+            f"ratio_cmpc_corridor_tube_n{N}",
+            "x",
+            TUBE_TARGET,
+            f"{_auto(N)}; the recorded UBF box",
+        )
+        for N in HORIZONS
+    ),
 )
 
 
