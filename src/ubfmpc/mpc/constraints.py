@@ -208,6 +208,13 @@ class StageRows:
         shift = W @ self.E_w.T
         return self.lo + shift, self.hi + shift
 
+    def active_constraints(self, row_active: np.ndarray) -> np.ndarray:
+        """(number of constraints,) bool: constraint c has an active row on some stage, from
+        ``row_active`` (N, m) bool, a plan's active rows (:attr:`MPCSolution.active`)."""
+        active = np.zeros(len(self.kinds), dtype=bool)
+        active[self.source[np.any(row_active, axis=0)]] = True
+        return active
+
     def fallback(self) -> StageRows:
         """These rows with every hard row that is not an input box made soft with
         :data:`FALLBACK` (the problem a step falls back to when the hard one is infeasible)."""

@@ -302,13 +302,11 @@ class MPC:
         G, g = self._qp.rows_of(A, B, x_hat, u_prev)
         sol = self._qp.solve(qr[:, :nU], qr[:nU, nU], U, J, G, g, lo, hi)
         U = sol.U if self._U_box is None else np.clip(sol.U, *self._U_box)  # by ≤ PRIMAL_TOL
-        n_c = len(self.settings.constraints)
-        active = np.bincount(self._rows.source, weights=sol.active.any(axis=0), minlength=n_c) > 0
         return MPCSolution(
             u=U[: self.nu].copy(),
             U=U,
             J=sol.J,
             infeasible=sol.infeasible,
-            active=active,
+            active=self._rows.active_constraints(sol.active),
             iterations=sol.iterations,
         )

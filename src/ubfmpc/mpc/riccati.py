@@ -263,8 +263,6 @@ class RiccatiMPC:
             iterations, infeasible = iterations + res.iterations, True
         if res.status == "singular":
             raise np.linalg.LinAlgError("R_uu of some stage is singular (Q_u > 0 needed)")
-        rows = self._rows
-        active = np.zeros(n_constraints, dtype=bool)
-        active[rows.source[np.any(res.active, axis=0)]] = True
+        active = self._rows.active_constraints(res.active)
         return MPCSolution(u=res.U[: self.nu].copy(), U=res.U, J=res.J, infeasible=infeasible,
                            active=active, iterations=iterations)  # fmt: skip

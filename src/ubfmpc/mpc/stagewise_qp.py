@@ -331,6 +331,15 @@ def _farkas(RD, G, At, Bt, U, a, lo, hi, lam_l, lam_u, has_l, has_u, hard, box_l
 
 
 @njit(cache=True)
+def _rc_over_lambda(t, lam, dt, dlam, sigma_mu, corrector):
+    """rc / λ of one inequality: rc = t λ (predictor), + Δt_a Δλ_a − σμ (corrector)."""
+    rc = t * lam
+    if corrector:
+        rc += dt * dlam - sigma_mu
+    return rc / lam
+
+
+@njit(cache=True)
 def _ipm(RD, dt, G, At, Bt, z0, lo, hi, weight, quad, hard, box_lo, box_hi, U, max_iter, tol):
     """The interior point of the module docstring from the plan U (N, nu), overwritten by the
     solution. Returns (status, iterations, slacks s (N, m), active (N, m) bool, the cost J less
@@ -544,22 +553,19 @@ def _ipm(RD, dt, G, At, Bt, z0, lo, hi, weight, quad, hard, box_lo, box_hi, U, m
             for i in range(N):
                 for r in range(m):
                     if has_l[r]:
-                        rc = tl[i, r] * ll[i, r]
-                        if corrector:
-                            rc += dtl[i, r] * dll[i, r] - sigma_mu
-                        ql[i, r] = rc / ll[i, r]
+                        ql[i, r] = _rc_over_lambda(
+                            tl[i, r], ll[i, r], dtl[i, r], dll[i, r], sigma_mu, corrector
+                        )
                         el[i, r] = ql[i, r] + rl[i, r]
                     if has_u[r]:
-                        rc = tu[i, r] * lu[i, r]
-                        if corrector:
-                            rc += dtu[i, r] * dlu[i, r] - sigma_mu
-                        qu[i, r] = rc / lu[i, r]
+                        qu[i, r] = _rc_over_lambda(
+                            tu[i, r], lu[i, r], dtu[i, r], dlu[i, r], sigma_mu, corrector
+                        )
                         eu[i, r] = qu[i, r] + rup[i, r]
                     if soft[r]:
-                        rc = ts[i, r] * ls[i, r]
-                        if corrector:
-                            rc += dts[i, r] * dls[i, r] - sigma_mu
-                        qs[i, r] = rc / ls[i, r]
+                        qs[i, r] = _rc_over_lambda(
+                            ts[i, r], ls[i, r], dts[i, r], dls[i, r], sigma_mu, corrector
+                        )
                         es[i, r] = qs[i, r] + rsl[i, r]
                         d_l, d_u, d_s = dl[i, r], du[i, r], dsl[i, r]
                         sig = quad[r] + d_l + d_u + d_s
