@@ -8,6 +8,7 @@ as equality constraints, x_0 = x̂), one slack per soft row and stage. Nothing o
 the rows of ``stage_rows`` (the meaning of each constraint type, tested on its own).
 
     J = Σ_{j=1..N} ‖Q_yw (C x_j − w_j)‖² + ‖Q_Δy (C x_j − C x_{j−1})‖² + ‖Q_u u_{j−1}‖²
+        (+ ‖Q_Δu (u_{j−1} − u_{j−2})‖², u_{−1} = u_prev, when settings.q_du is given)
         + Σ_{stages, soft rows} weight·s + quadratic·s²
     x_{j+1} = A x_j + B u_j,   lo_j − s ≤ E_u u_j + E_p u_{j−1} + E_x x_{j+1} ≤ hi_j + s,  s ≥ 0.
 """
@@ -82,6 +83,17 @@ def reference_plan(
         Lu[:, iu(j - 1)] = np.diag(qu)
         L_rows.append(Lu)
         l_rows.append(np.zeros(nu))
+        if settings.q_du is not None:  # ‖Q_Δu (u_{j−1} − u_{j−2})‖², u_{−1} = u_prev
+            qdu = np.asarray(settings.q_du, dtype=float)
+            Ldu = np.zeros((nu, nz))
+            Ldu[:, iu(j - 1)] = np.diag(qdu)
+            ldu = np.zeros(nu)
+            if j == 1:
+                ldu = qdu * u_prev
+            else:
+                Ldu[:, iu(j - 2)] = -np.diag(qdu)
+            L_rows.append(Ldu)
+            l_rows.append(ldu)
     L, l = np.vstack(L_rows), np.concatenate(l_rows)
     P = 2.0 * L.T @ L
     q = -2.0 * L.T @ l

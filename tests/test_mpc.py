@@ -99,11 +99,13 @@ def stacked_reference(A, B, C, s: MPCSettings, x_hat, W) -> tuple[np.ndarray, np
     return A_st, b
 
 
-def cost_by_simulation(A, B, C, s: MPCSettings, x_hat, W, U) -> float:
-    """Eq. 13 summed over j = 1 … N along x_j = A x_{j−1} + B u_{j−1} (no F, G used)."""
+def cost_by_simulation(A, B, C, s: MPCSettings, x_hat, W, U, u_prev=None) -> float:
+    """Eq. 13 summed over j = 1 … N along x_j = A x_{j−1} + B u_{j−1} (no F, G used), with the
+    input-increment term ‖Q_Δu (u_{j−1} − u_{j−2})‖² (u_{−1} = u_prev, None: 0) if s.q_du."""
     nu = B.shape[1]
     x = x_hat.copy()
     y_prev = C @ x_hat  # ŷ_k = C x̂_k, so that Δŷ_{k+1} = ŷ_{k+1} − C x̂_k
+    u_last = np.zeros(nu) if u_prev is None else u_prev
     J = 0.0
     for j in range(s.horizon):
         u = U[j * nu : (j + 1) * nu]
@@ -112,7 +114,9 @@ def cost_by_simulation(A, B, C, s: MPCSettings, x_hat, W, U) -> float:
         J += np.sum((s.q_yw * (y - W[j])) ** 2)
         J += np.sum((s.q_dy * (y - y_prev)) ** 2)
         J += np.sum((s.q_u * u) ** 2)
-        y_prev = y
+        if s.q_du is not None:
+            J += np.sum((s.q_du * (u - u_last)) ** 2)
+        y_prev, u_last = y, u
     return float(J)
 
 

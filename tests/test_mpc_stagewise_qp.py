@@ -286,7 +286,7 @@ def test_the_iteration_cap_is_reported():
         random_settings(rng, 10, 2, 2, True), constraints=(InputBox(-0.1, 0.1),)
     )
     rows = stage_rows(s.constraints, C, 2)
-    qp = StagewiseQP(C, 2, 10, s.q_yw, s.q_dy, s.q_u, rows)
+    qp = StagewiseQP(C, 2, 10, s.q_yw, s.q_dy, s.q_u, np.zeros(0), rows)
     x_hat, W = 3.0 * rng.standard_normal(4), rng.standard_normal((10, 2))
     res = qp.solve(A, B, x_hat, W, np.zeros(2), *rows.bounds(W), max_iter=2)
     assert (res.status, res.iterations) == ("max_iterations", 2)

@@ -20,6 +20,7 @@ RUN_IDS = {  # one run of the file as it stands (seed, estimator and cost of the
     "configs/exp1-corridor.yaml": "194651ea9fdf2144",  # new with the constraints (issue 19)
     "configs/exp1-torque.yaml": "db1421f7c398dcd7",  # new with the constraints (issue 19)
     "configs/exp2.yaml": "8ea9954f73d1e392",
+    "configs/mass-spring-damper.yaml": "b5497661d9da6319",  # new with q_du (issue 23)
 }
 SWEEPS = {  # file → (number of runs, digest of the sorted run ids of its sweep)
     "configs/double-integrator.yaml": (20, "642acf1762ffbe96"),
@@ -27,6 +28,7 @@ SWEEPS = {  # file → (number of runs, digest of the sorted run ids of its swee
     "configs/exp1-corridor.yaml": (20, "f12cca9b571011f1"),  # new with the constraints
     "configs/exp1-torque.yaml": (20, "ceaeff98568f9425"),  # new with the constraints
     "configs/exp2.yaml": (20, "215b5017c4220d40"),
+    "configs/mass-spring-damper.yaml": (20, "3256e89ce8faabe3"),  # new with q_du
     "configs/paper.yaml": (80, "5b3dc0f41f207294"),
     "configs/studies/corridor.yaml": (180, "6efb2acf5d5345ec"),  # new with the tightening
     "configs/studies/estimators.yaml": (24, "ef21125e60c91d87"),  # new with the zonotope filter

@@ -58,6 +58,7 @@ def mpc_settings(cfg: Config, ny: int | None = None, nu: int | None = None) -> M
         q_yw=_diag(c.q_yw, ny),
         q_dy=q_dy,
         q_u=_diag(c.q_u, nu),
+        q_du=_diag(c.q_du, nu) if np.any(c.q_du) else None,
         constraints=c.constraint_values(),
         solver=c.solver,
         robust=c.robust,

@@ -119,7 +119,8 @@ NonNegVec = Annotated[list[float], BeforeValidator(_vector()), AfterValidator(_n
 Weight = Annotated[
     float | list[float], BeforeValidator(_vector(scalar=True)), AfterValidator(_non_negative)
 ]
-# Q_u > 0: with N·nu inputs and only N·ny outputs, R₁ of eq. 27 is singular without it.
+# Q_u > 0 for an input that Q_du does not weigh: with N·nu inputs and only N·ny outputs, R₁ of
+# eq. 27 is singular without one of them (Config checks it against the plant).
 
 
 PosWeight = Annotated[float | list[float], BeforeValidator(_vector(positive=True, scalar=True))]
@@ -422,8 +423,17 @@ class Controller(_Model):
     )
     q_yw: Weight = Field(1.0, description="Q_yw, scalar (x I) or diagonal (ny), inside the norm")
     q_dy: Weight = Field(3.0, description="Q_dy, InCF only (StCF means 0), inside the norm")
-    q_u: PosWeight = Field(
-        1.0e-2, description="Q_u > 0, scalar (x I) or diagonal (nu), inside the norm"
+    q_u: Weight = Field(
+        1.0e-2,
+        description="Q_u, scalar (x I) or diagonal (nu), inside the norm; > 0 for each input "
+        "that q_du does not weigh",
+    )
+    # 0 is eq. 13 as the paper has it: left out of the resolved config, existing run ids stay
+    q_du: Weight = Field(
+        0.0,
+        exclude_if=lambda v: not any(v if isinstance(v, list) else [v]),
+        description="Q_du, input-increment weight inside ||Q_du (u_k - u_{k-1})||^2, scalar or "
+        "nu values (extension; removes the offset q_u leaves, docs/plants.md); 0: none",
     )
     u_max: PosWeight | None = Field(
         None, description="optional input bound |u| <= u_max, scalar or nu values"
@@ -595,6 +605,7 @@ class Config(_Model):
         need("controller.q_yw", c.q_yw, "ny", scalar=True)
         need("controller.q_dy", c.q_dy, "ny", scalar=True)
         need("controller.q_u", c.q_u, "nu", scalar=True)
+        need("controller.q_du", c.q_du, "nu", scalar=True)
         need("controller.u_max", c.u_max, "nu", scalar=True)
         need("controller.u_prev", c.u_prev, "nu")
         for i, spec in enumerate(c.constraints):
@@ -602,12 +613,28 @@ class Config(_Model):
                 key = f"controller.constraints[{i}].{side}"
                 need(key, getattr(spec, side), CONSTRAINT_SIZES[spec.kind], scalar=True)
         if not problems:
+            problems = _input_weight_problems(c, info.nu)
+        if not problems:
             problems = _constraint_problems(c, info.n, info.nu, info.ny)
         if not problems:
             problems = _domain_problems(plant, self)
         if problems:
             raise ValueError("\n".join(problems))
         return self
+
+
+def _input_weight_problems(c: Controller, nu: int) -> list[str]:
+    """Each input weighed by q_u > 0 or q_du > 0: without either, R₁ of eq. 27 is singular."""
+    q_u, q_du = np.broadcast_to(c.q_u, nu), np.broadcast_to(c.q_du, nu)
+    bare = [i for i in range(nu) if q_u[i] == 0.0 and q_du[i] == 0.0]
+    if not bare:
+        return []
+    which = "" if len(bare) == nu else f" for input(s) {', '.join(map(str, bare))} (0-based)"
+    return [
+        f"controller.q_u: must be positive{which} where q_du is 0 (without either weight the "
+        "MPC's least-squares problem is singular); set q_u > 0, or q_du > 0 to penalise the "
+        "input's change instead"
+    ]
 
 
 def _constraint_problems(c: Controller, n: int, nu: int, ny: int) -> list[str]:

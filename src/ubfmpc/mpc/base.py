@@ -3,9 +3,15 @@
 The problem each solver answers (paper eq. 13, weights inside the norms, A, B frozen over the
 horizon, ŷ_{k+j} = C x_{k+j} predicted from x_k = x̂_k by x_{k+j+1} = A x_{k+j} + B u_{k+j}):
 
-    J = Σ_{j=1..N} ‖Q_yw (ŷ_{k+j} − w_{k+j})‖² + ‖Q_Δy Δŷ_{k+j}‖² + ‖Q_u u_{k+j−1}‖²,
+    J = Σ_{j=1..N} ‖Q_yw (ŷ_{k+j} − w_{k+j})‖² + ‖Q_Δy Δŷ_{k+j}‖² + ‖Q_u u_{k+j−1}‖²
+                 (+ ‖Q_Δu Δu_{k+j−1}‖², extension),
 
-    Δŷ_{k+j} = ŷ_{k+j} − ŷ_{k+j−1},   Δŷ_{k+1} = ŷ_{k+1} − C x̂_k   (eq. 17–18).
+    Δŷ_{k+j} = ŷ_{k+j} − ŷ_{k+j−1},   Δŷ_{k+1} = ŷ_{k+1} − C x̂_k   (eq. 17–18),
+    Δu_{k+j−1} = u_{k+j−1} − u_{k+j−2},   Δu_k = u_k − u_{k−1} (u_{k−1} the input applied last).
+
+The input-increment term (the velocity form, do-mpc's ``rterm``) is not the paper's: Q_Δu = 0
+(the default) is eq. 13 exactly. With Q_Δu > 0 a plan that holds the input costs nothing extra,
+so Q_u may be 0 and a constant reference is tracked without the offset Q_u > 0 leaves.
 """
 
 from __future__ import annotations
@@ -36,6 +42,9 @@ class MPCSettings:
         Diagonal of Q_Δy, the output-increment weight (all zeros: the standard cost StCF).
     q_u : ndarray, shape (nu,)
         Diagonal of Q_u, the input weight inside the norm ‖Q_u u‖².
+    q_du : ndarray, shape (nu,), or None
+        Diagonal of Q_Δu, the input-increment weight inside ‖Q_Δu Δu‖² (extension; None or
+        zeros: eq. 13 without it). Each input needs q_u > 0 or q_du > 0.
     constraints : tuple of constraint values (:mod:`ubfmpc.mpc.constraints`)
         Kept on every step of the horizon (extension beyond the paper); empty: none.
     solver : str
@@ -59,6 +68,7 @@ class MPCSettings:
     robust: str = "none"
     rho: np.ndarray | None = None
     kf_sigma: float = 3.0
+    q_du: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.solver not in SOLVER_NAMES:
@@ -133,12 +143,18 @@ class CheckedSettings:
     q_yw: np.ndarray  # (ny,)
     q_dy: np.ndarray  # (ny,)
     q_u: np.ndarray  # (nu,)
+    q_du: np.ndarray  # (nu,), or (0,) without the input-increment term
     u_bounds: tuple[np.ndarray, np.ndarray] | None  # (lower, upper), (nu,) each, or None
 
     @property
     def incremental(self) -> bool:
         """InCF (some Q_Δy ≠ 0); StCF otherwise."""
         return bool(np.any(self.q_dy != 0.0))
+
+    @property
+    def rate(self) -> bool:
+        """The cost has the input-increment term ‖Q_Δu Δu‖² (some Q_Δu ≠ 0)."""
+        return self.q_du.size > 0
 
 
 def check_settings(
@@ -156,11 +172,17 @@ def check_settings(
     q_yw = np.asarray(settings.q_yw, dtype=float).reshape(-1)
     q_dy = np.asarray(settings.q_dy, dtype=float).reshape(-1)
     q_u = np.asarray(settings.q_u, dtype=float).reshape(-1)
+    q_du = np.zeros(0) if settings.q_du is None else np.asarray(settings.q_du, dtype=float)
+    q_du = q_du.reshape(-1)
     if N < 1:
         raise ValueError(f"horizon must be ≥ 1, got {N}")
     if q_yw.shape != (ny,) or q_dy.shape != (ny,):
         raise ValueError(f"q_yw and q_dy need {ny} values, got {q_yw.size} and {q_dy.size}")
     if q_u.shape != (nu,):
         raise ValueError(f"q_u needs {nu} values, got {q_u.size}")
+    if q_du.size and q_du.shape != (nu,):
+        raise ValueError(f"q_du needs {nu} values, got {q_du.size}")
+    if not np.any(q_du != 0.0):
+        q_du = np.zeros(0)  # the neutral default: eq. 13 as the paper has it
     u_bounds = input_bounds(settings.constraints, nu)
-    return CheckedSettings(N=N, q_yw=q_yw, q_dy=q_dy, q_u=q_u, u_bounds=u_bounds)
+    return CheckedSettings(N=N, q_yw=q_yw, q_dy=q_dy, q_u=q_u, q_du=q_du, u_bounds=u_bounds)

@@ -15,6 +15,8 @@ The minimiser is the least-squares solution of the over-determined system (eq. 2
 
     𝒜 U = b,   𝒜 = [Q_YW G; Q_ΔY G_Δ; Q_U],   b = [Q_YW (W − F x̂); −Q_ΔY F_Δ x̂; 0],
 
+(with the input-increment term, extension: the rows ``Q_ΔU D U`` of D, the block first
+difference (I on the diagonal, −I below it), and ``Q_ΔU e₁ u_{k−1}`` in b, e₁ the first block)
 found by one Householder QR of the augmented matrix ``[𝒜 | b]`` (eq. 25, 27–28): its triangular
 factor holds ``R₁`` and ``c₁`` (``R₁ U = c₁``) and, in its last diagonal entry, ``±‖c_z‖`` with
 ``J = ‖c_z‖²``. The move applied is ``u_k = M U``, the first ``n_u`` entries of U.
@@ -111,9 +113,14 @@ def prediction_matrices(A: np.ndarray, B: np.ndarray, C: np.ndarray, N: int) -> 
 
 
 def stacked_system(
-    pm: PredictionMatrices, settings: MPCSettings, x_hat: np.ndarray, W: np.ndarray
+    pm: PredictionMatrices,
+    settings: MPCSettings,
+    x_hat: np.ndarray,
+    W: np.ndarray,
+    u_prev: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The over-determined system 𝒜 U = b of eq. 24/26, written out plainly (all rows kept).
+    """The over-determined system 𝒜 U = b of eq. 24/26, written out plainly (all rows kept;
+    with ``settings.q_du``, the N nu rows of the input increments after them).
 
     Parameters
     ----------
@@ -123,25 +130,30 @@ def stacked_system(
         State estimate x̂_k.
     W : ndarray, shape (N, ny)
         Reference preview (w_{k+1}, …, w_{k+N}).
+    u_prev : ndarray, shape (nu,), optional
+        u_{k−1} (None: zero), read by the input-increment rows.
 
     Returns
     -------
-    𝒜 : ndarray, shape (2 N ny + N nu, N nu)
-    b : ndarray, shape (2 N ny + N nu,)
+    𝒜 : ndarray, shape (2 N ny + N nu (+ N nu), N nu)
+    b : ndarray, shape (2 N ny + N nu (+ N nu),)
     """
     N = settings.horizon
     q_YW = np.tile(settings.q_yw, N)[:, None]
     q_DY = np.tile(settings.q_dy, N)[:, None]
     q_U = np.tile(settings.q_u, N)
-    A_st = np.vstack([q_YW * pm.G, q_DY * pm.G_d, np.diag(q_U)])
-    b = np.concatenate(
-        [
-            q_YW[:, 0] * (np.ravel(W) - pm.F @ x_hat),
-            -q_DY[:, 0] * (pm.F_d @ x_hat),
-            np.zeros(q_U.size),
-        ]
-    )
-    return A_st, b
+    blocks = [q_YW * pm.G, q_DY * pm.G_d, np.diag(q_U)]
+    rhs = [q_YW[:, 0] * (np.ravel(W) - pm.F @ x_hat), -q_DY[:, 0] * (pm.F_d @ x_hat),
+           np.zeros(q_U.size)]  # fmt: skip
+    if settings.q_du is not None:
+        nu = np.size(settings.q_u)
+        q_DU = np.tile(settings.q_du, N)
+        D = np.eye(N * nu) - np.eye(N * nu, k=-nu)  # Δu_j = u_j − u_{j−1}
+        first = np.zeros(N * nu)
+        first[:nu] = np.zeros(nu) if u_prev is None else u_prev
+        blocks.append(q_DU[:, None] * D)
+        rhs.append(q_DU * first)  # Δu_0 = u_0 − u_{k−1}
+    return np.vstack(blocks), np.concatenate(rhs)
 
 
 class MPC:
@@ -162,12 +174,12 @@ class MPC:
     -----
     Every entry of the augmented matrix ``[𝒜 | b]`` (eq. 25) is zero or one entry of a short source
     vector ``s`` = [0, Q_yw-weighted Markov parameters C A^j B, Q_Δy-weighted Markov differences,
-    diag Q_U, Q_YW (W − F x̂), −Q_ΔY F_Δ x̂]. ``__init__`` builds what does not change within a
-    run: the stacked weights, the constant part of ``s``, the index array mapping ``s`` onto
-    ``[𝒜 | b]``, the LAPACK routines and their workspace. :meth:`solve` refreshes ``s``, gathers
-    ``[𝒜 | b]`` with one ``take`` into a Fortran-ordered buffer, factorises it in place with
-    ``dgeqrf`` and solves ``R₁ U = c₁`` with ``dtrtrs``. For StCF (Q_Δy = 0) the zero Q_ΔY rows
-    are left out.
+    diag Q_U, Q_YW (W − F x̂), −Q_ΔY F_Δ x̂ (, ±diag Q_ΔU, Q_ΔU u_{k−1})]. ``__init__`` builds
+    what does not change within a run: the stacked weights, the constant part of ``s``, the
+    index array mapping ``s`` onto ``[𝒜 | b]``, the LAPACK routines and their workspace.
+    :meth:`solve` refreshes ``s``, gathers ``[𝒜 | b]`` with one ``take`` into a Fortran-ordered
+    buffer, factorises it in place with ``dgeqrf`` and solves ``R₁ U = c₁`` with ``dtrtrs``. For
+    StCF (Q_Δy = 0) the zero Q_ΔY rows are left out.
     """
 
     solver_name = "qr"
@@ -192,6 +204,7 @@ class MPC:
 
         nY, nU, nH = N * ny, N * nu, N * ny * nu
         n_dy = nY if self.incremental else 0
+        n_du = nU if chk.rate else 0  # the input-increment rows Q_ΔU D U (none without q_du)
         self._q_yw_col = np.tile(q_yw, N)[:, None]  # (N ny, 1) diagonal of Q_YW (eq. 20)
         self._q_dy_col = np.tile(q_dy, N)[:, None]  # (N ny, 1) diagonal of Q_ΔY
         self._q_YW = self._q_yw_col[:, 0]
@@ -203,15 +216,22 @@ class MPC:
         o_u = o_dy + (nH if self.incremental else 0)
         o_byw = o_u + nU
         o_bdy = o_byw + nY
-        self._s = np.zeros(o_bdy + n_dy)
+        o_du = o_bdy + n_dy
+        o_bdu = o_du + 2 * n_du - (nu if chk.rate else 0)
+        self._s = np.zeros(o_bdu + (nu if chk.rate else 0))
         self._s_yw = self._s[o_yw : o_yw + nH].reshape(nY, nu)  # Q_YW-weighted C A^j B
         self._s_dy = self._s[o_dy : o_dy + n_dy * nu].reshape(n_dy, nu)  # Q_ΔY-weighted diffs
         self._s[o_u : o_u + nU] = np.tile(q_u, N)  # diag Q_U, constant
         self._s_byw = self._s[o_byw : o_byw + nY]  # Q_YW (W − F x̂)
         self._s_bdy = self._s[o_bdy : o_bdy + n_dy]  # −Q_ΔY F_Δ x̂
+        q_DU = np.tile(chk.q_du, N)
+        self._s[o_du : o_du + n_du] = q_DU  # diag Q_ΔU, constant
+        self._s[o_du + n_du : o_bdu] = -q_DU[nu:]  # −Q_ΔU below the diagonal, constant
+        self._s_bdu = self._s[o_bdu:]  # Q_ΔU e₁ u_{k−1}
+        self._q_du = chk.q_du
 
         # index array: [𝒜 | b][r, c] = s[idx[r, c]]
-        m = nY + n_dy + nU
+        m = nY + n_dy + nU + n_du
         idx = np.zeros((m, nU + 1), dtype=np.intp)
         idx[:nY, :nU] = toeplitz_index(N, ny, nu, base=o_yw)
         idx[:nY, nU] = o_byw + np.arange(nY)
@@ -219,6 +239,11 @@ class MPC:
             idx[nY : 2 * nY, :nU] = toeplitz_index(N, ny, nu, base=o_dy)
             idx[nY : 2 * nY, nU] = o_bdy + np.arange(nY)
         idx[nY + n_dy + np.arange(nU), np.arange(nU)] = o_u + np.arange(nU)
+        if chk.rate:
+            r0 = nY + n_dy + nU  # Δu_j = u_j − u_{j−1}, u_{−1} = u_{k−1} on the right
+            idx[r0 + np.arange(nU), np.arange(nU)] = o_du + np.arange(nU)
+            idx[r0 + nu + np.arange(nU - nu), np.arange(nU - nu)] = o_du + nU + np.arange(nU - nu)
+            idx[r0 + np.arange(nu), nU] = o_bdu + np.arange(nu)
         self._idx_T = np.ascontiguousarray(idx.T)  # gathers into the C-ordered view aug.T
 
         self._P = np.empty(((N + 1) * ny, n))  # C A^j, j = 0 … N
@@ -272,6 +297,8 @@ class MPC:
             constrained plan (:mod:`ubfmpc.mpc.condensed_qp`).
         """
         nU = self.N * self.nu
+        if self._q_du.size:  # Q_ΔU e₁ u_{k−1}, read by the gather of _fill
+            self._s_bdu[:] = 0.0 if u_prev is None else self._q_du * u_prev
         self._fill(A, B, estimate.x_hat, W)
         qr, _, _, info = self._geqrf(self._aug, lwork=self._lwork, overwrite_a=1)
         if info != 0:

@@ -36,6 +36,13 @@ as the QR's ‖c_z‖² (eq. 28).
 
 R_uu,i is nonsingular when every q_u > 0 (Q_u is a block of D_u).
 
+Input increments (extension, ‖Q_Δu (u_i − u_{i−1})‖², :mod:`ubfmpc.mpc.base`): the stage state
+becomes z_i = [x_i; u_{i−1}], z_0 = [x̂_k; u_{k−1}], z_{i+1} = Ã z_i + B̃ u_i with
+Ã = [[A, 0], [0, 0]], B̃ = [B; I], and C̃ = [C 0]: the rows above are unchanged (C̃ Ã = [C A 0],
+C̃ B̃ = C B) and ``nu`` rows Q_Δu [I 0 −I] are added to [D_u D_x] (:func:`~ubfmpc.mpc.
+stage_cost.cost_rows`). The recursion is the same with n + nu states; R_uu,i is then
+nonsingular when each input has q_u > 0 or q_Δu > 0.
+
 Constraints (every type of :mod:`ubfmpc.mpc.constraints`, hard or soft): a step with any goes
 to the stage-wise interior point of :mod:`ubfmpc.mpc.stagewise_qp`, whose every iteration is
 this recursion with the constraint rows weighted into the stage matrices (O(N) per iteration);
@@ -63,7 +70,7 @@ __all__ = ["RiccatiMPC"]
 
 
 @njit(cache=True)
-def _riccati_step(A, B, C, x_hat, W, q_yw, q_dy, q_u, D, T, K, S, U):
+def _riccati_step(A, B, C, x_hat, W, q_yw, q_dy, q_u, q_du, D, T, K, S, U):
     """One MPC step by the square-root Riccati recursion (module docstring); fills U.
 
     Parameters
@@ -71,8 +78,9 @@ def _riccati_step(A, B, C, x_hat, W, q_yw, q_dy, q_u, D, T, K, S, U):
     A (n, n), B (n, nu), C (ny, n) : the frozen model.
     x_hat (n,) : x̂_k.   W (N, ny) : the preview w_{k+1} … w_{k+N}.
     q_yw, q_dy (ny,), q_u (nu,) : the weight diagonals.
-    D (max(2 ny + nu, nu + n), nu + n + N), T (2 n + nu, nu + n + 1), K (N, nu, nu + n + 1),
-    S (n, n + 1) : work arrays, overwritten.
+    q_du (nu,) or (0,) : Q_Δu's diagonal, the state ending with u_{i−1}; size 0: no such term.
+    D (max(2 ny + nu + q_du.size, nu + n), nu + n + N), T (2 n + nu, nu + n + 1),
+    K (N, nu, nu + n + 1), S (n, n + 1) : work arrays, overwritten.
     U (N nu,) : output, the input sequence.
 
     Returns
@@ -85,7 +93,7 @@ def _riccati_step(A, B, C, x_hat, W, q_yw, q_dy, q_u, D, T, K, S, U):
     n, nu = B.shape
     N = W.shape[0]
     p = nu + n
-    cost_rows(A, B, C, W, q_yw, q_dy, q_u, D, p)  # [R_D | d̃_0 … d̃_{N−1}]
+    cost_rows(A, B, C, W, q_yw, q_dy, q_u, q_du, D, p)  # [R_D | d̃_0 … d̃_{N−1}]
 
     # backward sweep: V_i(x) = ‖S_i x + s_i‖² + ρ_i from V_{i+1}, V_N = 0
     S[:, :] = 0.0  # [S_N | s_N]
@@ -169,15 +177,23 @@ class RiccatiMPC:
         C = np.array(C, dtype=float)
         ny, n = C.shape
         chk = check_settings(settings, ny, nu, self.solver_name, self.SUPPORTS)
-        N, p = chk.N, nu + n
+        N = chk.N
         self.settings = settings
         self.C = C
         self.N, self.n, self.ny, self.nu = N, n, ny, nu
-        self._q = (chk.q_yw, chk.q_dy, chk.q_u)
-        self._D = np.empty((max(2 * ny + nu, p), p + N), order="F")  # [R_D | d̃_0 … d̃_{N−1}]
-        self._T = np.empty((p + n, p + 1), order="F")  # stage matrix
-        self._K = np.empty((N, nu, p + 1))  # [R_uu,i  R_ux,i  r_u,i]
-        self._S = np.empty((n, n + 1))  # [S_i | s_i]
+        self._q = (chk.q_yw, chk.q_dy, chk.q_u, chk.q_du)
+        # the stage state: x, or [x; u_{i−1}] with the input-increment term (Ã, B̃, C̃ built once)
+        nz = n + (nu if chk.rate else 0)
+        self._At, self._Bt = np.zeros((nz, nz)), np.zeros((nz, nu))
+        self._Bt[n:] = np.eye(nz - n, nu)
+        self._Ct = np.zeros((ny, nz))
+        self._Ct[:, :n] = C
+        p = nu + nz
+        rows_D = max(2 * ny + nu + chk.q_du.size, p)
+        self._D = np.empty((rows_D, p + N), order="F")  # [R_D | d̃_0 … d̃_{N−1}]
+        self._T = np.empty((p + nz, p + 1), order="F")  # stage matrix
+        self._K = np.empty((N, nu, p + 1))  # [R_uu,i  R_uz,i  r_u,i]
+        self._S = np.empty((nz, nz + 1))  # [S_i | s_i]
         self._shapes = ((n, n), (n, nu), (n,), (N, ny))  # A, B, x̂, W: the kernel trusts them
         self._qp = None
         if settings.constraints:
@@ -186,7 +202,7 @@ class RiccatiMPC:
 
             self._rows = stage_rows(settings.constraints, C, nu)
             self._fallback = self._rows.fallback()
-            self._qp = StagewiseQP(C, nu, N, chk.q_yw, chk.q_dy, chk.q_u, self._rows)
+            self._qp = StagewiseQP(C, nu, N, *self._q, self._rows)
 
     def solve(self, A: np.ndarray, B: np.ndarray, estimate: Estimate, W: np.ndarray,
               u_prev: np.ndarray | None = None) -> MPCSolution:  # fmt: skip
@@ -221,18 +237,27 @@ class RiccatiMPC:
                 self._rows, W, A, x_hat, estimate.set, s.robust, s.rho, s.kf_sigma
             )
             return self.solve_constrained(A, B, x_hat, W, u_prev, lo, hi)
-        return self._unconstrained(A, B, x_hat, W)
+        return self._unconstrained(A, B, x_hat, W, u_prev)
 
-    def _unconstrained(self, A: np.ndarray, B: np.ndarray, x_hat: np.ndarray,
-                       W: np.ndarray) -> MPCSolution:  # fmt: skip
+    def _unconstrained(self, A: np.ndarray, B: np.ndarray, x_hat: np.ndarray, W: np.ndarray,
+                       u_prev: np.ndarray | None) -> MPCSolution:  # fmt: skip
         """The minimiser of eq. 13 without constraints (the kernel of the module docstring)."""
         U = np.empty(self.N * self.nu)
-        q_yw, q_dy, q_u = self._q
+        q_yw, q_dy, q_u, q_du = self._q
+        C = self.C
+        if q_du.size:  # the stage state [x; u_{i−1}]: Ã, B̃, C̃ and z_0 = [x̂_k; u_{k−1}]
+            n = self.n
+            self._At[:n, :n] = A
+            self._Bt[:n] = B
+            A, B, C = self._At, self._Bt, self._Ct
+            x_hat = np.concatenate([x_hat, np.zeros(self.nu) if u_prev is None else u_prev])
         J, info = _riccati_step(
-            A, B, self.C, x_hat, W, q_yw, q_dy, q_u, self._D, self._T, self._K, self._S, U
+            A, B, C, x_hat, W, q_yw, q_dy, q_u, q_du, self._D, self._T, self._K, self._S, U
         )
         if info != 0:
-            raise np.linalg.LinAlgError(f"R_uu of stage {info - 1} is singular (Q_u > 0 needed)")
+            raise np.linalg.LinAlgError(
+                f"R_uu of stage {info - 1} is singular (Q_u > 0 or Q_Δu > 0 needed)"
+            )
         return MPCSolution(u=U[: self.nu].copy(), U=U, J=float(J))
 
     def solve_constrained(self, A: np.ndarray, B: np.ndarray, x_hat: np.ndarray, W: np.ndarray,
@@ -253,7 +278,7 @@ class RiccatiMPC:
             raise ValueError("solve_constrained needs constraints in the settings")
         u_prev = np.zeros(self.nu) if u_prev is None else np.asarray(u_prev, dtype=float)
         n_constraints = len(self.settings.constraints)
-        free = self._unconstrained(A, B, x_hat, W)
+        free = self._unconstrained(A, B, x_hat, W, u_prev)
         if self._qp.keeps(A, B, x_hat, u_prev, free.U, lo, hi):  # no row binds: it is optimal
             return dataclasses.replace(free, active=np.zeros(n_constraints, dtype=bool))
         res = self._qp.solve(A, B, x_hat, W, u_prev, lo, hi)

@@ -4,7 +4,9 @@ interior point whose every iteration is such a recursion (:mod:`ubfmpc.mpc.stage
 
 The stage cost (:mod:`ubfmpc.mpc.riccati`, eq. 13 stage by stage) is
 ``‖D_u u_i + D_x x_i + d_i‖²`` with ``D_u = [Q_yw C B; Q_Δy C B; Q_u]``,
-``D_x = [Q_yw C A; Q_Δy C (A − I); 0]`` and ``d_i = [−Q_yw w_{k+i+1}; 0; 0]``.
+``D_x = [Q_yw C A; Q_Δy C (A − I); 0]`` and ``d_i = [−Q_yw w_{k+i+1}; 0; 0]``. With the
+input-increment term (extension, :mod:`ubfmpc.mpc.base`) the stage state ends with u_{i−1}
+(z_i = [x_i; u_{i−1}]) and ``nu`` more rows ``Q_Δu (u_i − u_{i−1})`` follow.
 """
 
 from __future__ import annotations
@@ -53,12 +55,14 @@ def triangularise(M, p, dense_from):
 
 
 @njit(cache=True)
-def cost_rows(A, B, C, W, q_yw, q_dy, q_u, D, p):
+def cost_rows(A, B, C, W, q_yw, q_dy, q_u, q_du, D, p):
     """In place: ``D = [R_D | d̃_0 … d̃_{N−1}]``, the Householder QR of the stage cost rows
     ``[D_u D_x | d_0 … d_{N−1}]`` (this module's docstring), d_i in column ``p + i``.
 
     D_u fills columns 0 … nu−1 and D_x columns nu … nu+n−1; columns nu+n … p−1 (a longer stage
-    state, none when p = nu + n) stay zero. D has max(2 ny + nu, p) rows.
+    state, none when p = nu + n) stay zero but for the rows of ``q_du`` (nu values, or none:
+    size 0), ``Q_Δu (u_i − u_{i−1})`` with u_{i−1} the last nu columns p−nu … p−1 of the stage
+    state. D has max(2 ny + nu + q_du.size, p) rows.
     """
     n, nu = B.shape
     ny = C.shape[0]
@@ -81,4 +85,7 @@ def cost_rows(A, B, C, W, q_yw, q_dy, q_u, D, p):
             D[r, p + i] = -q_yw[r] * W[i, r]  # d_i = −Q_yw w_{k+i+1}
     for c in range(nu):
         D[2 * ny + c, c] = q_u[c]  # Q_u
+    for c in range(q_du.size):
+        D[2 * ny + nu + c, c] = q_du[c]  # Q_Δu u_i
+        D[2 * ny + nu + c, p - nu + c] = -q_du[c]  # −Q_Δu u_{i−1}
     triangularise(D, p, 0)

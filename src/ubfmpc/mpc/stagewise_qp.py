@@ -4,10 +4,14 @@ Riccati factorisation per iteration: cost linear in the horizon N.
 The problem (eq. 13 with the constraints of :mod:`ubfmpc.mpc.constraints`, weights inside the
 norms, J without a ½). Stage i = 0 … N−1 has the input u_i = u_{k+i} and the stage state
 z_i = x_i, or z_i = [x_i; u_{i−1}] when some row reads the previous input (E_p ≠ 0, the input
-rate), with z_0 = [x̂_k; u_{k−1}] and z_{i+1} = Ã z_i + B̃ u_i, Ã = A or [[A, 0], [0, 0]],
-B̃ = B or [B; I]. The cost is that of :mod:`ubfmpc.mpc.riccati`,
+rate) or the cost does (Q_Δu ≠ 0, the input-increment term), with z_0 = [x̂_k; u_{k−1}] and
+z_{i+1} = Ã z_i + B̃ u_i, Ã = A or [[A, 0], [0, 0]], B̃ = B or [B; I]. The cost is that of
+:mod:`ubfmpc.mpc.riccati`,
 
-    J = Σ_i ‖D_u u_i + D_x x_i + d_i‖² + Σ_{i, soft r} (weight_r s_ir + quadratic_r s_ir²),
+    J = Σ_i ‖D_u u_i + D_z z_i + d_i‖² + Σ_{i, soft r} (weight_r s_ir + quadratic_r s_ir²),
+
+D_z = D_x, or [D_x 0] on the augmented state, with −Q_Δu on u_{i−1} in the increment rows
+(:mod:`ubfmpc.mpc.stage_cost`),
 
 and every row of :class:`~ubfmpc.mpc.constraints.StageRows` is a constraint of stage i on
 (z_i, u_i), x_{i+1} = A x_i + B u_i substituted:
@@ -739,23 +743,25 @@ class StagewiseQP:
     C : ndarray, shape (ny, n)
     nu : int
     N : int
-    q_yw, q_dy, q_u : ndarray
-        The weight diagonals (ny,), (ny,), (nu,) of eq. 13.
+    q_yw, q_dy, q_u, q_du : ndarray
+        The weight diagonals (ny,), (ny,), (nu,) of eq. 13 and (nu,) of the input-increment
+        term (size 0: none).
     rows : StageRows
         The constraints' rows on one stage.
     """
 
     def __init__(self, C: np.ndarray, nu: int, N: int, q_yw: np.ndarray, q_dy: np.ndarray,
-                 q_u: np.ndarray, rows: StageRows) -> None:  # fmt: skip
+                 q_u: np.ndarray, q_du: np.ndarray, rows: StageRows) -> None:  # fmt: skip
         self.C = np.ascontiguousarray(C, dtype=float)
         ny, n = self.C.shape
         self.N, self.n, self.nu, self.ny = N, n, nu, ny
-        self.q = (q_yw, q_dy, q_u)
+        self.q = (q_yw, q_dy, q_u, q_du)
         self.rows = rows
-        self.augmented = bool(np.any(rows.E_p != 0.0))  # z = [x; u_{i−1}]
+        # z = [x; u_{i−1}] when a row or the cost reads the previous input
+        self.augmented = bool(np.any(rows.E_p != 0.0)) or q_du.size > 0
         nz = n + (nu if self.augmented else 0)
         self.nz, self.p = nz, nu + nz
-        self._D = np.empty((max(2 * ny + nu, self.p), self.p + N))
+        self._D = np.empty((max(2 * ny + nu + q_du.size, self.p), self.p + N))
         self._box = self._box_rows(rows)
 
     @staticmethod
@@ -801,9 +807,8 @@ class StagewiseQP:
         (N nu,) if given, else from zero."""
         rows = self.rows if rows is None else rows
         N, nu, p = self.N, self.nu, self.p
-        q_yw, q_dy, q_u = self.q
         D = self._D
-        cost_rows(A, B, self.C, W, q_yw, q_dy, q_u, D, p)
+        cost_rows(A, B, self.C, W, *self.q, D, p)
         RD = np.ascontiguousarray(np.triu(D[:p, :p]))
         dt = np.ascontiguousarray(D[:p, p:].T)
         At, Bt, G = self._stage_matrices(A, B, rows)
