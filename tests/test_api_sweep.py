@@ -194,8 +194,8 @@ def test_every_docs_figure_is_made_by_make_docs_figures_and_its_doc_says_so() ->
     tool = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(tool)
     shown = {p.name for p in (root / "docs/img").iterdir()}
-    assert shown == set(tool.FIGURES)
-    for study, _ in tool.FIGURES.values():
+    assert shown == {figure for made in tool.FIGURES.values() for figure, _ in made}
+    for study in tool.FIGURES:
         assert (root / "configs/studies" / f"{study}.yaml").is_file()
     assert "docs-figures:" in (root / "Makefile").read_text()
     for doc in [root / "README.md", *sorted((root / "docs").glob("*.md"))]:

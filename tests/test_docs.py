@@ -265,8 +265,9 @@ def test_the_4rrr_is_ours_not_the_papers() -> None:
     nothing calls the 4-RRR the paper's, and reproduction.md lists it among ours."""
     texts = [
         "README.md",
-        "docs/reproduction.md",
+        *(str(p) for p in Path("docs").glob("*.md")),
         *(str(p) for p in Path("configs").rglob("*.yaml")),
+        *(str(p) for p in Path("src").rglob("*.py")),
     ]
     for name in texts:
         assert not re.search(r"paper's[^.\n]{0,30}4-RRR", Path(name).read_text()), name

@@ -549,18 +549,34 @@ def test_claim_e_increment_penalty_within_the_band():
 
 
 def test_claim_f_from_the_misspecified_bound_study():
-    def m(rmse, enc):
-        return _m(rmse_y=[rmse] * 3, enclosure_rate=[enc] * 3 + [0.5] * 3)
+    def m(rmse, enc, r_hat=None):
+        out = _m(rmse_y=[rmse] * 3, enclosure_rate=[enc] * 3 + [0.5] * 3)
+        return out if r_hat is None else {**out, **_m(r_hat_ratio=[r_hat] * 3)}
 
-    robust = {("win", q): [(s, m(1.0, 0.98)) for s in (0, 1)] for q in (0.5, 1.0, 2.0)}
-    fragile = {("ubf", 0.5): [(s, m(1.0, 0.2)) for s in (0, 1)],
-               ("ubf", 1.0): [(s, m(1.0, 1.0)) for s in (0, 1)],
-               ("ubf", 2.0): [(s, m(1.0, 1.0)) for s in (0, 1)]}  # fmt: skip
-    claim = rp.claim_unknown_bounds({**robust, **fragile}, [0, 1, 2])
-    # WIN robust and better where r is too small; UBF's tracking as robust: partial
-    assert claim.verdict == "holds (partial: for the estimate, not for tracking)"
-    worse = {**robust, ("win", 2.0): [(s, m(1.5, 0.98)) for s in (0, 1)], **fragile}
-    assert rp.claim_unknown_bounds(worse, [0, 1, 2]).verdict == "does not hold"
+    cells = [(r, rho) for r in (0.5, 1.0, 2.0) for rho in (0.1, 1.0)]
+    seeds = (0, 1)
+    win = {("win", *c): [(s, m(1.0, 0.98, 0.93)) for s in seeds] for c in cells}
+    # UBF: its box breaks where r is too small, its tracking where ρ is
+    ubf = {("ubf", *c): [(s, m(2.0 if c[1] < 1 else 1.0, 0.2 if c[0] < 1 else 1.0))
+                         for s in seeds] for c in cells}  # fmt: skip
+    claim = rp.claim_unknown_bounds({**win, **ubf}, [0, 1, 2])
+    assert claim.verdict == "holds"
+    assert any("cannot show" in n and "ρ̂ = θ ρ̄" in n for n in claim.notes)
+    deciding = {c.what.split(":")[0] for c in claim.comparisons if c.decides}
+    assert deciding == {"WIN, mean rmse_y", "WIN, enclosure of the measured states"} | {
+        f"WIN's r̂ / true bound at r = {r:g}×, ρ = {rho:g}×" for r, rho in cells
+    }
+    # UBF as robust in tracking as WIN: the claim holds for the estimate only
+    ubf_calm = {k: [(s, m(1.0, v[0][1]["enclosure_rate"][0])) for s, _ in v]
+                for k, v in ubf.items()}  # fmt: skip
+    assert rp.claim_unknown_bounds({**win, **ubf_calm}, [0, 1, 2]).verdict == (
+        "holds (partial: for the estimate, not for tracking)"
+    )
+    # WIN's bound estimate off the truth: the paper's reason fails
+    off = {**win, ("win", 2.0, 1.0): [(s, m(1.0, 0.98, 1.6)) for s in seeds]}
+    assert rp.claim_unknown_bounds({**off, **ubf}, [0, 1, 2]).verdict == "does not hold"
+    worse = {**win, ("win", 2.0, 0.1): [(s, m(1.5, 0.98, 0.93)) for s in seeds]}
+    assert rp.claim_unknown_bounds({**worse, **ubf}, [0, 1, 2]).verdict == "does not hold"
     assert rp.claim_unknown_bounds({}, [0, 1, 2]).verdict == "cannot be checked"
 
 

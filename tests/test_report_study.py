@@ -214,3 +214,11 @@ def test_the_report_opens_with_the_plant_and_the_axes_and_no_paper_parts(holding
     assert text.index("## What was swept") < text.index("## The study: figures of merit")
     assert "| run_id | config | `reference.stop_at` | `controller.horizon` | seed |" in text
     assert not (out / "table1.md").exists()
+
+
+def test_a_repeated_vector_value_reads_short_in_legends_and_tables():
+    from ubfmpc.report.study import axis_text, value_label
+
+    assert value_label([1e-7] * 6) == "all 1e-07"
+    assert value_label([1e-3, 2e-3]) == axis_text([1e-3, 2e-3]) == "[0.001, 0.002]"
+    assert value_label([0.5]) == "[0.5]" and value_label("ubf") == "ubf"

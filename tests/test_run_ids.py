@@ -34,8 +34,9 @@ SWEEPS = {  # file → (number of runs, digest of the sorted run ids of its swee
     "configs/studies/estimators.yaml": (24, "ef21125e60c91d87"),  # new with the zonotope filter
     "configs/studies/free-choices.yaml": (120, "3aa8f5e494760a38"),
     "configs/studies/horizon.yaml": (100, "8832b0496a30be89"),
-    "configs/studies/misspecified.yaml": (40, "b428927da6c6bda8"),
+    "configs/studies/misspecified.yaml": (120, "9416d00e8081675d"),  # + ρ axis (issue 23)
     "configs/studies/noise.yaml": (50, "503aa51cd91adefa"),
+    "configs/studies/path.yaml": (40, "3873b2a2627d267c"),  # new: our path mirrored (issue 23)
     "configs/studies/window.yaml": (20, "d4b1e7a8eacfaefe"),
 }
 

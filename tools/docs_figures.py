@@ -25,19 +25,22 @@ import ubfmpc
 ROOT = Path(__file__).resolve().parents[1]
 WORK = ROOT / "results" / "docs-figures"
 
-#: docs/img/<figure> ← (the sweep file configs/studies/<study>.yaml, the report's figure).
+#: configs/studies/<study>.yaml → (docs/img/<figure>, the report's figure) of each figure it makes.
 FIGURES = {
-    "study-horizon.png": ("horizon", "study-controller.horizon.png"),
-    "study-noise.png": ("noise", "study-sensor.noise_bound.png"),
-    "study-window.png": ("window", "study-estimator.win.window.png"),
-    "study-misspecified.png": ("misspecified", "study-estimator.r.png"),
-    "study-corridor.png": ("corridor", "constraints-price.png"),
+    "horizon": [("study-horizon.png", "study-controller.horizon.png")],
+    "noise": [("study-noise.png", "study-sensor.noise_bound.png")],
+    "window": [("study-window.png", "study-estimator.win.window.png")],
+    "misspecified": [
+        ("study-misspecified.png", "study-estimator.r.png"),
+        ("study-misspecified-rho.png", "study-estimator.rho.png"),
+    ],
+    "corridor": [("study-corridor.png", "constraints-price.png")],
 }
 
 
-def make_figure(figure: str, *, jobs: int, resume: bool) -> Path:
-    """Sweep, report and copy one figure of :data:`FIGURES`; returns its path in docs/img/."""
-    study, made = FIGURES[figure]
+def make_figures(study: str, *, jobs: int, resume: bool) -> list[Path]:
+    """Sweep and report one study of :data:`FIGURES`, copy its figures; their paths in
+    docs/img/."""
     archive = WORK / f"{study}.h5"
     if not resume:
         archive.unlink(missing_ok=True)
@@ -45,9 +48,11 @@ def make_figure(figure: str, *, jobs: int, resume: bool) -> Path:
     if done.summary.failed:
         print(f"{study}: {len(done.summary.failed)} run(s) failed (the report lists them)")
     report = ubfmpc.report(archive, WORK / study, formats="md,csv")
-    target = ROOT / "docs" / "img" / figure
-    shutil.copyfile(report.out_dir / made, target)
-    return target
+    targets = []
+    for figure, made in FIGURES[study]:
+        targets.append(ROOT / "docs" / "img" / figure)
+        shutil.copyfile(report.out_dir / made, targets[-1])
+    return targets
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -56,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
     from ubfmpc.report import ReportError
     from ubfmpc.sweep import SweepError
 
-    studies = {study: figure for figure, (study, _) in FIGURES.items()}
+    studies = list(FIGURES)
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("studies", nargs="*", metavar="study",
                         help=f"some of {', '.join(studies)} (default: all)")  # fmt: skip
@@ -68,14 +73,15 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"unknown study {unknown[0]!r}; expected some of {', '.join(studies)}")
     for study in args.studies or studies:
         try:
-            path = make_figure(studies[study], jobs=args.jobs, resume=args.resume)
+            paths = make_figures(study, jobs=args.jobs, resume=args.resume)
         except ConfigError as exc:
             print("\n".join(f"error: {p}" for p in exc.problems), file=sys.stderr)
             return 2
         except (SweepError, ArchiveError, ReportError) as exc:
             print(f"error: {study}: {exc}", file=sys.stderr)
             return 2
-        print(f"{path.relative_to(ROOT)}: from configs/studies/{study}.yaml")
+        for path in paths:
+            print(f"{path.relative_to(ROOT)}: from configs/studies/{study}.yaml")
     return 0
 
 

@@ -444,7 +444,7 @@ def show(
     from .archive import ArchiveError, list_runs
     from .archive.store import REDO_DAMAGED
     from .config import flatten, varying_keys
-    from .report.study import axis_text, find_study
+    from .report.study import find_study, value_label
 
     try:
         runs = list_runs(archive, verify=verify)
@@ -479,7 +479,7 @@ def show(
         if r.warnings:
             status += f" [yellow]({len(r.warnings)} warning{'s' if len(r.warnings) > 1 else ''})[/]"
         flat = flatten(r.config)
-        axes = [axis_text(flat.get(k)) if r.config else "—" for k in swept]
+        axes = [value_label(flat.get(k)) if r.config else "—" for k in swept]
         t.add_row(r.run_id, r.name, *axes, f"{r.estimator} & {r.cost}", str(r.seed),
                   str(r.steps), rmse_s, *limits, status)  # fmt: skip
     out.print(t)

@@ -25,6 +25,8 @@ COMPONENTS: dict[str, str] = {
     "rmse_x_hat": "state_names",
     "enclosure_rate": "state_names",
     "du_rms": "input_names",
+    "model_error_max": "state_names",
+    "r_hat_ratio": "output_names",
 }
 
 
@@ -65,8 +67,10 @@ def display_unit(metric: str) -> tuple[float, str, str]:
         return 1e3, "10⁻³", "{:.3f}"
     if metric == "enclosure_rate":
         return 100.0, "%", "{:.1f}"
-    if metric == "constraint_max_violation":
+    if metric in ("constraint_max_violation", "model_error_max"):
         return 1.0, "", "{:.3g}"
+    if metric == "r_hat_ratio":
+        return 1.0, "", "{:.3f}"
     if metric.startswith("step_"):
         return 1e3, "ms", "{:.2f}"
     if metric.startswith("timing_"):
@@ -177,6 +181,37 @@ def constraint_metrics(result: RunResult) -> dict[str, np.ndarray | int]:
     }
 
 
+def model_error(result: RunResult) -> np.ndarray:
+    """(n,) the largest |x_{k+1} − A_k x_k − B_k u_k| over the run, per state: the disturbance
+    of eq. 1 that the true plant showed against the model the loop used at each step (on the
+    ``discrete`` plant, the process noise; on ``rk4``, also the error of the linear-like model,
+    its discretisation and its evaluation at the estimate). ``estimator.rho`` claims to bound
+    it. NaN without two steps."""
+    n = max(int(result.steps), 1)
+    x, u = result.x[:n], result.u[: n - 1]
+    if n < 2:
+        return np.full(x.shape[1], np.nan)
+    pred = np.einsum("kij,kj->ki", result.A[: n - 1], x[:-1])
+    pred += np.einsum("kij,kj->ki", result.B[: n - 1], u)
+    return np.abs(x[1:] - pred).max(axis=0)
+
+
+def bound_estimate_ratio(result: RunResult) -> np.ndarray | None:
+    """(ny,) the median over the steps with a full window (k ≥ M) of WIN's noise-bound estimate
+    r̂_k over the simulated ``sensor.noise_bound``, per output (1: the true bound recovered);
+    None for a run without bound estimates or without its config. NaN where the bound is 0."""
+    r_hat = result.extras.get("r_hat")
+    config = result.config
+    if r_hat is None or "sensor" not in config:
+        return None
+    n = max(int(result.steps), 1)
+    window = int(config.get("estimator", {}).get("win", {}).get("window", 0))
+    bound = np.asarray(config["sensor"]["noise_bound"], dtype=float)
+    est = r_hat[min(window, n - 1) : n]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(bound > 0, np.median(est, axis=0) / bound, np.nan)
+
+
 def compute_metrics(
     result: RunResult, Ts: float, hold_start: float | None = None
 ) -> dict[str, np.ndarray | float | int]:
@@ -190,6 +225,9 @@ def compute_metrics(
                       paper Fig. 4); NaN without a hold, or with fewer than 2 samples after
                       the settling (a hold of at most 1 s)
     enclosure_rate (n)  fraction of steps with x_lo ≤ x ≤ x_hi;  empty_events (total)
+    model_error_max (n) the disturbance the true plant showed (:func:`model_error`)
+    r_hat_ratio (ny)  WIN only: its noise-bound estimate over the true bound
+                      (:func:`bound_estimate_ratio`)
     timing_<part>_median / _p99 for each part, step_median, step_p99 [s], and
     real_time_factor = Ts / median step time.
     With constraints, also those of :func:`constraint_metrics`.
@@ -208,6 +246,10 @@ def compute_metrics(
     inside = (result.x_lo[:n] <= x) & (x <= result.x_hi[:n])
     out["enclosure_rate"] = inside.mean(axis=0)
     out["empty_events"] = int(result.events_empty[:n].sum())
+    out["model_error_max"] = model_error(result)
+    ratio = bound_estimate_ratio(result)
+    if ratio is not None:
+        out["r_hat_ratio"] = ratio
     hold = np.full(ny, np.nan), np.full(ny, np.nan)
     if hold_start is not None:
         mask = result.t[:n] >= hold_start + HOLD_SETTLING - 1e-9

@@ -8,7 +8,7 @@ robot (:data:`PAPER_PLANT`) are compared with the paper.
 
 from __future__ import annotations
 
-#: The ``plant.model`` of the paper's robot, the 4-RRR PKM.
+#: The ``plant.model`` of our 4-RRR PKM, the stand-in for the paper's robot (docs/robot.md §1).
 PAPER_PLANT = "pkm4rrr"
 
 

@@ -134,7 +134,7 @@ class _Model(BaseModel):
 
 
 class RobotParams(_Model):
-    """``plant.params`` of ``model: pkm4rrr``, the paper's 4-RRR robot (docs/robot.md §8)."""
+    """``plant.params`` of ``model: pkm4rrr``: our 4-RRR robot (docs/robot.md §8)."""
 
     b: PosFloat = Field(0.30, description="half side of the square frame [m]")
     r_p: PosFloat = Field(0.10, description="radius of the platform joint circle [m]")

@@ -1,4 +1,5 @@
-"""The paper's plant: the planar 4-RRR parallel kinematic machine (PKM), docs/robot.md.
+"""Our planar 4-RRR parallel kinematic machine (PKM), docs/robot.md: the stand-in for the
+paper's robot, a planar PKM with four inputs and three outputs whose mechanism is not published.
 
 Coordinates: the platform pose ``y = [x_TCP, y_TCP, ψ]`` [m, m, rad] and the state
 ``x = [y; ẏ]`` (6). Four arms, each a driven link ``l1`` (drive angle ``α_i``) and a passive

@@ -211,8 +211,8 @@ def _report(
         rows = table1_rows(groups) if any(k.experiment == "I" for k in groups) else []
         claims = check_claims(groups) if paper_runs else []
         if paper_runs:
-            by_ratio = misspecified_runs(entries, paper_configs)
-            claims.append(claim_unknown_bounds(by_ratio, paper_runs[0].plant.measured.tolist()))
+            by_bounds = misspecified_runs(entries, paper_configs)
+            claims.append(claim_unknown_bounds(by_bounds, paper_runs[0].plant.measured.tolist()))
         figures, notes = _make_figures(arc, paper_runs, out) if paper_runs else ({}, [])
     if not paper_runs and any(is_paper_run(e) for e in entries):
         notes.append(

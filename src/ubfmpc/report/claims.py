@@ -24,9 +24,10 @@ that can be made while others cannot are decided, and the missing ones are named
     ``hold_p2p[i]`` is reported beside it as supporting evidence, not deciding.
 (e) the output-increment penalty does not influence the control significantly: for each
     estimator, InCF ≈ StCF on the mean ``du_rms`` and on ``rmse_y[i]`` of each output (Exp. I).
-(f) WIN is useful when the bounds are unknown: on the misspecified-bound study, WIN's mean RMSE
-    and enclosure of the measured states at every wrong r ≈ its own at the true bound, and
-    where r is below the truth WIN encloses more often than UBF (:func:`claim_unknown_bounds`).
+(f) WIN is useful when the bounds are unknown: on the misspecified-bound study (r and ρ at
+    multiples of the truth and of the paper's ρ), WIN's noise-bound estimate r̂ ≈ the true bound
+    in every cell, and its mean RMSE and enclosure of the measured states at every wrong (r, ρ)
+    ≈ its own at the true ones (:func:`claim_unknown_bounds`).
 
 A claim whose comparisons could be made only in part reads "holds (partial: …)", never a bare
 "holds".
@@ -35,7 +36,6 @@ A claim whose comparisons could be made only in part reads "holds (partial: …)
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -297,31 +297,55 @@ def check_claims(groups: GroupedMetrics) -> list[Claim]:
     return [rule(groups) for rule in CLAIMS]
 
 
-RunsByRatio = Mapping[tuple[str, float], Sequence[tuple[int, Mapping[str, Any]]]]
+RunsByBounds = Mapping[tuple[str, float, float], Sequence[tuple[int, Mapping[str, Any]]]]
 
 
-def claim_unknown_bounds(by_ratio: RunsByRatio, measured: Sequence[int]) -> Claim:
+def _bounds_label(r: float, rho: float) -> str:
+    """``r = 0.5×, ρ = 10×``: the declared bounds of a cell of the misspecified-bound study."""
+    return f"r = {r:g}×, ρ = {rho:g}×"
+
+
+def claim_unknown_bounds(by_bounds: RunsByBounds, measured: Sequence[int]) -> Claim:
     """(f) WIN would be useful when the disturbance bounds are unknown — tested on the
-    misspecified-bound study (configs/studies/misspecified.yaml): Exp. I, InCF, the estimator's
-    r at multiples of the true noise bound, UBF and WIN.
+    misspecified-bound study (configs/studies/misspecified.yaml): Exp. I, InCF, UBF and WIN, the
+    estimators' r at multiples of the simulated noise bound and their ρ at multiples of the
+    paper's ρ.
 
-    ``by_ratio``: (estimator, r / true bound) → (seed, metrics) of the runs; ``measured``: the
-    states ``C`` reads. Deciding: at every ratio ≠ 1, WIN's mean RMSE (over the outputs) and its
-    enclosure of the measured states are within :data:`TOLERANCE` of WIN's at the true bound
-    (its results do not depend on the declared bound), and where r is below the truth, WIN's
-    enclosure exceeds UBF's. UBF against itself is shown beside, not deciding.
+    ``by_bounds``: (estimator, r / true bound, ρ / paper's ρ) → (seed, metrics) of the runs;
+    ``measured``: the states ``C`` reads. Deciding, the paper's own reason first (WIN estimates
+    the bounds):
+
+    - in every cell, WIN's noise-bound estimate r̂ (``r_hat_ratio``, mean over the outputs) ≈ the
+      true bound, within :data:`TOLERANCE`;
+    - in every cell but (1×, 1×), WIN's mean RMSE (over the outputs) and its enclosure of the
+      measured states ≈ its own at (1×, 1×).
+
+    Shown beside, not deciding: UBF against itself (is it as insensitive?), and where r is below
+    the truth, WIN's enclosure against UBF's (it shows UBF's assumption broken, not a merit of
+    WIN). The notes say what the rule cannot show.
     """
     rmse, enc = _mean_of("rmse_y"), _mean_of("enclosure_rate", measured)
-    ratios = sorted({ratio for _, ratio in by_ratio if not math.isclose(ratio, 1.0)})
+    r_hat = _mean_of("r_hat_ratio")
+    truth = (1.0, 1.0)
+    cells = sorted({(r, rho) for _, r, rho in by_bounds})
+    if cells == [truth]:  # the paper's runs alone: no bound was declared wrong
+        cells = []
 
     def side(
-        est: str, ratio: float, f: Callable[[Mapping[str, Any]], float]
+        est: str, cell: tuple[float, float], f: Callable[[Mapping[str, Any]], float]
     ) -> tuple[str, dict[int, float]]:
-        label = f"{est.upper()} at r = {ratio:g}× the true bound"
-        return label, _per_seed(by_ratio.get((est, ratio), ()), f)
+        label = f"{est.upper()} at {_bounds_label(*cell)}"
+        return label, _per_seed(by_bounds.get((est, *cell), ()), f)
 
     comparisons = []
-    for ratio in ratios:
+    for cell in cells:
+        est_side = side("win", cell, r_hat)
+        comparisons.append(compare(
+            f"WIN's r̂ / true bound at {_bounds_label(*cell)}", "r_hat_ratio", "≈", est_side,
+            ("the true bound", dict.fromkeys(est_side[1], 1.0)),
+        ))  # fmt: skip
+        if cell == truth:
+            continue
         for est, decides in (("win", True), ("ubf", False)):
             measures = (
                 ("mean rmse_y", rmse, "10⁻³", 1e3),
@@ -329,42 +353,67 @@ def claim_unknown_bounds(by_ratio: RunsByRatio, measured: Sequence[int]) -> Clai
             )
             for name, f, unit, scale in measures:
                 comparisons.append(compare(
-                    f"{est.upper()}, {name}: r = {ratio:g}× vs the true bound", name, "≈",
-                    side(est, ratio, f), side(est, 1.0, f), unit=unit, scale=scale,
+                    f"{est.upper()}, {name}: {_bounds_label(*cell)} vs the paper's bounds", name,
+                    "≈", side(est, cell, f), side(est, truth, f), unit=unit, scale=scale,
                     decides=decides,
                 ))  # fmt: skip
-        if ratio < 1:
+        if cell[0] < 1:
             comparisons.append(compare(
-                f"enclosure at r = {ratio:g}×: WIN vs UBF", "enclosure of the measured states",
-                ">", side("win", ratio, enc), side("ubf", ratio, enc), unit="%", scale=100.0,
+                f"enclosure at {_bounds_label(*cell)}: WIN vs UBF",
+                "enclosure of the measured states", ">", side("win", cell, enc),
+                side("ubf", cell, enc), unit="%", scale=100.0, decides=False,
             ))  # fmt: skip
     lo, hi = TOLERANCE
     claim = decide(
         "f",
         "The WIN estimator would be useful when the disturbance bounds are unknown (paper, "
         "Conclusion)",
-        f"on the misspecified-bound study (Exp. I, InCF, r at multiples of the true bound): at "
-        f"every r ≠ the true bound, WIN's mean RMSE and its enclosure of the measured states are "
-        f"within [{lo:g}, {hi:g}] of WIN's at the true bound, and where r is below the truth "
-        "WIN encloses the true state more often than UBF",
+        f"on the misspecified-bound study (Exp. I, InCF, r at multiples of the true noise "
+        f"bound, ρ at multiples of the paper's): in every cell WIN's noise-bound estimate r̂ is "
+        f"within [{lo:g}, {hi:g}] of the true bound, and at every declared (r, ρ) other than "
+        "the true r and the paper's ρ, WIN's mean RMSE and its enclosure of the measured states "
+        f"are within [{lo:g}, {hi:g}] of its own at those",
         comparisons,
     )
-    if not ratios:
+    if not cells:
         return dataclasses.replace(claim, notes=(
             "needs the misspecified-bound study: `ubfmpc sweep configs/studies/misspecified.yaml "
             "--out <this archive>` (make paper runs it)",
         ))  # fmt: skip
+    notes = list(claim.notes)
     ubf_robust = [
         c.holds
         for c in comparisons
         if not c.decides and c.metric == "mean rmse_y" and c.holds is not None
     ]
     if claim.verdict == "holds" and ubf_robust and all(ubf_robust):
-        claim = dataclasses.replace(
-            claim,
-            verdict="holds (partial: for the estimate, not for tracking)",
-            notes=(*claim.notes, "UBF's tracking RMSE is as insensitive to the declared r: the "
-                   "bounds decide whether the estimator's box encloses the true state, not the "
-                   "tracking, so WIN's robustness is no gain for the control here"),
-        )  # fmt: skip
-    return claim
+        claim = dataclasses.replace(claim, verdict="holds (partial: for the estimate, not for "
+                                    "tracking)")  # fmt: skip
+        notes.append(
+            "UBF's tracking RMSE is as insensitive to the declared bounds: they decide whether "
+            "the estimator's box encloses the true state, not the tracking, so WIN's robustness "
+            "is no gain for the control here"
+        )
+    notes.append(
+        "what the rule cannot show: that WIN estimates ρ. It fits one scale θ of the declared "
+        "shape (ρ̄, r̄), ρ̂ = θ ρ̄ and r̂ = θ r̄; θ is set by the measurement residuals, so r̂ "
+        "follows the true noise bound while ρ̂ only follows the declared ρ̄. Nor is there a true "
+        "ρ to recover: the plant has no process noise, its disturbance is the model's error "
+        "(model_error_max)" + _model_error_note(by_bounds)
+    )
+    notes.append(
+        "WIN encloses more than UBF where r is below the truth because UBF is told a false "
+        "bound there, not because WIN is better where UBF's assumption holds; the comparison is "
+        "shown, not deciding"
+    )
+    return dataclasses.replace(claim, notes=tuple(notes))
+
+
+def _model_error_note(by_bounds: RunsByBounds) -> str:
+    """``, per step up to […] per state``: the largest ``model_error_max`` of the runs."""
+    errors = [np.asarray(m["model_error_max"], dtype=float) for runs in by_bounds.values()
+              for _, m in runs if "model_error_max" in m]  # fmt: skip
+    if not errors:
+        return ""
+    worst = np.max(np.vstack(errors), axis=0)
+    return f", per step up to [{', '.join(f'{v:.2g}' for v in worst)}] per state"

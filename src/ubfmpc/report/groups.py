@@ -139,23 +139,37 @@ def is_paper_setting(run: StoredRun, settings: Sequence[Mapping[str, Any]] | Non
     return any(flat == _free(ref) for ref in (settings or paper_settings()))
 
 
+#: (estimator, r / the simulated noise bound, ρ / the paper's ρ) of a misspecified-bound run.
+BoundKey = tuple[str, float, float]
+
+
+def _common_ratio(values: Sequence[Any], reference: Sequence[Any]) -> float | None:
+    """The one ratio values/reference share (rounded to 9 digits), or None."""
+    ratios = {round(float(a) / float(b), 9) for a, b in zip(values, reference, strict=True)
+              if float(b) > 0}  # fmt: skip
+    return ratios.pop() if len(ratios) == 1 else None
+
+
 def misspecified_runs(
     runs: Sequence[StoredRun], settings: Sequence[Mapping[str, Any]] | None = None
-) -> dict[tuple[str, float], list[tuple[int, Mapping[str, Any]]]]:
+) -> dict[BoundKey, list[tuple[int, Mapping[str, Any]]]]:
     """The runs of the misspecified-bound study: Experiment I at the paper's settings apart from
-    ``estimator.r``, InCF, with r a common multiple of ``sensor.noise_bound``; keyed by
-    (estimator, r / bound), each a list of (seed, metrics)."""
-    exp1 = _free((settings or paper_settings())[0], ("estimator.r",))
-    out: dict[tuple[str, float], list[tuple[int, Mapping[str, Any]]]] = {}
+    ``estimator.r`` and ``estimator.rho``, InCF, with r a common multiple of
+    ``sensor.noise_bound`` and ρ a common multiple of the paper's ρ; keyed by (estimator,
+    r / bound, ρ / paper's ρ), each a list of (seed, metrics)."""
+    exp1 = (settings or paper_settings())[0]
+    free = ("estimator.r", "estimator.rho")
+    fixed = _free(exp1, free)
+    out: dict[BoundKey, list[tuple[int, Mapping[str, Any]]]] = {}
     for run in runs:
         if run.config.get("controller", {}).get("cost") != "incf":
             continue
-        if _free(run.config, ("estimator.r",)) != exp1:
+        if _free(run.config, free) != fixed:
             continue
-        r = [float(v) for v in run.config["estimator"]["r"]]
-        bound = [float(v) for v in run.config["sensor"]["noise_bound"]]
-        ratios = {round(a / b, 9) for a, b in zip(r, bound, strict=True) if b > 0}
-        if len(ratios) == 1:
-            key = (group_key(run).estimator, ratios.pop())
+        est = run.config["estimator"]
+        r_ratio = _common_ratio(est["r"], run.config["sensor"]["noise_bound"])
+        rho_ratio = _common_ratio(est["rho"], exp1["estimator"]["rho"])
+        if r_ratio is not None and rho_ratio is not None:
+            key = (group_key(run).estimator, r_ratio, rho_ratio)
             out.setdefault(key, []).append((run.seed, run.metrics))
     return out

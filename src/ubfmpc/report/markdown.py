@@ -11,7 +11,7 @@ from .figures import FIGURE_CAPTIONS
 from .groups import _exp, run_label
 from .record import Report
 from .stats import TOLERANCE, Comparison, Stat
-from .study import Study, axis_text, run_point
+from .study import Study, run_point, value_label
 from .summary import main_columns, summary_markdown
 from .tables import TABLE1_CAPTION, _table1_markdown
 
@@ -183,7 +183,7 @@ def _swept(report: Report) -> list[str]:
     lines = ["## What was swept", ""]
     if study is not None and study.axes:
         lines += ["| axis (config key) | values |", "|---|---|"]
-        lines += [f"| `{a}` | {', '.join(axis_text(v) for v in vals)} |"
+        lines += [f"| `{a}` | {', '.join(value_label(v) for v in vals)} |"
                   for a, vals in study.axes.items()]  # fmt: skip
         lines.append("")
     else:
@@ -245,7 +245,7 @@ def _run_columns(report: Report) -> tuple[str, Callable[[StoredRun], str]]:
         return "experiment | combination | ", lambda e: f"{_exp(e)} | {run_label(e)} | "
     axes = list(report.study.axes) if report.study is not None else []
     heads = "".join(f"`{a}` | " for a in axes)
-    return heads, lambda e: "".join(f"{axis_text(v)} | " for v in run_point(e, axes).values())
+    return heads, lambda e: "".join(f"{value_label(v)} | " for v in run_point(e, axes).values())
 
 
 def _in_order(report: Report) -> list[StoredRun]:

@@ -51,6 +51,15 @@ def axis_text(value: Any) -> str:
     return value if isinstance(value, str) else json.dumps(value)
 
 
+def value_label(value: Any) -> str:
+    """An axis value for a reader (legends, Markdown tables): :func:`axis_text`, but a list of
+    one number repeated reads ``all 1e-07`` (a six-state ρ fits a legend)."""
+    numbers = isinstance(value, list) and all(_is_number(v) for v in value)
+    if numbers and len(value) > 1 and len(set(value)) == 1:
+        return f"all {value[0]:g}"
+    return axis_text(value)
+
+
 @dataclass(frozen=True)
 class Study:
     """The axes (key → distinct values, in order of appearance) and the groups: for each point
@@ -219,7 +228,7 @@ def study_markdown(rows: Sequence[Mapping[str, Any]], axes: Sequence[str]) -> st
     lines = ["| " + " | ".join(f"`{h}`" if h in axes else h for h in head) + " |",
              "|" + "---|" * len(axes) + "---|---|---:|---:|---:|---:|"]  # fmt: skip
     for r in rows:
-        cells = [axis_text(r[a]) for a in axes] + [r["metric"], r["component"]]
+        cells = [value_label(r[a]) for a in axes] + [r["metric"], r["component"]]
         cells += [f"{r[c]:.4g}" for c in ("mean", "std", "ci95")] + [str(r["n"])]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

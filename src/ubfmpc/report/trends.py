@@ -21,7 +21,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..archive import StoredRun
-from .study import Study, axis_text
+from .study import Study, axis_text, value_label
 from .summary import main_columns
 
 
@@ -93,7 +93,8 @@ def trend_figure(study: Study, axis: str) -> Figure:
     lines: dict[str, list[tuple[float, list[StoredRun]]]] = {}
     for key, runs in study.groups.items():
         point = study.point(key)
-        others = ", ".join(f"{a} = {axis_text(point[a])}" for a in names if a != axis) or "all runs"
+        others = ", ".join(f"{a} = {value_label(point[a])}" for a in names if a != axis)
+        others = others or "all runs"
         lines.setdefault(others, []).append((xs_of[axis_text(point[axis])], runs))
     log_x = _log(list(xs_of.values()))
     list_axis = isinstance(study.axes[axis][0], list)
@@ -104,9 +105,9 @@ def trend_figure(study: Study, axis: str) -> Figure:
             cells = [column.cell(runs) for _, runs in pts]
             mean = np.array([c.mean for c in cells])
             half = np.nan_to_num(np.array([c.ci95 for c in cells]))
-            lo, hi = mean - half, mean + half
+            lo, hi = np.maximum(mean - half, 0.0), mean + half  # every panel's figure is ≥ 0
             if column.unit == "%":  # a rate: its band stays within 0 … 100 %
-                lo, hi = np.clip(lo, 0.0, 100.0), np.clip(hi, 0.0, 100.0)
+                hi = np.minimum(hi, 100.0)
             colour = f"C{j % 10}"
             ax.plot(x, mean, "o-", color=colour, lw=1.2, ms=4, label=label)
             ax.fill_between(x, lo, hi, color=colour, alpha=0.2, lw=0)
@@ -157,6 +158,6 @@ def heatmap_figure(study: Study, x_axis: str, y_axis: str) -> Figure:
                 ax.text(j, i, f"{grid[i, j]:.3g}", ha="center", va="center", color="w",
                         fontsize="small")  # fmt: skip
     fig.colorbar(im, ax=ax, label="mean RMSE of the outputs (eq. 31)")
-    fixed = ", ".join(f"{a} = {axis_text(study.axes[a][0])}" for a in others)
+    fixed = ", ".join(f"{a} = {value_label(study.axes[a][0])}" for a in others)
     fig.suptitle("Mean RMSE of the outputs" + (f" ({fixed})" if fixed else ""), fontsize="medium")
     return fig
