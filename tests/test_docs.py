@@ -282,3 +282,24 @@ def test_claim_e_is_read_as_the_data_show() -> None:
     repro = Path("docs/reproduction.md").read_text()
     assert "makes the control smoother" not in repro
     assert "1.01 with WIN" in repro
+
+
+def test_the_enclosure_and_box_numbers_of_estimators_md_are_those_of_a_run() -> None:
+    """docs/estimators.md quotes the seed-0 Exp. I run (UBF & InCF): where its box misses the
+    true state, and how wide the position boxes are. Recomputed here from that run."""
+    import numpy as np
+
+    import ubfmpc
+
+    r = ubfmpc.run(ubfmpc.config_of("configs/exp1.yaml")).result
+    outside = ~((r.x_lo <= r.x) & (r.x <= r.x_hi))
+    names = r.plant.state_names
+    counts = dict(zip(names, outside.sum(axis=0).tolist(), strict=True))
+    text = Path("docs/estimators.md").read_text()
+    assert f"ψ̇ is outside at {counts['ψ̇']} of the {r.x.shape[0]} samples" in text, counts
+    assert f"ψ is outside at {counts['ψ']} samples" in text, counts
+    assert all(counts[s] == 0 for s in names if s not in ("ψ", "ψ̇"))
+    half = (r.x_hi[1:, :2] - r.x_lo[1:, :2]) / 2
+    p5, p95 = np.percentile(half, 5, axis=0).min(), np.percentile(half, 95, axis=0).max()
+    quoted = f"{p5 * 1e4:.1f}–{p95 * 1e4:.1f}·10⁻⁴ m for 90 % of the samples"
+    assert quoted in text, quoted
