@@ -239,7 +239,7 @@ def _summary_table(cfg: Config, result: RunResult, metrics: dict) -> None:
     def table(
         names: Sequence[str], rows: list[tuple[str, np.ndarray, float, str]], title: str = ""
     ) -> Table:
-        t = Table(title=title or None)
+        t = Table(title=title or None, min_width=len(title) + 4 if title else None)  # no wrap
         t.add_column("figure of merit")
         for head in names:
             t.add_column(head, justify="right")

@@ -288,7 +288,8 @@ class MPC:
         W : ndarray, shape (N, ny)
             Reference preview (w_{k+1}, …, w_{k+N}).
         u_prev : ndarray, shape (nu,), optional
-            u_{k−1}, the input applied at the previous step (None: zero); input-rate rows read it.
+            u_{k−1}, the input applied at the previous step (None: zero), read by input-rate
+            rows and the Q_Δu term.
 
         Returns
         -------

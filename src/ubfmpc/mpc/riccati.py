@@ -219,7 +219,7 @@ class RiccatiMPC:
         W : ndarray, shape (N, ny)
             Reference preview (w_{k+1}, …, w_{k+N}).
         u_prev : ndarray, shape (nu,), optional
-            u_{k−1}, read by input-rate constraints (None: zero).
+            u_{k−1}, read by input-rate constraints and the Q_Δu term (None: zero).
 
         Returns
         -------
