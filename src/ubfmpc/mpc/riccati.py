@@ -63,7 +63,7 @@ from numba import njit
 from ubfmpc.estimators.base import Estimate
 from ubfmpc.mpc.base import MPCSettings, MPCSolution, check_settings
 from ubfmpc.mpc.constraints import InputBox, InputRate, OutputBound, StateBound, stage_rows
-from ubfmpc.mpc.stage_cost import cost_rows, triangularise
+from ubfmpc.mpc.stage_cost import cost_rows, feedback, triangularise
 from ubfmpc.mpc.tightening import tightened_bounds
 
 __all__ = ["RiccatiMPC"]
@@ -137,15 +137,10 @@ def _riccati_step(A, B, C, x_hat, W, q_yw, q_dy, q_u, q_du, D, T, K, S, U):
     for i in range(N):
         Ki = K[i]
         u = U[i * nu : (i + 1) * nu]
-        for r in range(nu - 1, -1, -1):  # back substitution on the upper-triangular R_uu,i
-            if Ki[r, r] == 0.0:
+        for r in range(nu):
+            if Ki[r, r] == 0.0:  # R_uu,i singular
                 return J, i + 1
-            acc = -Ki[r, p]
-            for c in range(n):
-                acc -= Ki[r, nu + c] * x[c]
-            for c in range(r + 1, nu):
-                acc -= Ki[r, c] * u[c]
-            u[r] = acc / Ki[r, r]
+        feedback(Ki, Ki[:, p], x, u)
         for r in range(n):
             acc = 0.0
             for c in range(n):

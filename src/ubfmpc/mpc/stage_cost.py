@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["cost_rows", "triangularise"]
+__all__ = ["cost_rows", "feedback", "triangularise"]
 
 
 @njit(cache=True)
@@ -89,3 +89,18 @@ def cost_rows(A, B, C, W, q_yw, q_dy, q_u, q_du, D, p):
         D[2 * ny + nu + c, c] = q_du[c]  # Q_Δu u_i
         D[2 * ny + nu + c, p - nu + c] = -q_du[c]  # −Q_Δu u_{i−1}
     triangularise(D, p, 0)
+
+
+@njit(cache=True)
+def feedback(K, r_u, z, u):
+    """In place: ``u = −R_uu⁻¹ (R_uz z + r_u)``, the input of one stage of the forward pass, by
+    back substitution; ``K = [R_uu R_uz …]`` (nu rows, R_uu upper triangular and nonsingular,
+    R_uz in the columns nu … nu + z.size − 1), r_u (nu,), z (nz,), u (nu,)."""
+    nu = u.shape[0]
+    for r in range(nu - 1, -1, -1):
+        acc = -r_u[r]
+        for c in range(z.shape[0]):
+            acc -= K[r, nu + c] * z[c]
+        for c in range(r + 1, nu):
+            acc -= K[r, c] * u[c]
+        u[r] = acc / K[r, r]

@@ -73,7 +73,7 @@ import numpy as np
 from numba import njit
 
 from ubfmpc.mpc.constraints import StageRows
-from ubfmpc.mpc.stage_cost import cost_rows
+from ubfmpc.mpc.stage_cost import cost_rows, feedback
 
 __all__ = ["MAX_ITERATIONS", "StagewiseQP", "StagewiseResult"]
 
@@ -206,17 +206,8 @@ def _solve(Tk, tau, perm, E, omega, beta, At, Bt, dU, dZ, ru, y, s):
         s[:] = y[nu:p]
     dZ[0] = 0.0
     for i in range(N):
-        T = Tk[i]
-        z = dZ[i]
-        u = dU[i]
-        for r in range(nu - 1, -1, -1):  # R_uu,i du = −(R_uz,i dz + r_u,i)
-            acc = -ru[i, r]
-            for c in range(nz):
-                acc -= T[r, nu + c] * z[c]
-            for c in range(r + 1, nu):
-                acc -= T[r, c] * u[c]
-            u[r] = acc / T[r, r]
-        _step_state(At, Bt, z, u, dZ[i + 1])
+        feedback(Tk[i], ru[i], dZ[i], dU[i])  # R_uu,i du = −(R_uz,i dz + r_u,i)
+        _step_state(At, Bt, dZ[i], dU[i], dZ[i + 1])
 
 
 @njit(cache=True)
