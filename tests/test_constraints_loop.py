@@ -40,11 +40,11 @@ TORQUE = [*SHORT, "controller.u_max=0.15"]  # binds on the short Exp. II's fast 
 
 class Flagging:
     """An MPC that answers as the wrapped one, but says step k's hard problem was infeasible
-    for k in ``infeasible``, flags constraint c active at steps with k % (c + 2) == 0, and
-    reports k iterations at step k."""
+    for k in ``infeasible`` and its solver unconverged for k in ``capped``, flags constraint c
+    active at steps with k % (c + 2) == 0, and reports k iterations at step k."""
 
-    def __init__(self, mpc, infeasible):
-        self.mpc, self.infeasible, self.k = mpc, set(infeasible), 0
+    def __init__(self, mpc, infeasible, capped=()):
+        self.mpc, self.infeasible, self.capped, self.k = mpc, set(infeasible), set(capped), 0
         self.N, self.settings = mpc.N, mpc.settings
         self.solver_name, self.SUPPORTS = mpc.solver_name, mpc.SUPPORTS
 
@@ -53,16 +53,17 @@ class Flagging:
         count = len(self.settings.constraints)
         active = np.array([self.k % (c + 2) == 0 for c in range(count)], dtype=bool)
         flagged = dataclasses.replace(
-            sol, infeasible=self.k in self.infeasible, active=active, iterations=self.k
+            sol, infeasible=self.k in self.infeasible, active=active, iterations=self.k,
+            converged=self.k not in self.capped,
         )
         self.k += 1
         return flagged
 
 
-def _flagged_run(infeasible=(), overrides=TORQUE) -> RunResult:
+def _flagged_run(infeasible=(), overrides=TORQUE, capped=()) -> RunResult:
     cfg = load_config(EXP2, overrides)
     setup = loop_setup(cfg)
-    mpc = Flagging(setup.mpc, infeasible)
+    mpc = Flagging(setup.mpc, infeasible, capped)
     return simulate(dataclasses.replace(setup, mpc=mpc), np.random.default_rng(0))
 
 
@@ -75,6 +76,7 @@ def test_each_steps_solution_is_recorded_per_step() -> None:
     assert r.active.shape == (T, 1) and r.active.dtype == bool
     np.testing.assert_array_equal(r.active[:, 0], np.arange(T) % 2 == 0)
     np.testing.assert_array_equal(r.iterations, np.arange(T))
+    assert r.unconverged.shape == (T,) and not r.unconverged.any()
     (box,) = r.constraints
     assert isinstance(box, InputBox) and float(box.upper) == 0.15
 
@@ -82,6 +84,7 @@ def test_each_steps_solution_is_recorded_per_step() -> None:
 def test_a_run_without_constraints_records_no_constraint_data() -> None:
     r = _flagged_run(overrides=SHORT)
     assert r.constraints == () and r.active is None and r.iterations is None
+    assert r.unconverged is None
     assert not r.events_infeasible.any()
     assert constraint_metrics(r) == {}
     assert not any(m.startswith(("constraint", "infeasible")) for m in compute_metrics(r, 0.01))
@@ -89,7 +92,7 @@ def test_a_run_without_constraints_records_no_constraint_data() -> None:
 
 def test_the_constraint_records_round_trip_through_the_archive(tmp_path: Path) -> None:
     r = dataclasses.replace(
-        _flagged_run(infeasible=(2,)),
+        _flagged_run(infeasible=(2,), capped=(4, 5)),
         constraints=(
             InputBox(np.array(-0.5), np.array(0.5)),
             OutputBound(np.array([-1.0, -np.inf, -2.0]), np.array([1.0, np.inf, 2.0]),
@@ -106,15 +109,17 @@ def test_the_constraint_records_round_trip_through_the_archive(tmp_path: Path) -
         g = f["runs"][rid]
         assert g["events/infeasible"].dtype == np.int64
         assert g["constraints/active"].dtype == np.uint8
+        assert g["constraints/unconverged"].dtype == np.uint8
         assert g["constraints/active"].shape == (r.n_steps, 4)
         items = json.loads(g.attrs["constraints"])
         assert items[1] == {"kind": "output", "lower": [-1.0, None, -2.0],
                             "upper": [1.0, None, 2.0], "relative": True,
                             "soft": {"weight": 1e3, "quadratic": 2.0}}  # fmt: skip
     back = load_result(path, rid)
-    for name in ("events_infeasible", "active", "iterations", "u_prev"):
+    for name in ("events_infeasible", "active", "iterations", "unconverged", "u_prev"):
         np.testing.assert_array_equal(getattr(back, name), getattr(r, name), err_msg=name)
-    assert back.active.dtype == bool
+    assert back.active.dtype == bool and back.unconverged.dtype == bool
+    np.testing.assert_array_equal(np.flatnonzero(back.unconverged), [4, 5])
     for a, b in zip(back.constraints, r.constraints, strict=True):  # scalars come back as (1,)
         assert type(a) is type(b) and a.soft == b.soft
         np.testing.assert_array_equal(a.lower, np.broadcast_to(b.lower, a.lower.shape))
@@ -264,3 +269,28 @@ def test_the_figures_mark_the_bounds_and_the_true_violations() -> None:
     assert sorted(ln.get_ydata()[0] for ln in lines(error, "bound2")) == [-0.4, 0.4]
     assert len(lines(error, "violated2")[0].get_xdata()) == 4  # |C x − w| = 0.5 at every step
     assert not lines(error, "bound1")  # an absolute bound is drawn on the outputs only
+
+
+def test_a_step_whose_interior_point_stopped_short_is_recorded_and_warned_about() -> None:
+    r = _flagged_run(capped=(3, 9))
+    np.testing.assert_array_equal(np.flatnonzero(r.unconverged), [3, 9])
+    cfg = load_config(EXP2, TORQUE)
+    (warning,) = [w for w in run_warnings(r, cfg.model_dump()) if "iteration cap" in w]
+    assert "at 2 of" in warning and "constraints/unconverged" in warning
+
+
+def test_the_interior_point_says_when_it_stops_at_its_cap() -> None:
+    """Exp. I at N = 40 with a hard ±1.5 mm corridor and a 0.075 N·m torque box: one step of
+    the interior point stops at its iteration cap; its record is the solver's own status."""
+    from ubfmpc.mpc.stagewise_qp import MAX_ITERATIONS
+
+    cfg = load_config(
+        "configs/exp1.yaml",
+        ["controller.horizon=40", "controller.solver=riccati",
+         "controller.constraints=[{kind: input, max: 0.075}, {kind: output, relative: true, "
+         "max: [1.5e-3, 1.5e-3, .inf]}]"],
+    )  # fmt: skip
+    r = simulate(loop_setup(cfg), np.random.default_rng(cfg.seed))
+    assert r.unconverged.any()
+    stopped = r.iterations[r.unconverged & ~r.events_infeasible.astype(bool)]
+    assert np.all(stopped == MAX_ITERATIONS)

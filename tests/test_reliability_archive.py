@@ -22,6 +22,7 @@ from matplotlib.figure import Figure
 from typer.testing import CliRunner
 
 import ubfmpc
+import ubfmpc.api
 from helpers import signal_group, start, wait_for_text
 from helpers import ubfmpc as ubfmpc_cmd
 from ubfmpc.archive import (

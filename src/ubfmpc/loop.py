@@ -59,8 +59,10 @@ class RunResult:
         in their order; empty without. ``u_prev`` (nu,): the input taken as applied before the
         first step, u_{−1} (None: zero).
     active : (T, len(constraints)) bool, constraint c active on some row and stage of step k's
-        plan; iterations : (T,) int, the constrained solver's iterations at step k. Both None
-        without constraints.
+        plan; iterations : (T,) int, the constrained solver's iterations at step k;
+        unconverged : (T,) bool, step k's plan came from an interior point stopped at its
+        iteration cap (``MPCSolution.converged``). All None without constraints (unconverged
+        also for a run archived before it was recorded).
     extras : dict name → array, optional additional trajectories (e.g. WIN ``rho_hat`` (T, n),
         ``r_hat`` (T, ny)); archived under the run group beside the required datasets.
     status : ``"complete"`` or ``"failed"``; ``error`` says why a failed run stopped, starting
@@ -98,6 +100,7 @@ class RunResult:
     u_prev: np.ndarray | None = None
     active: np.ndarray | None = None
     iterations: np.ndarray | None = None
+    unconverged: np.ndarray | None = None
     status: str = "complete"
     error: str = ""
     steps: int = 0
@@ -309,6 +312,7 @@ def simulate(
     constraints = tuple(mpc.settings.constraints)
     active = np.zeros((T, len(constraints)), dtype=bool)
     iterations = np.zeros(T, dtype=np.int64)
+    unconverged = np.zeros(T, dtype=bool)
     rho_hat = np.full((T, n), nan)
     r_hat = np.full((T, ny), nan)
     has_bounds = False
@@ -357,6 +361,7 @@ def simulate(
             t2 = clock()
             A_rec[k], B_rec[k], u[k], cost[k] = A_k, B_k, sol.u, sol.J
             infeasible[k], iterations[k] = sol.infeasible, sol.iterations
+            unconverged[k] = not sol.converged
             if sol.active.size:  # (none from a solver that does not report it)
                 active[k] = sol.active
             timing["model"][k], timing["controller"][k] = t1 - t0, t2 - t1
@@ -434,6 +439,7 @@ def simulate(
         u_prev=None if setup.u_prev is None else np.array(setup.u_prev, dtype=float),
         active=active if constraints else None,
         iterations=iterations if constraints else None,
+        unconverged=unconverged if constraints else None,
         status=status,
         error=error,
         steps=steps,

@@ -336,6 +336,9 @@ def _prepare(result: RunResult, config: Mapping[str, Any], metrics: Mapping[str,
         arrays["constraints/active"] = per_step.astype(np.uint8)
     if result.iterations is not None:
         arrays["constraints/iterations"] = _per_step("result.iterations", result.iterations, (T,))
+    if result.unconverged is not None:
+        per_step = _per_step("result.unconverged", result.unconverged, (T,))
+        arrays["constraints/unconverged"] = per_step.astype(np.uint8)
     if not isinstance(result.extras, Mapping):
         raise TypeError("result.extras: expected a dict name → array")
     for name, value in result.extras.items():

@@ -290,8 +290,9 @@ def _read_group_arrays(group: Any, sub: str) -> dict[str, np.ndarray]:
 #: Every dataset a finished run holds (beside its metrics and extras).
 RUN_DATASETS = (*TRAJECTORIES, *(f"timing/{part}" for part in TIMING_PARTS), "events/empty")
 #: The datasets of runs written since they were added (issue 19's constraints): events/infeasible
-#: in every run, constraints/* in runs with constraints.
-OPTIONAL_DATASETS = ("events/infeasible", "constraints/active", "constraints/iterations")
+#: in every run, constraints/* in runs with constraints (constraints/unconverged since issue 23).
+OPTIONAL_DATASETS = ("events/infeasible", "constraints/active", "constraints/iterations",
+                     "constraints/unconverged")  # fmt: skip
 
 
 def _read_result(g: Any) -> RunResult:
@@ -314,6 +315,7 @@ def _read_result(g: Any) -> RunResult:
     constraints = constraints_of(_str(a["constraints"])) if "constraints" in a else ()
     _check_per_step({k: v for k, v in optional.items() if k != "constraints/active"}, T)
     active = optional.get("constraints/active")
+    unconverged = optional.get("constraints/unconverged")
     if active is not None and active.shape != (T, len(constraints)):
         raise ValueError(
             f"constraints/active has shape {active.shape}, not {(T, len(constraints))}"
@@ -334,6 +336,7 @@ def _read_result(g: Any) -> RunResult:
         u_prev=np.asarray(a["u_prev"], dtype=float) if "u_prev" in a else None,
         active=None if active is None else active.astype(bool),
         iterations=optional.get("constraints/iterations"),
+        unconverged=None if unconverged is None else unconverged.astype(bool),
         status=_str(a["status"]),
         error=_str(a["error"]),
         steps=int(a.get("steps", 0)),
@@ -821,8 +824,8 @@ def _raw_bytes(result: RunResult) -> int:
     arrays = [result.t, result.w, result.x, result.y, result.x_hat, result.x_lo, result.x_hi,
               result.u, result.A, result.B, result.cost_J, result.events_empty,
               *result.timing.values(), *result.extras.values(),
-              *(a for a in (result.events_infeasible, result.active, result.iterations)
-                if a is not None)]  # fmt: skip
+              *(a for a in (result.events_infeasible, result.active, result.iterations,
+                            result.unconverged) if a is not None)]  # fmt: skip
     return sum(np.asarray(a).nbytes for a in arrays) + len(result.config_yaml.encode())
 
 

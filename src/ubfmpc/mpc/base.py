@@ -106,6 +106,10 @@ class MPCSolution:
     iterations : int
         Iterations of the constrained solver (active-set changes or interior-point steps);
         0 when the unconstrained solution was taken.
+    converged : bool
+        False when the interior point stopped at its iteration cap and its plan was taken all
+        the same, since it kept the hard rows to 10⁻⁶ (it may not be the optimum); True
+        otherwise (the condensed QP raises rather than return an unconverged plan).
     """
 
     u: np.ndarray
@@ -114,6 +118,7 @@ class MPCSolution:
     infeasible: bool = False
     active: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     iterations: int = 0
+    converged: bool = True
 
 
 class MPCSolver(Protocol):

@@ -285,4 +285,5 @@ class RiccatiMPC:
             raise np.linalg.LinAlgError("R_uu of some stage is singular (Q_u > 0 needed)")
         active = self._rows.active_constraints(res.active)
         return MPCSolution(u=res.U[: self.nu].copy(), U=res.U, J=res.J, infeasible=infeasible,
-                           active=active, iterations=iterations)  # fmt: skip
+                           active=active, iterations=iterations,
+                           converged=res.status == "optimal")  # fmt: skip
