@@ -53,7 +53,10 @@ class Flagging:
         count = len(self.settings.constraints)
         active = np.array([self.k % (c + 2) == 0 for c in range(count)], dtype=bool)
         flagged = dataclasses.replace(
-            sol, infeasible=self.k in self.infeasible, active=active, iterations=self.k,
+            sol,
+            infeasible=self.k in self.infeasible,
+            active=active,
+            iterations=self.k,
             converged=self.k not in self.capped,
         )
         self.k += 1
