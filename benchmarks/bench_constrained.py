@@ -557,9 +557,11 @@ LABELS = {
 
 
 def _auto(N: int) -> str:
-    """The solver ``solver="auto"`` picks for a constrained problem at horizon N."""
-    none, box = np.zeros(0), (InputBox.symmetric(1.0),)
-    return solver_for(MPCSettings(horizon=N, q_yw=none, q_dy=none, q_u=none, constraints=box))
+    """The solver ``solver="auto"`` picks at horizon N for the ``corridor`` case (a torque box
+    and the soft corridor), the case whose rows say "auto picks it"."""
+    none = np.zeros(0)
+    cons = (InputBox.symmetric(1.0), *mpc_settings(load(CORRIDOR)).constraints)
+    return solver_for(MPCSettings(horizon=N, q_yw=none, q_dy=none, q_u=none, constraints=cons))
 
 
 def _row(label: str, key: str, unit: str, target: float | None = None, note: str = "") -> dict:

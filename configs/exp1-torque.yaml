@@ -44,4 +44,4 @@ controller:
   u_max: null
   constraints:
     - {kind: input, max: 0.075}   # |u_k+j| <= 0.075 N m, j = 0 ... N-1, hard
-  solver: auto                        # qr (the paper's eq. 24-28) up to N = 10, riccati above
+  solver: auto                        # with input boxes alone: riccati (the interior point) at any N

@@ -101,8 +101,11 @@ def test_constrained_rows_judge_the_solver_auto_picks() -> None:
         assert rows[f"ratio_cmpc_corridor_{auto}_daqp_n{N}"].target == (2.0 if N == 10 else 1.0)
         assert rows[f"ratio_cmpc_corridor_{other}_daqp_n{N}"].target is None
     assert rows["ratio_cmpc_corridor_riccati_n40_over_n10"].target == 6.0
+    # the step times are shown; what is judged is their ratio to baselines of the same run
     riccati = [r for r in bench.ROWS if r.key.startswith("mpc_riccati_n")]
-    assert len(riccati) == len(bench_mpc.HORIZONS) and all(r.op == "<=" for r in riccati)
+    assert len(riccati) == len(bench_mpc.HORIZONS) and all(r.op is None for r in riccati)
+    ratios = {r.key: r for r in bench.ROWS if r.key.startswith("ratio_riccati_daqp_n")}
+    assert all(ratios[f"ratio_riccati_daqp_n{N}"].op == "<=" for N in bench_mpc.DAQP_TARGETS)
 
 
 def test_constrained_tables_in_the_markdown(tmp_path: Path) -> None:

@@ -204,6 +204,8 @@ C_ROBOT = np.hstack([np.eye(3), np.zeros((3, 3))])
         (RICCATI_MIN_HORIZON + 1, "auto", None, "riccati"),
         (80, "auto", None, "riccati"),
         (80, "auto", np.ones(4), "riccati"),  # the Riccati keeps bounds too (interior point)
+        (1, "auto", np.ones(4), "riccati"),  # input boxes alone: the interior point is faster
+        (RICCATI_MIN_HORIZON, "auto", np.ones(4), "riccati"),
         (80, "qr", None, "qr"),
         (1, "riccati", None, "riccati"),
         (80, "qr", np.ones(4), "qr"),
@@ -216,6 +218,17 @@ def test_make_mpc_picks_the_documented_solver(N, solver, u_max, expected):
     assert mpc.solver_name == expected
     assert isinstance(mpc, SOLVERS[expected])
     assert mpc.N == N and mpc.settings is s
+
+
+@pytest.mark.parametrize(("N", "expected"), [(10, "qr"), (20, "qr"), (21, "riccati")])
+def test_auto_keeps_the_qr_up_to_n20_for_constraints_beyond_input_boxes(N, expected):
+    from ubfmpc.mpc import CONSTRAINED_RICCATI_MIN_HORIZON
+    from ubfmpc.mpc.constraints import OutputBound
+
+    assert CONSTRAINED_RICCATI_MIN_HORIZON == 20
+    cons = (InputBox.symmetric(1.0), OutputBound(np.full(3, -1.0), np.full(3, 1.0)))
+    s = dataclasses.replace(settings_with(N, "auto", None), constraints=cons)
+    assert solver_for(s) == expected
 
 
 def test_the_registry_holds_every_named_solver():

@@ -506,7 +506,23 @@ def test_a_failing_bounded_solver_fails_the_run(monkeypatch: pytest.MonkeyPatch)
             return np.full(self.n, np.nan), 0.0, 1, {"iterations": 1, "lam": np.zeros(self.m)}
 
     monkeypatch.setattr(condensed_qp.daqp, "Model", Broken)
-    result = _run("controller.u_max=1e-3")  # the bound is active: the bounded solver runs
+    # the bound is active, so the condensed QP runs (solver: qr; auto would take the Riccati)
+    result = _run("controller.u_max=1e-3", "controller.solver=qr")
+    _assert_failed(result, "the MPC", "non-finite")
+
+
+def test_a_failing_interior_point_fails_the_run(monkeypatch: pytest.MonkeyPatch) -> None:
+    from ubfmpc.mpc import stagewise_qp
+
+    def broken(self, A, B, x_hat, W, u_prev, lo, hi, rows=None, U0=None, max_iter=100):
+        shape = (self.N, self.rows.m)
+        return stagewise_qp.StagewiseResult(np.full(self.N * self.nu, np.nan), np.nan,
+                                            np.zeros(shape), np.zeros(shape, bool), "optimal",
+                                            1, 0.0)  # fmt: skip
+
+    monkeypatch.setattr(stagewise_qp.StagewiseQP, "solve", broken)
+    result = _run("controller.u_max=1e-3")  # input boxes alone: auto takes the interior point
+    assert result.mpc_solver == "riccati"
     _assert_failed(result, "the MPC", "non-finite")
 
 

@@ -468,7 +468,8 @@ class Controller(_Model):
         "auto",
         description="qr: the paper's condensed QR (eq. 24-28), constraints by DAQP; riccati: "
         "square-root Riccati, linear in N, constraints by an interior point; auto: riccati "
-        "above N = 10 (above N = 20 with constraints), else qr",
+        "above N = 10 (with constraints above N = 20, or at any N for input boxes alone), "
+        "else qr",
     )
 
     def constraint_values(self) -> tuple[Constraint, ...]:

@@ -14,7 +14,8 @@ optimal cost J); they agree to rounding. ``make_mpc(settings, C, nu)`` builds th
   horizon. With constraints: a primal-dual interior point with one Riccati factorisation per
   iteration (:mod:`ubfmpc.mpc.stagewise_qp`), O(N) per iteration.
 - ``"auto"`` — ``"riccati"`` when N > ``RICCATI_MIN_HORIZON`` (N > ``CONSTRAINED_RICCATI_MIN_
-  HORIZON`` with constraints), else ``"qr"``.
+  HORIZON`` with constraints other than input boxes; at every N with input boxes alone), else
+  ``"qr"``.
 
 Both keep every constraint type, hard or soft, and tighten the bounds when
 ``settings.robust`` asks (:mod:`ubfmpc.mpc.tightening`).
@@ -50,6 +51,15 @@ RICCATI_MIN_HORIZON = 10
 # active set grows with N and the QP's cost with it (7.0 against 2.5 ms at N = 20, 49 against
 # 6.0 ms at N = 40). "auto" takes the QR up to N = 20 for constrained problems.
 CONSTRAINED_RICCATI_MIN_HORIZON = 20
+# With input boxes alone the interior point is faster at every horizon measured: make bench
+# (2026-12-20, load ≈ 1), a torque box binding at 36 % of the robot's steps, 51 against 173 µs
+# a step at N = 10, 147 against 578 µs at N = 20; configs/exp1-torque.yaml (N = 10) spends a
+# median 74 against 191 µs in the controller. So "auto" takes the Riccati path for them at any N.
+
+
+def _boxes_only(constraints: tuple[Constraint, ...]) -> bool:
+    """Every constraint is an input box (``controller.u_max`` or ``kind: input``)."""
+    return bool(constraints) and all(isinstance(c, InputBox) for c in constraints)
 
 
 def solver_for(settings: MPCSettings) -> str:
@@ -57,7 +67,12 @@ def solver_for(settings: MPCSettings) -> str:
     if settings.solver != "auto":
         return settings.solver
     riccati_keeps_all = not unsupported(settings.constraints, RiccatiMPC.SUPPORTS)
-    least = CONSTRAINED_RICCATI_MIN_HORIZON if settings.constraints else RICCATI_MIN_HORIZON
+    if _boxes_only(settings.constraints):
+        least = 0
+    elif settings.constraints:
+        least = CONSTRAINED_RICCATI_MIN_HORIZON
+    else:
+        least = RICCATI_MIN_HORIZON
     if riccati_keeps_all and int(settings.horizon) > least:
         return "riccati"
     return "qr"
