@@ -22,7 +22,8 @@ from helpers import EXP2, SHORT
 from ubfmpc import load, metrics_table
 from ubfmpc.archive import load_result, write_single_run
 from ubfmpc.cli import app
-from ubfmpc.config import load_config, loop_setup
+from ubfmpc.config import load_config, loop_setup, reference_of
+from ubfmpc.estimators import Estimate
 from ubfmpc.health import run_warnings
 from ubfmpc.loop import TIMING_PARTS, RunResult, simulate
 from ubfmpc.metrics import component_names, compute_metrics, constraint_metrics, true_rows
@@ -274,17 +275,10 @@ def test_the_figures_mark_the_bounds_and_the_true_violations() -> None:
     assert not lines(error, "bound1")  # an absolute bound is drawn on the outputs only
 
 
-def test_a_step_whose_interior_point_stopped_short_is_recorded_and_warned_about() -> None:
-    r = _flagged_run(capped=(3, 9))
-    np.testing.assert_array_equal(np.flatnonzero(r.unconverged), [3, 9])
-    cfg = load_config(EXP2, TORQUE)
-    (warning,) = [w for w in run_warnings(r, cfg.model_dump()) if "iteration cap" in w]
-    assert "at 2 of" in warning and "constraints/unconverged" in warning
-
-
-def test_the_interior_point_says_when_it_stops_at_its_cap() -> None:
-    """Exp. I at N = 40 with a hard ±1.5 mm corridor and a 0.075 N·m torque box: one step of
-    the interior point stops at its iteration cap; its record is the solver's own status."""
+def test_a_step_the_interior_point_cannot_finish_is_solved_by_the_condensed_qp() -> None:
+    """Exp. I at N = 40 with a hard ±1.5 mm corridor and a 0.075 N·m torque box: at one step
+    the interior point stops at its iteration cap. That step is recorded, and its plan is the
+    condensed QP's (replayed here through ``MPC``, the qr solver)."""
     from ubfmpc.mpc.stagewise_qp import MAX_ITERATIONS
 
     cfg = load_config(
@@ -293,7 +287,15 @@ def test_the_interior_point_says_when_it_stops_at_its_cap() -> None:
          "controller.constraints=[{kind: input, max: 0.075}, {kind: output, relative: true, "
          "max: [1.5e-3, 1.5e-3, .inf]}]"],
     )  # fmt: skip
-    r = simulate(loop_setup(cfg), np.random.default_rng(cfg.seed))
-    assert r.unconverged.any()
-    stopped = r.iterations[r.unconverged & ~r.events_infeasible.astype(bool)]
-    assert np.all(stopped == MAX_ITERATIONS)
+    setup = loop_setup(cfg)
+    r = simulate(setup, np.random.default_rng(cfg.seed))
+    assert r.status == "complete" and r.unconverged.any()
+    assert np.all(r.iterations[r.unconverged] > MAX_ITERATIONS)  # the cap, then DAQP's
+    assert not any("iteration cap" in w for w in run_warnings(r, cfg.model_dump()))
+    exact = MPC(dataclasses.replace(setup.mpc.settings, solver="qr"), r.plant.C, r.plant.nu)
+    ref = reference_of(cfg)
+    for k in np.flatnonzero(r.unconverged):
+        u_before = setup.u_prev if k == 0 else r.u[k - 1]
+        est = Estimate.point(r.x_hat[k])
+        plan = exact.solve(r.A[k], r.B[k], est, ref.preview(k, setup.mpc.N), u_before)
+        np.testing.assert_allclose(r.u[k], plan.u, rtol=0, atol=1e-12)

@@ -23,7 +23,7 @@ from qp_reference import reference_plan
 from test_mpc import cost_by_simulation, random_settings, random_system
 from ubfmpc.config import ConfigError
 from ubfmpc.estimators import Estimate
-from ubfmpc.mpc import MPC, RiccatiMPC, prediction_matrices, stacked_system
+from ubfmpc.mpc import MPC, MPCSettings, RiccatiMPC, prediction_matrices, stacked_system
 from ubfmpc.mpc.constraints import InputBox, InputRate, OutputBound, Soft
 
 REL = 1e-9
@@ -171,3 +171,23 @@ def test_an_input_neither_weight_covers_is_refused_naming_the_way_out():
     with pytest.raises(ConfigError, match=r"controller\.q_u: must be positive.*q_du > 0"):
         ubfmpc.config_of(MSD, set={"controller": {"q_u": 0.0}})
     assert ubfmpc.config_of(MSD, set={"controller": {"q_u": 0.0, "q_du": 0.1}})
+
+
+def test_steps_the_interior_point_cannot_finish_get_the_exact_plan():
+    """With input rates and Q_Δu the interior point's iterates can cycle until its iteration
+    cap (a review found 19 of 300 small random problems): those steps are handed to the
+    condensed QP, so the Riccati path's plan is the exact one there too (``converged`` False)."""
+    rng = np.random.default_rng(1)
+    n, nu, ny, N = 2, 2, 1, 3
+    handed = 0
+    for _ in range(120):
+        A, B = rng.normal(size=(n, n)) * 0.5, rng.normal(size=(n, nu))
+        C, x = rng.normal(size=(ny, n)), rng.normal(size=n) * 2
+        W, u_prev = rng.normal(size=(N, ny)) * 3, rng.normal(size=nu) * 0.3
+        s = MPCSettings(horizon=N, q_yw=np.ones(ny), q_dy=np.zeros(ny), q_u=np.full(nu, 0.1),
+                        q_du=np.full(nu, 2.0), constraints=(InputRate(-0.2, 0.2),))  # fmt: skip
+        exact = MPC(s, C, nu).solve(A, B, Estimate.point(x), W, u_prev)
+        sol = RiccatiMPC(s, C, nu).solve(A, B, Estimate.point(x), W, u_prev)
+        handed += not sol.converged
+        np.testing.assert_allclose(sol.U, exact.U, rtol=0, atol=1e-9 * np.abs(exact.U).max())
+    assert handed > 0

@@ -95,7 +95,8 @@ def estimate(cfg: Config, n: int, nu: int, ny: int) -> Estimate:
     Memory: the recorded arrays — x, x̂, the box, the WIN bounds (5n), y, w, r̂ (3ny), u (nu),
     A (n²), B (n·nu), the cost, four timings and the events (6) — in float64, twice (the run's
     and the archive writer's copies), plus the MPC's stacked system when the condensed QR runs,
-    N(2ny + nu) × (N nu + 1) float64 (the Riccati solver's is linear in N, negligible).
+    N(2ny + nu) × (N nu + 1) float64, N nu rows more with ``q_du`` (the Riccati solver's is
+    linear in N, negligible).
 
     Constraints (:func:`qp_size`): on the condensed path the QP's rows over the inputs,
     N m × N nu, and its Hessian, (N nu)², in float64, and per step at least the work of building
@@ -110,7 +111,8 @@ def estimate(cfg: Config, n: int, nu: int, ny: int) -> Estimate:
     N = cfg.controller.horizon
     settings = mpc_settings(cfg, ny, nu)
     qr = solver_for(settings) == "qr"
-    rows, cols = N * (2 * ny + nu), N * nu + 1
+    rate = settings.q_du is not None  # the N nu rows of the input increments
+    rows, cols = N * (2 * ny + nu + (nu if rate else 0)), N * nu + 1
     mpc = 8 * rows * cols if qr else 0
     flops = 2.0 * rows * cols**2 * samples if qr else 0.0  # Householder QR, each step
     variables, qp_rows = qp_size(settings.constraints, N, n, nu, ny)

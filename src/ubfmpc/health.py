@@ -1,7 +1,7 @@
 """Health of a run: warnings when the data contradict the assumptions of the estimator.
 
 A function of the config and the data only — never of the machine (no real-time warnings) — so a
-run warns the same on every machine and executor. Six rules:
+run warns the same on every machine and executor. Five rules:
 
 * **empty intersections** above :data:`EMPTY_EVENTS_LIMIT` (1 %) of the steps: the data do not fit
   the estimator's bounds ρ, r (the UBF had to inflate r or keep its prediction; WIN's LP failed);
@@ -16,9 +16,7 @@ run warns the same on every machine and executor. Six rules:
   (``events/infeasible``), so the plan of that step violates a hard constraint. The run goes
   on and completes (exit status 0): the warning, not a failure, is how it is told;
 * the **true plant crossed a hard constraint** at some step (the figures of merit
-  ``constraint_violated_steps``): the plan kept it, the plant did not;
-* the **interior point stopped at its iteration cap** at some step and its plan was taken
-  (``constraints/unconverged``): it keeps the hard rows to 10⁻⁶, but may not be optimal.
+  ``constraint_violated_steps``): the plan kept it, the plant did not.
 """
 
 from __future__ import annotations
@@ -77,16 +75,6 @@ def run_warnings(result: RunResult, config: Mapping[str, Any]) -> list[str]:
             f"(events/infeasible): those steps fell back to the soft problem, the hard rows "
             f"other than input boxes softened with weight {FALLBACK.weight:g}, so their plans "
             "violate a hard constraint (docs/constraints.md)"
-        )
-    capped = 0 if result.unconverged is None else int(result.unconverged[:n].sum())
-    if capped:
-        from .mpc.stagewise_qp import MAX_ITERATIONS
-
-        out.append(
-            f"the interior point stopped at its iteration cap ({MAX_ITERATIONS}) at {capped} of "
-            f"{n} MPC steps and took its plan there (constraints/unconverged): it keeps the hard "
-            "rows to 1e-6 but may not be the optimum; solver: qr (DAQP, an active-set method) "
-            "does not stop short"
         )
     checked = true_rows(result)
     if checked is not None and checked.rows.hard.any():

@@ -60,9 +60,9 @@ class RunResult:
         first step, u_{−1} (None: zero).
     active : (T, len(constraints)) bool, constraint c active on some row and stage of step k's
         plan; iterations : (T,) int, the constrained solver's iterations at step k;
-        unconverged : (T,) bool, step k's plan came from an interior point stopped at its
-        iteration cap (``MPCSolution.converged``). All None without constraints (unconverged
-        also for a run archived before it was recorded).
+        unconverged : (T,) bool, step k's interior point stopped at its iteration cap and the
+        condensed QP solved the step (``MPCSolution.converged``). All None without
+        constraints (unconverged also for a run archived before it was recorded).
     extras : dict name → array, optional additional trajectories (e.g. WIN ``rho_hat`` (T, n),
         ``r_hat`` (T, ny)); archived under the run group beside the required datasets.
     status : ``"complete"`` or ``"failed"``; ``error`` says why a failed run stopped, starting

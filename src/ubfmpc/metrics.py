@@ -207,9 +207,10 @@ def bound_estimate_ratio(result: RunResult) -> np.ndarray | None:
     n = max(int(result.steps), 1)
     window = int(config.get("estimator", {}).get("win", {}).get("window", 0))
     bound = np.asarray(config["sensor"]["noise_bound"], dtype=float)
-    est = r_hat[min(window, n - 1) : n]
+    if n <= window:  # a run that stopped before its window filled
+        return np.full(bound.shape, np.nan)
     with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(bound > 0, np.median(est, axis=0) / bound, np.nan)
+        return np.where(bound > 0, np.median(r_hat[window:n], axis=0) / bound, np.nan)
 
 
 def compute_metrics(

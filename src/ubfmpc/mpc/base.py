@@ -107,9 +107,8 @@ class MPCSolution:
         Iterations of the constrained solver (active-set changes or interior-point steps);
         0 when the unconstrained solution was taken.
     converged : bool
-        False when the interior point stopped at its iteration cap and its plan was taken all
-        the same, since it kept the hard rows to 10⁻⁶ (it may not be the optimum); True
-        otherwise (the condensed QP raises rather than return an unconverged plan).
+        False when the interior point (``riccati``) stopped at its iteration cap and the step
+        was solved by the condensed QP instead (the plan is that exact QP's); True otherwise.
     """
 
     u: np.ndarray

@@ -297,10 +297,23 @@ class MPC:
             First move u_k [N·m], the sequence U and the cost J = ‖c_z‖²; with constraints, the
             constrained plan (:mod:`ubfmpc.mpc.condensed_qp`).
         """
+        qr, U, J = self._factor(A, B, estimate.x_hat, W, u_prev)
+        if self._qp is None:
+            return MPCSolution(u=U[: self.nu].copy(), U=U, J=J)
+        s = self.settings
+        lo, hi = tightened_bounds(
+            self._rows, W, A, estimate.x_hat, estimate.set, s.robust, s.rho, s.kf_sigma
+        )
+        u_prev = np.zeros(self.nu) if u_prev is None else np.asarray(u_prev, dtype=float)
+        return self._solve_constrained(A, B, estimate.x_hat, u_prev, lo, hi, qr, U, J)
+
+    def _factor(self, A: np.ndarray, B: np.ndarray, x_hat: np.ndarray, W: np.ndarray,
+                u_prev: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, float]:  # fmt: skip
+        """The QR of ``[𝒜 | b]`` (eq. 25, 27–28) and the unconstrained plan: (the factor, U, J)."""
         nU = self.N * self.nu
         if self._q_du.size:  # Q_ΔU e₁ u_{k−1}, read by the gather of _fill
             self._s_bdu[:] = 0.0 if u_prev is None else self._q_du * u_prev
-        self._fill(A, B, estimate.x_hat, W)
+        self._fill(A, B, x_hat, W)
         qr, _, _, info = self._geqrf(self._aug, lwork=self._lwork, overwrite_a=1)
         if info != 0:
             raise np.linalg.LinAlgError(f"dgeqrf failed (info = {info})")
@@ -310,15 +323,18 @@ class MPC:
         U, info = self._trtrs(qr[:, :nU], c1, lower=0)  # R₁ U = c₁ (eq. 27)
         if info != 0:
             raise np.linalg.LinAlgError(f"R₁ is singular (dtrtrs info = {info})")
-        J = float(qr[nU, nU] ** 2)  # J = ‖c_z‖² (eq. 28)
+        return qr, U, float(qr[nU, nU] ** 2)  # J = ‖c_z‖² (eq. 28)
+
+    def solve_bounds(self, A: np.ndarray, B: np.ndarray, x_hat: np.ndarray, W: np.ndarray,
+                     u_prev: np.ndarray, lo: np.ndarray,
+                     hi: np.ndarray) -> MPCSolution:  # fmt: skip
+        """One constrained step for the stage bounds ``lo, hi`` (N, m) of the settings' rows,
+        already tightened (or not) by the caller: the Riccati path's rescue when its interior
+        point stops at its iteration cap (:class:`~ubfmpc.mpc.riccati.RiccatiMPC`)."""
         if self._qp is None:
-            return MPCSolution(u=U[: self.nu].copy(), U=U, J=J)
-        s = self.settings
-        lo, hi = tightened_bounds(
-            self._rows, W, A, estimate.x_hat, estimate.set, s.robust, s.rho, s.kf_sigma
-        )
-        u_prev = np.zeros(self.nu) if u_prev is None else np.asarray(u_prev, dtype=float)
-        return self._solve_constrained(A, B, estimate.x_hat, u_prev, lo, hi, qr, U, J)
+            raise ValueError("solve_bounds needs constraints in the settings")
+        qr, U, J = self._factor(A, B, x_hat, W, u_prev)
+        return self._solve_constrained(A, B, x_hat, u_prev, lo, hi, qr, U, J)
 
     def _solve_constrained(self, A: np.ndarray, B: np.ndarray, x_hat: np.ndarray,
                            u_prev: np.ndarray, lo: np.ndarray, hi: np.ndarray, qr: np.ndarray,

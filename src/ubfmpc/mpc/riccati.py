@@ -63,6 +63,7 @@ from numba import njit
 from ubfmpc.estimators.base import Estimate
 from ubfmpc.mpc.base import MPCSettings, MPCSolution, check_settings
 from ubfmpc.mpc.constraints import InputBox, InputRate, OutputBound, StateBound, stage_rows
+from ubfmpc.mpc.qr import MPC
 from ubfmpc.mpc.stage_cost import cost_rows, feedback, triangularise
 from ubfmpc.mpc.tightening import tightened_bounds
 
@@ -191,6 +192,7 @@ class RiccatiMPC:
         self._S = np.empty((nz, nz + 1))  # [S_i | s_i]
         self._shapes = ((n, n), (n, nu), (n,), (N, ny))  # A, B, x̂, W: the kernel trusts them
         self._qp = None
+        self._rescue: MPC | None = None  # the condensed QP, for steps the interior point fails
         if settings.constraints:
             # imported here: an unconstrained run never loads the interior point's kernels
             from ubfmpc.mpc.stagewise_qp import StagewiseQP
@@ -263,11 +265,13 @@ class RiccatiMPC:
         stage-wise interior point (:mod:`ubfmpc.mpc.stagewise_qp`).
 
         When the unconstrained plan keeps every row (within its bounds, soft ones too) it is the
-        solution (``iterations`` 0). When the hard rows are infeasible (a Farkas certificate, or
-        no convergence with the plan outside them), the fallback's problem is solved instead
-        (every hard row but the input boxes made soft,
+        solution (``iterations`` 0). When the hard rows are infeasible (a Farkas certificate),
+        the fallback's problem is solved instead (every hard row but the input boxes made soft,
         :meth:`~ubfmpc.mpc.constraints.StageRows.fallback`) and the solution says
-        ``infeasible``. ``iterations`` counts both solves.
+        ``infeasible``. When the interior point stops at its iteration cap (neither an optimum
+        nor a certificate; its iterates can cycle, rarely, with input rates or ``q_du``), the
+        step is solved by the condensed QP (:meth:`MPC.solve_bounds`, DAQP, exact) and the
+        solution says ``converged=False``. ``iterations`` counts every solve.
         """
         if self._qp is None:
             raise ValueError("solve_constrained needs constraints in the settings")
@@ -277,13 +281,26 @@ class RiccatiMPC:
         if self._qp.keeps(A, B, x_hat, u_prev, free.U, lo, hi):  # no row binds: it is optimal
             return dataclasses.replace(free, active=np.zeros(n_constraints, dtype=bool))
         res = self._qp.solve(A, B, x_hat, W, u_prev, lo, hi)
-        iterations, infeasible = res.iterations, False
-        if res.status == "infeasible" or (res.status == "max_iterations" and res.violation > 1e-6):
+        iterations, infeasible = res.iterations, res.status == "infeasible"
+        if infeasible:
             res = self._qp.solve(A, B, x_hat, W, u_prev, lo, hi, rows=self._fallback)
-            iterations, infeasible = iterations + res.iterations, True
+            iterations += res.iterations
         if res.status == "singular":
-            raise np.linalg.LinAlgError("R_uu of some stage is singular (Q_u > 0 needed)")
+            raise np.linalg.LinAlgError(
+                "R_uu of some stage is singular (Q_u > 0 or Q_Δu > 0 needed)"
+            )
+        if res.status == "max_iterations":  # no optimum and no certificate: the exact QP decides
+            exact = self._condensed().solve_bounds(A, B, x_hat, W, u_prev, lo, hi)
+            return dataclasses.replace(
+                exact, iterations=iterations + exact.iterations, converged=False
+            )
         active = self._rows.active_constraints(res.active)
         return MPCSolution(u=res.U[: self.nu].copy(), U=res.U, J=res.J, infeasible=infeasible,
-                           active=active, iterations=iterations,
-                           converged=res.status == "optimal")  # fmt: skip
+                           active=active, iterations=iterations)  # fmt: skip
+
+    def _condensed(self) -> MPC:
+        """The condensed QP of the same settings (:meth:`MPC.solve_bounds`), built at the first
+        step whose interior point stops at its iteration cap."""
+        if self._rescue is None:
+            self._rescue = MPC(dataclasses.replace(self.settings, solver="qr"), self.C, self.nu)
+        return self._rescue

@@ -401,6 +401,14 @@ def claim_unknown_bounds(by_bounds: RunsByBounds, measured: Sequence[int]) -> Cl
         "ρ to recover: the plant has no process noise, its disturbance is the model's error "
         "(model_error_max)" + _model_error_note(by_bounds)
     )
+    predating = [m for (est, *_), runs in by_bounds.items() if est == "win" for _, m in runs
+                 if "r_hat_ratio" not in m]  # fmt: skip
+    if predating:
+        notes.append(
+            f"{len(predating)} WIN run(s) predate the figure of merit r_hat_ratio, so their r̂ "
+            "comparisons read as missing: sweep the study again into a new archive "
+            "(`ubfmpc sweep configs/studies/misspecified.yaml --out <new archive>`)"
+        )
     notes.append(
         "WIN encloses more than UBF where r is below the truth because UBF is told a false "
         "bound there, not because WIN is better where UBF's assumption holds; the comparison is "
