@@ -514,7 +514,7 @@ def test_a_failing_bounded_solver_fails_the_run(monkeypatch: pytest.MonkeyPatch)
 def test_a_failing_interior_point_fails_the_run(monkeypatch: pytest.MonkeyPatch) -> None:
     from ubfmpc.mpc import stagewise_qp
 
-    def broken(self, A, B, x_hat, W, u_prev, lo, hi, rows=None, U0=None, max_iter=100):
+    def broken(self, A, B, x_hat, W, u_prev, lo, hi, rows=None, U0=None, max_iter=100, mats=None):
         shape = (self.N, self.rows.m)
         return stagewise_qp.StagewiseResult(np.full(self.N * self.nu, np.nan), np.nan,
                                             np.zeros(shape), np.zeros(shape, bool), "optimal",

@@ -278,12 +278,13 @@ class RiccatiMPC:
         u_prev = np.zeros(self.nu) if u_prev is None else np.asarray(u_prev, dtype=float)
         n_constraints = len(self.settings.constraints)
         free = self._unconstrained(A, B, x_hat, W, u_prev)
-        if self._qp.keeps(A, B, x_hat, u_prev, free.U, lo, hi):  # no row binds: it is optimal
+        mats = self._qp.stage_matrices(A, B)
+        if self._qp.keeps(mats, x_hat, u_prev, free.U, lo, hi):  # no row binds: it is optimal
             return dataclasses.replace(free, active=np.zeros(n_constraints, dtype=bool))
-        res = self._qp.solve(A, B, x_hat, W, u_prev, lo, hi)
+        res = self._qp.solve(A, B, x_hat, W, u_prev, lo, hi, mats=mats)
         iterations, infeasible = res.iterations, res.status == "infeasible"
         if infeasible:
-            res = self._qp.solve(A, B, x_hat, W, u_prev, lo, hi, rows=self._fallback)
+            res = self._qp.solve(A, B, x_hat, W, u_prev, lo, hi, rows=self._fallback, mats=mats)
             iterations += res.iterations
         if res.status == "singular":
             raise np.linalg.LinAlgError(

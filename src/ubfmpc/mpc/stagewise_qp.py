@@ -584,24 +584,29 @@ def _ipm(RD, dt, G, At, Bt, z0, lo, hi, weight, quad, hard, box_lo, box_hi, U, m
                 for r in range(m):
                     da = da_[i, r]
                     if has_l[r]:
-                        X = gl[i, r] * da + Fl[i, r]
-                        dtl[i, r] = X - ql[i, r]
-                        dll[i, r] = -dl[i, r] * X
-                        alpha_max = _limit(alpha_max, tl[i, r], dtl[i, r])
-                        alpha_max = _limit(alpha_max, ll[i, r], dll[i, r])
+                        dtl[i, r], dll[i, r], alpha_max = _pair_step(
+                            gl[i, r] * da + Fl[i, r],
+                            ql[i, r],
+                            dl[i, r],
+                            tl[i, r],
+                            ll[i, r],
+                            alpha_max,
+                        )
                     if has_u[r]:
-                        X = gu[i, r] * da + Fu[i, r]
-                        dtu[i, r] = X - qu[i, r]
-                        dlu[i, r] = -du[i, r] * X
-                        alpha_max = _limit(alpha_max, tu[i, r], dtu[i, r])
-                        alpha_max = _limit(alpha_max, lu[i, r], dlu[i, r])
+                        dtu[i, r], dlu[i, r], alpha_max = _pair_step(
+                            gu[i, r] * da + Fu[i, r],
+                            qu[i, r],
+                            du[i, r],
+                            tu[i, r],
+                            lu[i, r],
+                            alpha_max,
+                        )
                     if soft[r]:
                         X = gsl[i, r] * da + Fs[i, r]
                         dS[i, r] = X - es[i, r]
-                        dts[i, r] = X - qs[i, r]
-                        dls[i, r] = -dsl[i, r] * X
-                        alpha_max = _limit(alpha_max, ts[i, r], dts[i, r])
-                        alpha_max = _limit(alpha_max, ls[i, r], dls[i, r])
+                        dts[i, r], dls[i, r], alpha_max = _pair_step(
+                            X, qs[i, r], dsl[i, r], ts[i, r], ls[i, r], alpha_max
+                        )
             if corrector:
                 gap = min(1.0 - _STEP, max(mu / lam0, 1e-10))  # 1 − τ, less as μ falls
                 alpha = min(1.0, (1.0 - gap) * alpha_max)
@@ -686,6 +691,17 @@ def _inside(At, Bt, G, z0, U, lo, hi):
 
 
 @njit(cache=True)
+def _pair_step(X, q, delta, t, lam, alpha_max):
+    """The step of one pair (t_k, λ_k) from its X (module docstring: Δt = X − rc/λ,
+    Δλ = −δ X, q = rc/λ), and ``alpha_max`` shortened to keep both ≥ 0:
+    (Δt, Δλ, alpha_max)."""
+    dt = X - q
+    dlam = -delta * X
+    alpha_max = _limit(alpha_max, t, dt)
+    return dt, dlam, _limit(alpha_max, lam, dlam)
+
+
+@njit(cache=True)
 def _limit(alpha, v, dv):
     """The largest step ≤ alpha keeping v + step·dv ≥ 0 (v > 0)."""
     if dv < 0.0:
@@ -764,9 +780,13 @@ class StagewiseQP:
                 out.append((r, int(np.argmax(rows.E_u[r]))))
         return out
 
-    def _stage_matrices(self, A: np.ndarray, B: np.ndarray, rows: StageRows):
-        """Ã, B̃ (the stage state's dynamics) and G (m, nu + nz) of the rows."""
-        n, nu, nz = self.n, self.nu, self.nz
+    def stage_matrices(
+        self, A: np.ndarray, B: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Ã, B̃ (the stage state's dynamics) and G (m, nu + nz) of the rows, for one step's
+        A, B: the same for the rows and their fallback (which differ in weights only), so a
+        step builds them once for :meth:`keeps` and every :meth:`solve`."""
+        n, nu, nz, rows = self.n, self.nu, self.nz, self.rows
         At, Bt = np.zeros((nz, nz)), np.zeros((nz, nu))
         At[:n, :n], Bt[:n] = A, B
         G = np.zeros((rows.m, self.p))
@@ -777,10 +797,12 @@ class StagewiseQP:
             G[:, nu + n :] = rows.E_p
         return At, Bt, G
 
-    def keeps(self, A: np.ndarray, B: np.ndarray, x_hat: np.ndarray, u_prev: np.ndarray,
-              U: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:  # fmt: skip
-        """Whether the plan U (N nu,) keeps every row within ``lo, hi`` (N, m)."""
-        At, Bt, G = self._stage_matrices(A, B, self.rows)
+    def keeps(self, mats: tuple[np.ndarray, np.ndarray, np.ndarray], x_hat: np.ndarray,
+              u_prev: np.ndarray, U: np.ndarray, lo: np.ndarray,
+              hi: np.ndarray) -> bool:  # fmt: skip
+        """Whether the plan U (N nu,) keeps every row within ``lo, hi`` (N, m); ``mats``: the
+        step's :meth:`stage_matrices`."""
+        At, Bt, G = mats
         lo_, hi_ = np.ascontiguousarray(lo, dtype=float), np.ascontiguousarray(hi, dtype=float)
         return bool(_inside(At, Bt, G, self._z0(x_hat, u_prev), U.reshape(self.N, self.nu), lo_,
                             hi_))  # fmt: skip
@@ -792,17 +814,20 @@ class StagewiseQP:
     def solve(self, A: np.ndarray, B: np.ndarray, x_hat: np.ndarray, W: np.ndarray,
               u_prev: np.ndarray, lo: np.ndarray, hi: np.ndarray,
               rows: StageRows | None = None, U0: np.ndarray | None = None,
-              max_iter: int = MAX_ITERATIONS) -> StagewiseResult:  # fmt: skip
+              max_iter: int = MAX_ITERATIONS,
+              mats: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+              ) -> StagewiseResult:  # fmt: skip
         """The constrained plan for the bounds ``lo, hi`` (N, m) of ``rows`` (default: the rows
         given at construction; the fallback's rows have the same shapes), from the plan ``U0``
-        (N nu,) if given, else from zero."""
+        (N nu,) if given, else from zero; ``mats``: the step's :meth:`stage_matrices` (built
+        here if not given)."""
         rows = self.rows if rows is None else rows
         N, nu, p = self.N, self.nu, self.p
         D = self._D
         cost_rows(A, B, self.C, W, *self.q, D, p)
         RD = np.ascontiguousarray(np.triu(D[:p, :p]))
         dt = np.ascontiguousarray(D[:p, p:].T)
-        At, Bt, G = self._stage_matrices(A, B, rows)
+        At, Bt, G = self.stage_matrices(A, B) if mats is None else mats
         z0 = self._z0(x_hat, u_prev)
         box_lo, box_hi = np.full((N, nu), -np.inf), np.full((N, nu), np.inf)
         for r, j in self._box:
